@@ -1,0 +1,292 @@
+"""A generated recording of a three-finger grasp: an object lifted, shaken and tilted.
+
+The grasp is fixed: three fingertips on a cylinder (radius 35 mm), a thumb on
+one side and two fingers opposite it, slightly above and below the thumb. The
+external wrench on the object (everything but the fingers) is expressed in the
+object frame ``object`` whose origin is on the cylinder axis between the
+fingertips:
+
+- gravity ``m g`` rotated into the tilting object frame, and
+- the inertial (d'Alembert) force ``-m a`` of the commanded motion,
+
+both acting at the centre of mass ``c``, so the moment about the frame origin is
+``c x f``. The motion has five phases: hold, lift (a smooth up-and-stop
+acceleration), shake (a 3 Hz side-to-side oscillation under a Hann envelope),
+tilt (about the object's x axis to 60 degrees and back) and hold. A small
+seeded Gaussian noise stands for the force/torque sensor.
+
+The arrays come from :func:`generate`; :func:`write_bag` writes them as a
+rosbag2 bag (sqlite3 or mcap) on the node's input topics. This module imports
+numpy only; rosbags is imported inside :func:`write_bag`.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Gravity in the world frame [m/s^2] (REP 103: z up).
+GRAVITY = np.array([0.0, 0.0, -9.81])
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A generated recording, as arrays.
+
+    Attributes
+    ----------
+    stamps_ns : ndarray of int64, shape (n,)
+        Header stamp of sample ``k`` [ns]; the contacts and the wrench of a
+        sample share it.
+    points : ndarray, shape (3, 3)
+        Fingertip contact points in the object frame [m] (fixed).
+    normals : ndarray, shape (3, 3)
+        Inward unit contact normals (fixed).
+    wrenches : ndarray, shape (n, 6)
+        External wrench ``(f; m)`` on the object [N, N m], moment about the
+        object frame origin.
+    tilt : ndarray, shape (n,)
+        Tilt angle of the object about its x axis [rad] (for plots).
+    phases : tuple of (str, float, float)
+        ``(name, start_s, stop_s)`` of each phase of the motion.
+    frame_id : str
+        Frame of the contacts and of the wrench.
+    mass : float
+        Object mass [kg].
+    com : ndarray, shape (3,)
+        Centre of mass in the object frame [m].
+
+    """
+
+    stamps_ns: np.ndarray
+    points: np.ndarray
+    normals: np.ndarray
+    wrenches: np.ndarray
+    tilt: np.ndarray
+    phases: tuple
+    frame_id: str
+    mass: float
+    com: np.ndarray
+
+    @property
+    def times(self):
+        """Time since the first sample [s], shape (n,)."""
+        return (self.stamps_ns - self.stamps_ns[0]) * 1e-9
+
+
+def grasp_geometry(radius=0.035):
+    """Return ``(points, normals)`` of the scenario's three-finger grasp on a cylinder.
+
+    The cylinder axis is the object's z axis. The thumb is at azimuth 0 and
+    height 0; the two fingers at azimuths 180 -/+ 50 degrees, heights +/- 10 mm.
+    Normals point into the object (towards the axis, horizontal).
+    """
+    azimuth = np.deg2rad([0.0, 130.0, 230.0])
+    height = np.array([0.0, 0.010, -0.010])
+    radial = np.stack([np.cos(azimuth), np.sin(azimuth), np.zeros(3)], axis=1)
+    points = radius * radial + height[:, None] * np.array([0.0, 0.0, 1.0])
+    return points, -radial
+
+
+def _smooth_bump(t, start, stop):
+    """Return ``sin(2 pi s)`` for ``s`` in [0, 1] over [start, stop], else 0 (zero mean)."""
+    s = (t - start) / (stop - start)
+    return np.where((s >= 0) & (s <= 1), np.sin(2 * np.pi * np.clip(s, 0, 1)), 0.0)
+
+
+def _hann(t, start, stop):
+    """Return a Hann window over [start, stop], 0 outside."""
+    s = (t - start) / (stop - start)
+    return np.where((s >= 0) & (s <= 1), 0.5 - 0.5 * np.cos(2 * np.pi * np.clip(s, 0, 1)), 0.0)
+
+
+def generate(duration=8.0, rate=100.0, *, mass=0.5, lift_accel=4.0, shake_accel=14.0,
+             shake_hz=3.0, tilt_deg=60.0, noise=0.02, seed=7, start_ns=1_700_000_000 * 10**9):
+    """Generate the lift / shake / tilt recording.
+
+    Parameters
+    ----------
+    duration : float
+        Length of the recording [s]; the phases scale with it.
+    rate : float
+        Sample rate of both input topics [Hz].
+    mass : float
+        Object mass [kg].
+    lift_accel : float
+        Peak vertical acceleration of the lift [m/s^2].
+    shake_accel : float
+        Peak side-to-side (world y) acceleration of the shake [m/s^2].
+    shake_hz : float
+        Shake frequency [Hz].
+    tilt_deg : float
+        Largest tilt about the object x axis [deg].
+    noise : float
+        Standard deviation of the sensor noise on each force component [N]
+        (moments get ``noise`` times 0.01 m).
+    seed : int
+        Seed of the noise generator; the same seed gives the same recording.
+    start_ns : int
+        Stamp of the first sample [ns].
+
+    Returns
+    -------
+    Scenario
+
+    """
+    if duration <= 0 or rate <= 0:
+        raise ValueError(f'duration and rate must be positive, got {duration}, {rate}')
+    n = max(int(round(duration * rate)), 1)
+    period_ns = int(round(1e9 / rate))
+    stamps_ns = start_ns + period_ns * np.arange(n, dtype=np.int64)
+    t = (stamps_ns - start_ns) * 1e-9
+    d = float(duration)
+    phases = (('hold', 0.0, 0.08 * d), ('lift', 0.08 * d, 0.30 * d),
+              ('shake', 0.30 * d, 0.58 * d), ('tilt', 0.58 * d, 0.90 * d),
+              ('hold', 0.90 * d, d))
+    _, lift0, lift1 = phases[1]
+    _, shake0, shake1 = phases[2]
+    _, tilt0, tilt1 = phases[3]
+
+    accel = np.zeros((n, 3))      # world frame
+    accel[:, 2] = lift_accel * _smooth_bump(t, lift0, lift1)
+    accel[:, 1] = shake_accel * _hann(t, shake0, shake1) * np.sin(
+        2 * np.pi * shake_hz * (t - shake0))
+    tilt = np.deg2rad(tilt_deg) * _hann(t, tilt0, tilt1)
+
+    # Object orientation R = Rx(tilt): world = R @ object; so object = R.T @ world.
+    c, s = np.cos(tilt), np.sin(tilt)
+    world = mass * (GRAVITY - accel)          # gravity plus d'Alembert force, world frame
+    force = np.empty_like(world)
+    force[:, 0] = world[:, 0]
+    force[:, 1] = c * world[:, 1] + s * world[:, 2]
+    force[:, 2] = -s * world[:, 1] + c * world[:, 2]
+    com = np.array([0.004, 0.0, -0.025])
+    moment = np.cross(com, force)
+
+    rng = np.random.default_rng(seed)
+    wrenches = np.concatenate([force, moment], axis=1)
+    wrenches += rng.normal(0.0, noise, (n, 6)) * np.array([1, 1, 1, 0.01, 0.01, 0.01])
+    points, normals = grasp_geometry()
+    return Scenario(stamps_ns=stamps_ns, points=points, normals=normals, wrenches=wrenches,
+                    tilt=tilt, phases=phases, frame_id='object', mass=float(mass), com=com)
+
+
+def quaternion_from_z_axis(normals):
+    """Return unit quaternions ``(x, y, z, w)`` whose rotation takes z onto each normal.
+
+    The shortest-arc rotation; for a normal along -z, a half turn about x.
+    This is how a ``geometry_msgs/PoseArray`` carries contact normals (the
+    node reads the z axis of each pose's orientation).
+
+    Parameters
+    ----------
+    normals : array-like, shape (..., 3)
+        Directions (any non-zero length).
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+
+    """
+    n = np.asarray(normals, dtype=float)
+    n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+    q = np.empty(n.shape[:-1] + (4,))
+    q[..., 0] = -n[..., 1]          # z x n
+    q[..., 1] = n[..., 0]
+    q[..., 2] = 0.0
+    q[..., 3] = 1.0 + n[..., 2]     # 1 + z . n
+    flip = q[..., 3] < 1e-9         # n = -z: any axis in the xy-plane
+    q[flip] = (1.0, 0.0, 0.0, 0.0)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+#: Default topic names, the node's input names.
+CONTACTS_TOPIC = 'contacts'
+WRENCH_TOPIC = 'external_wrench'
+
+
+def write_bag(scenario, path, *, storage='mcap', contacts_type='pose_array',
+              contacts_topic=CONTACTS_TOPIC, wrench_topic=WRENCH_TOPIC,
+              contacts_delay_ns=400_000, wrench_delay_ns=200_000):
+    """Write a scenario as a rosbag2 bag on the node's input topics.
+
+    Every sample gives one contacts message (``geometry_msgs/PoseArray`` or
+    ``sensor_msgs/PointCloud2`` in the packed x y z normal_x normal_y normal_z
+    layout, FLOAT64 so that the points survive exactly) and one
+    ``geometry_msgs/WrenchStamped``, both with the sample's header stamp. The
+    bag's receive time of each message is its stamp plus a small transport
+    delay, so the wrench of a sample is logged before its contacts.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    path : str or pathlib.Path
+        Bag directory to create; it must not exist.
+    storage : {'mcap', 'sqlite3'}
+        rosbag2 storage plugin.
+    contacts_type : {'pose_array', 'point_cloud2'}
+        Message type of the contacts topic.
+    contacts_topic, wrench_topic : str
+        Topic names.
+    contacts_delay_ns, wrench_delay_ns : int
+        Receive time minus stamp of each topic [ns].
+
+    Returns
+    -------
+    int
+        Number of messages written.
+
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_typestore, Stores
+
+    from grasp_friction_node import messages
+
+    plugins = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+    if storage not in plugins:
+        raise ValueError(f"storage must be 'mcap' or 'sqlite3', got {storage!r}")
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    t = ts.types
+    types = messages.MessageTypes.from_typestore(ts)
+    if contacts_type == 'pose_array':
+        contacts_msgtype = 'geometry_msgs/msg/PoseArray'
+        quats = quaternion_from_z_axis(scenario.normals)
+        poses = [t['geometry_msgs/msg/Pose'](
+            position=t['geometry_msgs/msg/Point'](x=float(p[0]), y=float(p[1]), z=float(p[2])),
+            orientation=t['geometry_msgs/msg/Quaternion'](
+                x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])))
+            for p, q in zip(scenario.points, quats)]
+
+        def contacts_msg(header):
+            return t[contacts_msgtype](header=header, poses=poses)
+    elif contacts_type == 'point_cloud2':
+        contacts_msgtype = 'sensor_msgs/msg/PointCloud2'
+        fields, step = messages.point_cloud2_fields('packed', '<f8')
+        field_msgs = [t['sensor_msgs/msg/PointField'](name=name, offset=off, datatype=dt,
+                                                        count=1)
+                      for name, off, dt in fields]
+        data = np.frombuffer(messages.point_cloud2_data(
+            scenario.points, scenario.normals, 'packed', '<f8'), np.uint8)
+
+        def contacts_msg(header):
+            return t[contacts_msgtype](
+                header=header, height=1, width=len(scenario.points), fields=field_msgs,
+                is_bigendian=False, point_step=step, row_step=step * len(scenario.points),
+                data=data, is_dense=True)
+    else:
+        raise ValueError(
+            f"contacts_type must be 'pose_array' or 'point_cloud2', got {contacts_type!r}")
+
+    count = 0
+    with Writer(path, version=9, storage_plugin=plugins[storage]) as writer:
+        wrench_conn = writer.add_connection(wrench_topic, 'geometry_msgs/msg/WrenchStamped',
+                                            typestore=ts)
+        contacts_conn = writer.add_connection(contacts_topic, contacts_msgtype, typestore=ts)
+        for stamp, wrench in zip(scenario.stamps_ns.tolist(), scenario.wrenches):
+            header = messages.build_header(types, stamp, scenario.frame_id)
+            writer.write(wrench_conn, stamp + wrench_delay_ns, ts.serialize_cdr(
+                messages.build_wrench_stamped(types, header, wrench),
+                'geometry_msgs/msg/WrenchStamped'))
+            writer.write(contacts_conn, stamp + contacts_delay_ns,
+                         ts.serialize_cdr(contacts_msg(header), contacts_msgtype))
+            count += 2
+    return count
