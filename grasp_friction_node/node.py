@@ -1,0 +1,327 @@
+"""The ``grasp_friction_node`` ROS 2 node: contacts and external wrench in, grip out.
+
+A thin rclpy shell around :class:`grasp_friction_node.pipeline.Pipeline`, which
+holds every rule (pairing, stamp tolerance, frame check, basis reuse, warm
+start, counters); this module only declares parameters, converts messages and
+publishes. Topics (relative, so they remap; see ``docs/node.md``):
+
+- in ``contacts``: ``geometry_msgs/PoseArray`` or ``sensor_msgs/PointCloud2``
+  (parameter ``contacts_type``); in ``external_wrench``:
+  ``geometry_msgs/WrenchStamped`` in the contacts' frame.
+- out ``normal_forces`` (``std_msgs/Float64MultiArray``, remap onto a
+  ros2_control ``forward_command_controller``'s ``~/commands``),
+  ``friction_wrench/finger_1`` .. ``_3`` (``geometry_msgs/WrenchStamped``),
+  ``markers`` (``visualization_msgs/MarkerArray``) and ``/diagnostics``.
+
+No callback raises and nothing non-finite is published: bad input is logged
+(throttled, one throttle per kind of problem), counted and reported on
+``/diagnostics``.
+"""
+
+import sys
+import threading
+import time
+
+from builtin_interfaces.msg import Duration
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, PoseArray, WrenchStamped
+from grasp_friction_node.messages import build_header, build_normal_forces
+from grasp_friction_node.messages import build_wrench_stamped, friction_cone_triangles
+from grasp_friction_node.messages import MessageTypes, normal_forces_layout, slip_colour
+from grasp_friction_node.pipeline import PARAMETER_SPECS, PARAMETERS, Pipeline, Settings
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterType, SetParametersResult
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import ColorRGBA, Float64MultiArray
+from visualization_msgs.msg import Marker, MarkerArray
+
+NODE_NAME = 'grasp_friction_node'
+#: Seconds between two log lines about the same kind of problem.
+LOG_THROTTLE = 2.0
+
+_ROS_TYPES = {
+    'double': ParameterType.PARAMETER_DOUBLE,
+    'double_array': ParameterType.PARAMETER_DOUBLE_ARRAY,
+    'integer': ParameterType.PARAMETER_INTEGER,
+    'bool': ParameterType.PARAMETER_BOOL,
+    'string': ParameterType.PARAMETER_STRING,
+    'string_array': ParameterType.PARAMETER_STRING_ARRAY,
+}
+_LEVELS = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
+
+
+def parameter_descriptor(spec):
+    """Return the ``ParameterDescriptor`` of a :class:`~grasp_friction_node.pipeline.ParamSpec`.
+
+    Numbers get a range (rclpy rejects out-of-range sets before the node's
+    own check); ``friction_coefficient`` is dynamically typed so that both
+    ``0.5`` and ``[0.5, 0.6, 0.5]`` are accepted.
+    """
+    unit = f' [{spec.unit}]' if spec.unit and spec.unit != '1' else ''
+    choices = f" One of: {', '.join(spec.choices)}." if spec.choices else ''
+    d = ParameterDescriptor(
+        name=spec.name, description=spec.description + unit + choices,
+        read_only=spec.read_only)
+    if spec.kind == 'double_array':
+        d.dynamic_typing = True
+        d.additional_constraints = f'1 or 3 values in ({spec.low:g}, {spec.high:g}]'
+    else:
+        d.type = _ROS_TYPES[spec.kind]
+    if spec.kind == 'double':
+        d.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
+        if spec.low_open:
+            d.additional_constraints = f'> {spec.low:g}'
+    elif spec.kind == 'integer':
+        d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
+                                        step=1)]
+    return d
+
+
+def _ros_value(spec, value):
+    """Return a default in the type rclpy expects for ``spec.kind``."""
+    if spec.kind in ('double_array', 'string_array'):
+        return list(value)
+    return value
+
+
+class GraspFrictionNode(Node):
+    """Solve the grip of a three-finger grasp for every contacts/wrench pair.
+
+    Parameters are those of :data:`grasp_friction_node.pipeline.PARAMETERS`;
+    keyword arguments go to :class:`rclpy.node.Node` (``context``,
+    ``parameter_overrides``, ``namespace``, ...).
+
+    Raises
+    ------
+    ValueError
+        At start-up, if the parameter set is not acceptable (the message is
+        the reason). Later changes are rejected instead, with the reason.
+    """
+
+    def __init__(self, node_name=NODE_NAME, **kwargs):
+        super().__init__(node_name, **kwargs)
+        self._lock = threading.Lock()
+        values = {}
+        for spec in PARAMETERS:
+            param = self.declare_parameter(spec.name, _ros_value(spec, spec.default),
+                                           parameter_descriptor(spec))
+            values[spec.name] = param.value
+        settings = Settings().with_changes(values)
+        reason = settings.validate()
+        if reason:
+            raise ValueError(f'bad parameters: {reason}')
+        self._pipeline = Pipeline(settings)
+        self._types = MessageTypes.from_rclpy()
+        self._loggers = {}
+        self.node_errors = 0
+        self._last_markers = -float('inf')
+        self._forces_msg = Float64MultiArray(
+            layout=normal_forces_layout(self._types, settings.joint_names))
+
+        if settings.qos == 'sensor_data':
+            qos_in = qos_profile_sensor_data
+        else:
+            qos_in = QoSProfile(depth=settings.qos_depth, history=HistoryPolicy.KEEP_LAST,
+                                reliability=ReliabilityPolicy.RELIABLE)
+        qos_out = QoSProfile(depth=settings.qos_depth, history=HistoryPolicy.KEEP_LAST,
+                             reliability=ReliabilityPolicy.RELIABLE)
+        self._pub_forces = self.create_publisher(Float64MultiArray, 'normal_forces', qos_out)
+        self._pub_friction = [
+            self.create_publisher(WrenchStamped, f'friction_wrench/finger_{i + 1}', qos_out)
+            for i in range(3)]
+        self._pub_markers = self.create_publisher(MarkerArray, 'markers', qos_out)
+        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        contacts_type = PointCloud2 if settings.contacts_type == 'point_cloud2' else PoseArray
+        self.create_subscription(contacts_type, 'contacts', self._on_contacts, qos_in)
+        self.create_subscription(WrenchStamped, 'external_wrench', self._on_wrench, qos_in)
+        self._diag_timer = self.create_timer(1.0 / settings.diagnostics_rate, self._on_diag)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.get_logger().info(
+            f"listening on '{self.resolve_topic_name('contacts')}' ({contacts_type.__name__}) "
+            f"and '{self.resolve_topic_name('external_wrench')}', QoS {settings.qos}")
+
+    @property
+    def pipeline(self):
+        """The :class:`~grasp_friction_node.pipeline.Pipeline` (its counters, last result)."""
+        return self._pipeline
+
+    # Parameters -------------------------------------------------------------
+
+    def _on_set_parameters(self, params):
+        """Accept a parameter set only if the whole new set of settings is valid."""
+        try:
+            changes = {p.name: p.value for p in params if p.name in PARAMETER_SPECS}
+            if not changes:
+                return SetParametersResult(successful=True)
+            with self._lock:
+                settings = self._pipeline.settings.with_changes(changes)
+                reason = self._pipeline.update_settings(settings)
+            if reason:
+                self._log('parameters', f'rejected parameter change: {reason}')
+                return SetParametersResult(successful=False, reason=reason)
+            if 'joint_names' in changes:
+                self._forces_msg = Float64MultiArray(
+                    layout=normal_forces_layout(self._types, settings.joint_names))
+            if 'diagnostics_rate' in changes:
+                self.destroy_timer(self._diag_timer)
+                self._diag_timer = self.create_timer(1.0 / settings.diagnostics_rate,
+                                                     self._on_diag)
+            return SetParametersResult(successful=True)
+        except Exception as exc:  # a malformed value must not escape into rclpy
+            return SetParametersResult(successful=False, reason=f'rejected: {exc!r}')
+
+    # Inputs -----------------------------------------------------------------
+
+    def _on_contacts(self, msg):
+        try:
+            with self._lock:
+                outcome = self._pipeline.on_contacts(msg)
+            self._handle(outcome)
+        except Exception as exc:  # never raise out of a callback
+            self._node_error(exc)
+
+    def _on_wrench(self, msg):
+        try:
+            with self._lock:
+                outcome = self._pipeline.on_wrench(msg)
+            self._handle(outcome)
+        except Exception as exc:  # never raise out of a callback
+            self._node_error(exc)
+
+    def _node_error(self, exc):
+        self.node_errors += 1
+        self._log('node_error', f'callback failed: {exc!r}', error=True)
+
+    def _log(self, kind, text, error=False):
+        """Log ``text`` at most once per LOG_THROTTLE seconds for each ``kind``."""
+        logger = self._loggers.get(kind)
+        if logger is None:
+            logger = self._loggers[kind] = self.get_logger().get_child(kind)
+        if error:
+            logger.error(text, throttle_duration_sec=LOG_THROTTLE)
+        else:
+            logger.warning(text, throttle_duration_sec=LOG_THROTTLE)
+
+    def _handle(self, outcome):
+        if outcome.reason:
+            self._log(outcome.kind, outcome.reason)
+        if outcome.publish:
+            self._publish(outcome.result)
+
+    # Outputs ----------------------------------------------------------------
+
+    def _publish(self, result):
+        """Publish one answer: normal forces first (latency), then the rest."""
+        msg = self._forces_msg
+        msg.data = result.normal_forces.tolist()
+        self._pub_forces.publish(msg)
+        types = self._types
+        header = build_header(types, result.stamp_ns, result.frame_id)
+        for pub, wrench in zip(self._pub_friction, result.friction_wrenches):
+            pub.publish(build_wrench_stamped(types, header, wrench))
+        settings = self._pipeline.settings
+        if settings.publish_markers:
+            now = time.monotonic()
+            if now - self._last_markers >= 1.0 / settings.markers_rate:
+                self._last_markers = now
+                self._pub_markers.publish(self.markers(result, header))
+
+    def markers(self, result, header):
+        """Return the ``MarkerArray`` drawing one answer.
+
+        ``DELETEALL`` first, then per finger ``i`` (marker id ``i``): namespace
+        ``cone`` a friction cone (``TRIANGLE_LIST``) of half-angle ``atan(mu_i)``
+        and height ``marker_force_scale * N_i``; ``normal`` an arrow of the
+        normal force, ending at the contact; ``friction`` an arrow of the
+        friction force, from the contact. All three are coloured by the slip
+        margin (:func:`~grasp_friction_node.messages.slip_colour`).
+        """
+        settings = self._pipeline.settings
+        scale = settings.marker_force_scale
+        points = result.points
+        size = float(max(1e-3, abs(points - points.mean(axis=0)).max()))
+        shaft = 0.03 * size
+        lifetime = Duration(sec=1, nanosec=0)
+        out = [Marker(header=header, action=Marker.DELETEALL)]
+        for i in range(3):
+            p, n = points[i], result.normals[i]
+            t1, t2 = result.tangent_frames[i]
+            force = result.normal_forces[i]
+            rgba = slip_colour(float(result.slip_margin[i]))
+            colour = ColorRGBA(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
+            tri = friction_cone_triangles(p, n, t1, t2, float(result.mu[i]), scale * force)
+            cone = Marker(header=header, ns='cone', id=i, type=Marker.TRIANGLE_LIST,
+                          action=Marker.ADD, lifetime=lifetime,
+                          color=ColorRGBA(r=rgba[0], g=rgba[1], b=rgba[2], a=0.4),
+                          points=[_point(v) for v in tri])
+            cone.pose.orientation.w = 1.0
+            cone.scale.x = cone.scale.y = cone.scale.z = 1.0
+            normal = self._arrow(header, 'normal', i, p - scale * force * n, p, shaft, colour,
+                                 lifetime)
+            friction = self._arrow(header, 'friction', i, p,
+                                   p + scale * result.friction_wrenches[i, :3], shaft, colour,
+                                   lifetime)
+            out += [cone, normal, friction]
+        return MarkerArray(markers=out)
+
+    @staticmethod
+    def _arrow(header, ns, i, tail, tip, shaft, colour, lifetime):
+        m = Marker(header=header, ns=ns, id=i, type=Marker.ARROW, action=Marker.ADD,
+                   lifetime=lifetime, color=colour, points=[_point(tail), _point(tip)])
+        m.pose.orientation.w = 1.0
+        m.scale.x, m.scale.y, m.scale.z = shaft, 2.0 * shaft, 3.0 * shaft
+        return m
+
+    def _on_diag(self):
+        try:
+            with self._lock:
+                report = self._pipeline.diagnostics()
+                settings = self._pipeline.settings
+            values = [KeyValue(key=k, value=v) for k, v in report.values]
+            values += [KeyValue(key='node_errors', value=str(self.node_errors)),
+                       KeyValue(key='contacts_type', value=settings.contacts_type),
+                       KeyValue(key='qos', value=settings.qos)]
+            status = DiagnosticStatus(
+                level=_LEVELS[report.level], name=f'{self.get_name()}: grasp friction',
+                message=report.message, hardware_id=self.get_fully_qualified_name(),
+                values=values)
+            array = DiagnosticArray(status=[status])
+            array.header.stamp = self.get_clock().now().to_msg()
+            self._pub_diag.publish(array)
+        except Exception as exc:  # never raise out of a callback
+            self._node_error(exc)
+
+
+def _point(v):
+    return Point(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+
+def main(args=None):
+    """Run the node until shutdown (Ctrl-C / SIGTERM); return the exit code."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = GraspFrictionNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, ParameterException) as exc:  # bad start-up parameters: say why, stop
+        print(f'{NODE_NAME}: {exc}', file=sys.stderr)
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
