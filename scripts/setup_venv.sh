@@ -47,13 +47,23 @@ if [[ "$force" != 1 && -f "$stamp" && "$(cat "$stamp")" == "$hash" ]]; then
     exit 0
 fi
 
-# This machine's pip configuration names extra local indexes; pip warns once per
-# package that a location is missing. Drop exactly those lines, keep everything else.
+# Drop two kinds of harmless noise, keep every other line:
+# - this machine's pip configuration names extra local indexes, and pip warns once
+#   per package that one of them is missing ("Location ... is ignored");
+# - setuptools' generic "Editable installation ... be careful with folders" banner,
+#   which it prints on every editable install.
+pip_filter() {
+    awk '
+        /^WARNING: Location .* is ignored: it is neither a file nor a directory\.$/ { next }
+        /BuildBackendWarning: Editable installation\.$/ { banner = 1; next }
+        banner && /^[[:space:]]*(!!|\*+|Please be careful with folders.*|name as your package.*|with strategy, WheelFile.*)?[[:space:]]*$/ { next }
+        { banner = 0; print; fflush() }
+    '
+}
+
 pip_quiet() {
     local rc=0
-    "$py" -m pip --disable-pip-version-check --no-input -q "$@" 2>&1 \
-        | { grep -v -E "^WARNING: Location '[^']*' is ignored: it is neither a file nor a directory\.$" || true; } \
-        || rc=$?
+    "$py" -m pip --disable-pip-version-check --no-input -q "$@" 2>&1 | pip_filter || rc=$?
     if [[ $rc -ne 0 ]]; then
         echo "setup_venv: pip $* failed (exit $rc)" >&2
         exit "$rc"

@@ -57,5 +57,9 @@ def test_import_package_loads_no_ros_module():
 
 def test_core_submodules_load_no_ros_module():
     offenders = _probe('--submodules')
-    assert 'grasp_friction_node.errors' in offenders
+    pkg_dir = ROOT / 'grasp_friction_node'
+    on_disk = {f.stem for f in pkg_dir.glob('*.py')}
+    on_disk |= {f.parent.name for f in pkg_dir.glob('*/__init__.py')}
+    expected = {'grasp_friction_node.' + n for n in on_disk - {'__init__', *ROS_MODULES}}
+    assert expected <= set(offenders), 'pkgutil missed some submodules'
     assert {name: mods for name, mods in offenders.items() if mods} == {}
