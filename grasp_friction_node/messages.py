@@ -1,4 +1,5 @@
-"""ROS message <-> numpy conversion, duck-typed and free of ROS imports.
+"""
+ROS message <-> numpy conversion, duck-typed and free of ROS imports.
 
 Every reader here works on rclpy messages and on rosbags dataclass messages
 alike, because both expose the same field names: rclpy stores ``uint8[]`` as
@@ -36,7 +37,8 @@ FINGERS = 3
 
 
 class MessageError(ValueError):
-    """A message cannot be converted: wrong count, non-finite value, bad layout.
+    """
+    A message cannot be converted: wrong count, non-finite value, bad layout.
 
     The message names the offending field and what was wrong with it.
     """
@@ -44,7 +46,8 @@ class MessageError(ValueError):
 
 @dataclass(frozen=True, eq=False)
 class Contacts:
-    """Contacts read from one message.
+    """
+    Contacts read from one message.
 
     Attributes
     ----------
@@ -57,6 +60,7 @@ class Contacts:
         ``header.frame_id`` of the message.
     stamp_ns : int
         ``header.stamp`` in nanoseconds.
+
     """
 
     points: np.ndarray
@@ -67,7 +71,8 @@ class Contacts:
 
 @dataclass(frozen=True, eq=False)
 class Wrench:
-    """External wrench read from one ``geometry_msgs/WrenchStamped``.
+    """
+    External wrench read from one ``geometry_msgs/WrenchStamped``.
 
     Attributes
     ----------
@@ -77,6 +82,7 @@ class Wrench:
         ``header.frame_id`` of the message.
     stamp_ns : int
         ``header.stamp`` in nanoseconds.
+
     """
 
     wrench: np.ndarray
@@ -85,8 +91,19 @@ class Wrench:
 
 
 def stamp_to_ns(stamp):
-    """Return a ``builtin_interfaces/Time`` (``sec``, ``nanosec``) as integer ns."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    """
+    Return a ``builtin_interfaces/Time`` (``sec``, ``nanosec``) as integer ns.
+
+    Raises
+    ------
+    MessageError
+        If ``nanosec`` is not below 1e9 (such a stamp has no unique meaning).
+
+    """
+    nanosec = int(stamp.nanosec)
+    if not 0 <= nanosec < 1_000_000_000:
+        raise MessageError(f'header.stamp.nanosec is {nanosec}, must be below 1e9')
+    return int(stamp.sec) * 1_000_000_000 + nanosec
 
 
 def ns_to_sec_nanosec(stamp_ns):
@@ -96,7 +113,8 @@ def ns_to_sec_nanosec(stamp_ns):
 
 
 def quaternion_z_axis(x, y, z, w):
-    """Return the z axis of the rotation given by quaternion ``(x, y, z, w)``.
+    """
+    Return the z axis of the rotation given by quaternion ``(x, y, z, w)``.
 
     The quaternion is normalised first, so any non-zero length is accepted.
     That axis is the third column of the rotation matrix:
@@ -106,6 +124,7 @@ def quaternion_z_axis(x, y, z, w):
     ------
     MessageError
         If the quaternion is not finite or has zero length.
+
     """
     norm2 = x * x + y * y + z * z + w * w
     if not math.isfinite(norm2):
@@ -131,14 +150,16 @@ def _check_finite(points, normals, what):
 
 
 def contacts_from_pose_array(msg, expected=FINGERS):
-    """Read contacts from a ``geometry_msgs/PoseArray``.
+    """
+    Read contacts from a ``geometry_msgs/PoseArray``.
 
     Pose ``i`` is finger ``i``: its position is the contact point and the z
     axis of its orientation is the normal.
 
     Parameters
     ----------
-    msg : geometry_msgs/PoseArray (rclpy or rosbags)
+    msg : geometry_msgs/PoseArray
+        The message, rclpy or rosbags.
     expected : int or None
         Required number of poses (``None``: any).
 
@@ -150,6 +171,7 @@ def contacts_from_pose_array(msg, expected=FINGERS):
     ------
     MessageError
         Wrong number of poses, non-finite value, zero-length quaternion.
+
     """
     poses = msg.poses
     _check_count(len(poses), expected, 'PoseArray')
@@ -176,7 +198,8 @@ def _as_bytes(data):
 
 
 def cloud_dtype(fields, point_step, is_bigendian, names=CLOUD_FIELDS):
-    """Return the numpy structured dtype reading ``names`` from a PointCloud2.
+    """
+    Return the numpy structured dtype reading ``names`` from a PointCloud2.
 
     Parameters
     ----------
@@ -194,6 +217,7 @@ def cloud_dtype(fields, point_step, is_bigendian, names=CLOUD_FIELDS):
     ------
     MessageError
         A field is missing, duplicated, of another datatype, or out of bounds.
+
     """
     order = '>' if is_bigendian else '<'
     by_name = {}
@@ -225,7 +249,8 @@ def cloud_dtype(fields, point_step, is_bigendian, names=CLOUD_FIELDS):
 
 
 def contacts_from_point_cloud2(msg, expected=FINGERS):
-    """Read contacts from a ``sensor_msgs/PointCloud2``.
+    """
+    Read contacts from a ``sensor_msgs/PointCloud2``.
 
     Fields ``x y z normal_x normal_y normal_z`` (FLOAT32 or FLOAT64) are read
     by name and offset with stride ``point_step``; rows of an organised cloud
@@ -236,7 +261,8 @@ def contacts_from_point_cloud2(msg, expected=FINGERS):
 
     Parameters
     ----------
-    msg : sensor_msgs/PointCloud2 (rclpy or rosbags)
+    msg : sensor_msgs/PointCloud2
+        The message, rclpy or rosbags.
     expected : int or None
         Required number of points (``None``: any).
 
@@ -249,6 +275,7 @@ def contacts_from_point_cloud2(msg, expected=FINGERS):
     MessageError
         Missing field, wrong datatype, bad steps, data too short, wrong count,
         non-finite value.
+
     """
     width, height = int(msg.width), int(msg.height)
     point_step, row_step = int(msg.point_step), int(msg.row_step)
@@ -276,7 +303,8 @@ def contacts_from_point_cloud2(msg, expected=FINGERS):
 
 
 def point_cloud2_fields(layout='packed', dtype='<f4'):
-    """Return ``[(name, offset, datatype)]`` and ``point_step`` of a contacts cloud.
+    """
+    Return ``[(name, offset, datatype)]`` and ``point_step`` of a contacts cloud.
 
     ``layout`` is ``'packed'`` (six consecutive values) or ``'pcl'`` (PCL's
     aligned ``PointNormal``: offsets 0/4/8/16/20/24, curvature at 32, step
@@ -298,7 +326,8 @@ def point_cloud2_fields(layout='packed', dtype='<f4'):
 
 
 def point_cloud2_data(points, normals, layout='packed', dtype='<f4'):
-    """Return the ``data`` bytes of a contacts cloud for ``points`` and ``normals``.
+    """
+    Return the ``data`` bytes of a contacts cloud for ``points`` and ``normals``.
 
     The field table and step are those of :func:`point_cloud2_fields`; the
     byte order follows ``dtype`` (``'<f4'``, ``'>f4'``, ``'<f8'``, ...).
@@ -316,12 +345,14 @@ def point_cloud2_data(points, normals, layout='packed', dtype='<f4'):
 
 
 def wrench_from_msg(msg):
-    """Read a ``geometry_msgs/WrenchStamped`` into a :class:`Wrench`.
+    """
+    Read a ``geometry_msgs/WrenchStamped`` into a :class:`Wrench`.
 
     Raises
     ------
     MessageError
         If a component is not finite.
+
     """
     f, m = msg.wrench.force, msg.wrench.torque
     values = (f.x, f.y, f.z, m.x, m.y, m.z)
@@ -333,7 +364,8 @@ def wrench_from_msg(msg):
 
 @dataclass(frozen=True)
 class MessageTypes:
-    """The message classes the builders instantiate.
+    """
+    The message classes the builders instantiate.
 
     Fill it from rclpy with :meth:`from_rclpy` or from a rosbags typestore
     with :meth:`from_typestore`; the builders only call the classes with
@@ -389,7 +421,8 @@ def build_wrench_stamped(types, header, wrench):
 
 
 def normal_forces_layout(types, labels):
-    """Return the ``MultiArrayLayout`` of the normal-force command.
+    """
+    Return the ``MultiArrayLayout`` of the normal-force command.
 
     One dimension, ``size = stride = len(labels)``, labelled with the joint
     (or finger) names joined by commas, in contact order.
@@ -408,7 +441,8 @@ def build_normal_forces(types, layout, normal_forces):
 
 
 def friction_cone_triangles(point, normal, t1, t2, mu, height, facets=12):
-    """Return the triangles of a polyhedral friction cone, shape ``(3 * facets, 3)``.
+    """
+    Return the triangles of a polyhedral friction cone, shape ``(3 * facets, 3)``.
 
     Apex at ``point``, axis ``normal`` (unit, into the object), half-angle
     ``atan(mu)``: the rim is ``point + height (normal + mu (cos a t1 + sin a
@@ -425,7 +459,8 @@ def friction_cone_triangles(point, normal, t1, t2, mu, height, facets=12):
 
 
 def slip_colour(slip_margin):
-    """Return an RGBA tuple for a slip margin: green safe, yellow tight, red slipping.
+    """
+    Return an RGBA tuple for a slip margin: green safe, yellow tight, red slipping.
 
     ``slip_margin`` is the library's ``1 - |F_i| / (mu_i N_i)`` style margin:
     ``>= 0.5`` green, ``0`` yellow-to-red, ``< 0`` (outside the cone) red.

@@ -1,4 +1,5 @@
-"""The ``grasp_friction_node`` ROS 2 node: contacts and external wrench in, grip out.
+"""
+The ``grasp_friction_node`` ROS 2 node: contacts and external wrench in, grip out.
 
 A thin rclpy shell around :class:`grasp_friction_node.pipeline.Pipeline`, which
 holds every rule (pairing, stamp tolerance, frame check, basis reuse, warm
@@ -25,7 +26,7 @@ import time
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseArray, WrenchStamped
-from grasp_friction_node.messages import build_header, build_normal_forces
+from grasp_friction_node.messages import build_header
 from grasp_friction_node.messages import build_wrench_stamped, friction_cone_triangles
 from grasp_friction_node.messages import MessageTypes, normal_forces_layout, slip_colour
 from grasp_friction_node.pipeline import PARAMETER_SPECS, PARAMETERS, Pipeline, Settings
@@ -56,7 +57,8 @@ _LEVELS = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
 
 
 def parameter_descriptor(spec):
-    """Return the ``ParameterDescriptor`` of a :class:`~grasp_friction_node.pipeline.ParamSpec`.
+    """
+    Return the ``ParameterDescriptor`` of a :class:`~grasp_friction_node.pipeline.ParamSpec`.
 
     Numbers get a range (rclpy rejects out-of-range sets before the node's
     own check); ``friction_coefficient`` is dynamically typed so that both
@@ -91,7 +93,8 @@ def _ros_value(spec, value):
 
 
 class GraspFrictionNode(Node):
-    """Solve the grip of a three-finger grasp for every contacts/wrench pair.
+    """
+    Solve the grip of a three-finger grasp for every contacts/wrench pair.
 
     Parameters are those of :data:`grasp_friction_node.pipeline.PARAMETERS`;
     keyword arguments go to :class:`rclpy.node.Node` (``context``,
@@ -102,6 +105,7 @@ class GraspFrictionNode(Node):
     ValueError
         At start-up, if the parameter set is not acceptable (the message is
         the reason). Later changes are rejected instead, with the reason.
+
     """
 
     def __init__(self, node_name=NODE_NAME, **kwargs):
@@ -148,7 +152,7 @@ class GraspFrictionNode(Node):
 
     @property
     def pipeline(self):
-        """The :class:`~grasp_friction_node.pipeline.Pipeline` (its counters, last result)."""
+        """Return the :class:`~grasp_friction_node.pipeline.Pipeline` (counters, last result)."""
         return self._pipeline
 
     # Parameters -------------------------------------------------------------
@@ -233,7 +237,8 @@ class GraspFrictionNode(Node):
                 self._pub_markers.publish(self.markers(result, header))
 
     def markers(self, result, header):
-        """Return the ``MarkerArray`` drawing one answer.
+        """
+        Return the ``MarkerArray`` drawing one answer.
 
         ``DELETEALL`` first, then per finger ``i`` (marker id ``i``): namespace
         ``cone`` a friction cone (``TRIANGLE_LIST``) of half-angle ``atan(mu_i)``

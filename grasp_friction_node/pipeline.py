@@ -1,4 +1,5 @@
-"""The node's logic without ROS: settings, pairing, basis reuse, warm start, counters.
+"""
+The node's logic without ROS: settings, pairing, basis reuse, warm start, counters.
 
 The rclpy node (``node.py``) and the offline bag replay (``replay.py``) both
 feed messages to one :class:`Pipeline`, so they follow the same rules and
@@ -82,7 +83,8 @@ QOS_CHOICES = ('reliable', 'sensor_data')
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One node parameter: its name, default, unit, limits and meaning.
+    """
+    One node parameter: its name, default, unit, limits and meaning.
 
     ``kind`` is the ROS parameter type (``double``, ``double_array``,
     ``integer``, ``bool``, ``string``, ``string_array``); ``low``/``high``
@@ -169,7 +171,8 @@ def _check_number(spec, value):
 
 
 def check_parameter(name, value):
-    """Return why ``value`` is not acceptable for parameter ``name`` ('' if it is).
+    """
+    Return why ``value`` is not acceptable for parameter ``name`` ('' if it is).
 
     Checks one value on its own (type, range, choices, length); relations
     between parameters are checked by :meth:`Settings.validate`.
@@ -208,7 +211,8 @@ def check_parameter(name, value):
 
 @dataclass(frozen=True)
 class Settings:
-    """Every node parameter (see :data:`PARAMETERS` for units and meaning).
+    """
+    Every node parameter (see :data:`PARAMETERS` for units and meaning).
 
     Build with :meth:`from_mapping` (ROS parameter names and values), check
     with :meth:`validate`. Instances are immutable; change with
@@ -234,12 +238,14 @@ class Settings:
 
     @classmethod
     def from_mapping(cls, values):
-        """Return settings from ``{parameter name: value}``; missing names keep defaults.
+        """
+        Return settings from ``{parameter name: value}``; missing names keep defaults.
 
         Raises
         ------
         ValueError
             For an unknown name or a bad set (the message is the reason).
+
         """
         settings = cls().with_changes(values)
         reason = settings.validate()
@@ -248,12 +254,14 @@ class Settings:
         return settings
 
     def with_changes(self, values):
-        """Return a copy with ``{parameter name: value}`` applied (not validated).
+        """
+        Return a copy with ``{parameter name: value}`` applied (not validated).
 
         Raises
         ------
         ValueError
             For a name that is not a parameter.
+
         """
         changes = {}
         for name, value in dict(values).items():
@@ -294,7 +302,8 @@ class Settings:
 
 
 def pair_decision(contacts_stamp_ns, wrench_stamp_ns, tolerance_ns):
-    """Return ``(paired, stamp_ns)`` for the latest contacts and wrench stamps.
+    """
+    Return ``(paired, stamp_ns)`` for the latest contacts and wrench stamps.
 
     They pair if ``|contacts - wrench| <= tolerance_ns``, or if the contacts
     are stamped 0 (static contacts pair with any wrench). ``stamp_ns`` is the
@@ -308,7 +317,8 @@ def pair_decision(contacts_stamp_ns, wrench_stamp_ns, tolerance_ns):
 
 @dataclass(frozen=True)
 class Pairing:
-    """What the pairing rule made of one message of a stream (see :func:`pair_events`).
+    """
+    What the pairing rule made of one message of a stream (see :func:`pair_events`).
 
     ``contacts_index`` / ``wrench_index`` index the latest message of each
     kind at that point (``None`` before the first), ``outcome`` is
@@ -324,7 +334,8 @@ class Pairing:
 
 
 def pair_events(events, tolerance_ns):
-    """Pair a stream of messages the way the node does (stamps only).
+    """
+    Pair a stream of messages the way the node does (stamps only).
 
     Parameters
     ----------
@@ -338,6 +349,7 @@ def pair_events(events, tolerance_ns):
     list of Pairing
         One per event. Frame checks and message validity are not part of
         this rule; :class:`Pipeline` applies them on top.
+
     """
     latest = {CONTACTS: None, EXTERNAL_WRENCH: None}
     stamps = {}
@@ -360,7 +372,8 @@ def pair_events(events, tolerance_ns):
 
 @dataclass(frozen=True, eq=False)
 class PairResult:
-    """The answer to one contacts/wrench pair.
+    """
+    The answer to one contacts/wrench pair.
 
     Attributes
     ----------
@@ -399,6 +412,7 @@ class PairResult:
         Friction coefficients used.
     load : ndarray, shape (6,)
         The external wrench solved for.
+
     """
 
     stamp_ns: int
@@ -425,7 +439,8 @@ class PairResult:
 
 @dataclass(frozen=True)
 class Outcome:
-    """What became of one incoming message.
+    """
+    What became of one incoming message.
 
     ``kind`` is one of :data:`OUTCOMES`; ``result`` is set for ``ANSWERED``
     (publish it) and for ``INFEASIBLE`` (computed, not published); ``reason``
@@ -439,13 +454,14 @@ class Outcome:
 
     @property
     def publish(self):
-        """True if the node publishes ``result``."""
+        """Say whether the node publishes ``result``."""
         return self.kind == ANSWERED
 
 
 @dataclass
 class Counters:
-    """Messages received per kind and outcomes, since start-up.
+    """
+    Messages received per kind and outcomes, since start-up.
 
     ``received_contacts + received_wrench`` equals the sum of the outcome
     counters; ``infeasible_solves`` counts every infeasible solve, published
@@ -488,7 +504,8 @@ class _Latest:
 
 
 class Pipeline:
-    """Latest-of-each pairing, solving and counting; see the module docstring for the rules.
+    """
+    Latest-of-each pairing, solving and counting; see the module docstring for the rules.
 
     Not thread-safe: the caller serialises calls (the node holds a lock).
 
@@ -498,6 +515,7 @@ class Pipeline:
         Must be valid (:meth:`Settings.validate` returns '').
     clock : callable
         Returns seconds (monotonic) for the solve time; ``time.perf_counter``.
+
     """
 
     def __init__(self, settings=None, clock=time.perf_counter):
@@ -521,11 +539,12 @@ class Pipeline:
 
     @property
     def settings(self):
-        """The settings in force."""
+        """Return the settings in force."""
         return self._settings
 
     def update_settings(self, settings):
-        """Switch to ``settings`` if valid; return the reason if not ('' on success).
+        """
+        Switch to ``settings`` if valid; return the reason if not ('' on success).
 
         A change rebuilds the grasp from the latest contacts (the normal
         orientation may have changed) and drops the warm start, so the next
@@ -614,8 +633,8 @@ class Pipeline:
         if own.error_kind:
             return self._finish(own.error_kind, trigger, own.reason)
         if other.data is None and not other.error_kind:
-            return self._finish(WAITING, trigger,
-                                f'waiting for {EXTERNAL_WRENCH if trigger == CONTACTS else CONTACTS}')
+            missing = EXTERNAL_WRENCH if trigger == CONTACTS else CONTACTS
+            return self._finish(WAITING, trigger, f'waiting for {missing}')
         if other.error_kind:
             return self._finish(other.error_kind, trigger, other.reason)
         contacts, wrench = self._contacts.data, self._wrench.data
@@ -699,7 +718,8 @@ class Pipeline:
     # Reporting --------------------------------------------------------------
 
     def diagnostics(self):
-        """Return the status since the previous call and start a new window.
+        """
+        Return the status since the previous call and start a new window.
 
         Level rules: ERROR if the last message ended ``invalid``, ``singular``,
         ``frame_mismatch``, ``infeasible`` or ``error``, or its answer is
