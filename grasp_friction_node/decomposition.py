@@ -1,0 +1,514 @@
+"""Theorem 1: the unique split of a wrench into three friction wrenches.
+
+The paper's construction (eqs. 8-11): for contacts ``p_i`` with tangent planes ``Pi_i``
+meeting in one point ``p`` not in the plane of the contacts,
+``D = F_1 (+) F_2 (+) F_3`` and the projection onto ``F_i`` is
+
+    P_i = Sigma_i (x) xi_i / [xi_i|Sigma_i] + S_i (x) eta_i / [eta_i|S_i]        (11)
+
+with ``Sigma_i`` the line ``p_j p_k``, ``S_i`` the line ``Pi_j cap Pi_k``, ``xi_i`` the line
+``p_i p`` and ``eta_i`` (eq. 8) the line of ``Pi_i`` through ``p_i`` in the contact plane.
+Conventions are those of :mod:`grasp_friction_node.screws`.
+"""
+
+import enum
+import math
+
+import numpy as np
+
+from . import _kernel
+from .errors import GraspError, SingularGraspError
+from .screws import cross, FORCE
+
+#: Threshold on the singularity margin (and on the relative size of contact
+#: separations and of the contact triangle): below it a grasp is singular or degenerate.
+#: Results lose about ``eps / margin`` relative accuracy, so at most ~1e-10 here.
+SINGULARITY_TOLERANCE = 1e-6
+
+#: Batches are processed in chunks of this many grasps, so temporaries stay in cache.
+_CHUNK = 4096
+
+
+class GraspStatus(enum.IntEnum):
+    """Per-member status of a batched :class:`Grasp` (``Grasp.status``)."""
+
+    #: Theorem 1 holds: the decomposition is unique.
+    OK = 0
+    #: A point or normal is NaN/inf, or a normal has zero length.
+    INVALID = 1
+    #: Two contacts coincide or the three are collinear.
+    DEGENERATE = 2
+    #: Theorem 1's condition fails (margin below :data:`SINGULARITY_TOLERANCE`).
+    SINGULAR = 3
+
+
+def _as_array(value, name, tail):
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise GraspError(f'Expected `{name}` to be an array of numbers: {exc}') from None
+    if arr.shape[arr.ndim - len(tail):] != tail or arr.ndim < len(tail):
+        want = ', '.join(['...'] + [str(t) for t in tail])
+        raise GraspError(f'Expected `{name}` to have shape ({want}), got {arr.shape}.')
+    return arr
+
+
+def _check_finite_list(values, name, tail):
+    if not all(map(math.isfinite, values)):
+        bad = np.argwhere(~np.isfinite(np.reshape(values, tail)))[0]
+        raise GraspError(f'`{name}` must be finite, got {values[int(np.ravel_multi_index(bad, tail))]}'
+                         f' at index {tuple(int(b) for b in bad)}.')
+
+
+def _unit_normals_list(N):
+    out = []
+    for i in range(3):
+        x, y, z = N[3 * i:3 * i + 3]
+        a = max(abs(x), abs(y), abs(z))
+        if a == 0.0:
+            raise GraspError(f'`normals[{i}]` has zero length; each normal must be non-zero.')
+        x, y, z = x / a, y / a, z / a
+        s = 1.0 / math.sqrt(x * x + y * y + z * z)
+        out += (x * s, y * s, z * s)
+    return out
+
+
+def _margin(terms):
+    """Smallest normalised denominator; ``terms`` as from :func:`_kernel.margin_terms`."""
+    return min(math.sqrt(n / d) if d > 0.0 else 0.0 for n, d in terms)
+
+
+class Grasp:
+    """A three-finger grasp: contacts, inward normals and the paper's screws.
+
+    Parameters
+    ----------
+    points : array-like, shape (..., 3, 3)
+        Contact points ``p_i`` [m], one row per finger, in one frame.
+    normals : array-like, shape (..., 3, 3)
+        Surface normals at the contacts, pointing **into** the object; any non-zero
+        length (they are normalised).
+
+    Raises
+    ------
+    GraspError
+        Wrong shape, NaN/inf, a zero normal, coincident or collinear contacts
+        (single grasp only).
+    SingularGraspError
+        Theorem 1's condition fails: the point ``p`` where the tangent planes meet lies
+        in the plane of the contacts, or the planes do not meet in a single point
+        (single grasp only; the message quotes the margin).
+
+    Notes
+    -----
+    Leading axes are a batch, as in :class:`scipy.spatial.transform.Rotation`. A batch
+    never raises for one bad member: :attr:`status` holds a :class:`GraspStatus` per
+    member, :attr:`margin` is 0 for non-OK members, and every result for a non-OK member
+    is NaN.
+
+    The singularity margin (:attr:`margin`) is dimensionless, invariant under rigid
+    motions and under a change of length unit, and zero exactly where Theorem 1's
+    condition fails: the smallest of the six denominators of eq. (10) taken for unit
+    screws, with lengths in units of the RMS contact radius ``L`` (see
+    :func:`grasp_friction_node._kernel.margin_terms`). The grasp is singular when it is
+    below :data:`SINGULARITY_TOLERANCE`.
+
+    Examples
+    --------
+    The paper's Example 2: a unit cylinder held at 120 degrees, its weight along -z.
+
+    >>> import numpy as np
+    >>> a = np.radians([0, 120, 240])
+    >>> p = np.stack([np.cos(a), np.sin(a), 0 * a], axis=1)
+    >>> g = Grasp(p, -p)
+    >>> g.decompose([0, 0, -10, 0, 0, 0])[:, 2].round(4)
+    array([-3.3333, -3.3333, -3.3333])
+    """
+
+    __slots__ = ('_P', '_N', '_b', '_rows', '_shape', '_status', '_margin', '_cache')
+
+    def __init__(self, points, normals):
+        pts = _as_array(points, 'points', (3, 3))
+        nrm = _as_array(normals, 'normals', (3, 3))
+        if pts.shape != nrm.shape:
+            raise GraspError(f'Expected `points` and `normals` to have the same shape, got '
+                             f'{pts.shape} and {nrm.shape}.')
+        self._cache = {}
+        self._shape = pts.shape[:-2]
+        if pts.ndim == 2:
+            self._init_single(pts.ravel().tolist(), nrm.ravel().tolist())
+        else:
+            self._init_batch(pts.reshape(-1, 9), nrm.reshape(-1, 9))
+
+    # -- construction ------------------------------------------------------------------
+    def _init_single(self, P, N):
+        _check_finite_list(P, 'points', (3, 3))
+        _check_finite_list(N, 'normals', (3, 3))
+        N = _unit_normals_list(N)
+        b = _kernel.basis(P, N)
+        tol2 = SINGULARITY_TOLERANCE * SINGULARITY_TOLERANCE
+        sig2 = [s[0] * s[0] + s[1] * s[1] + s[2] * s[2] for s in b[3]]
+        for i, (j, k) in enumerate(((1, 2), (2, 0), (0, 1))):
+            if sig2[i] <= tol2 * b[2]:
+                raise GraspError(f'`points[{j}]` and `points[{k}]` coincide (distance '
+                                 f'{math.sqrt(sig2[i]):.3g} m); the contacts must be distinct.')
+        nT = b[4]
+        if nT[0] * nT[0] + nT[1] * nT[1] + nT[2] * nT[2] <= tol2 * max(sig2) ** 2:
+            raise GraspError('`points` are collinear; the three contacts must span a plane.')
+        terms = _kernel.margin_terms(b)
+        if any(n <= tol2 * d for n, d in terms):
+            margin = _margin(terms)
+            x, w = b[7], b[8]
+            if x[0] * x[0] + x[1] * x[1] + x[2] * x[2] + w * w * b[2] <= tol2 * b[2]:
+                why = 'the tangent planes do not meet in a single point'
+            else:
+                why = 'the point p where the tangent planes meet lies in the plane of the contacts'
+            raise SingularGraspError(f"Theorem 1's condition fails: {why} (singularity margin "
+                                     f'{margin:.3g} < {SINGULARITY_TOLERANCE:g}).')
+        self._P, self._N, self._b = P, N, b
+        self._rows = _kernel.operator(b)
+        self._status = GraspStatus.OK
+        self._margin = terms
+
+    def _init_batch(self, P, N):
+        B = P.shape[0]
+        P = np.ascontiguousarray(P.T)               # (9, B): components
+        N = np.ascontiguousarray(N.T)
+        Nv = N.reshape(3, 3, B)
+        scale = np.abs(Nv).max(axis=1)              # (3, B)
+        finite = np.isfinite(P).all(axis=0) & np.isfinite(N).all(axis=0)
+        valid = finite & (scale > 0).all(axis=0)
+        with np.errstate(all='ignore'):
+            Nv = Nv / scale[:, None, :]
+            Nv = Nv / np.sqrt((Nv * Nv).sum(axis=1))[:, None, :]
+        N = np.where(valid, Nv.reshape(9, B), np.nan)
+        P = np.where(valid, P, np.nan)
+        status = np.where(valid, GraspStatus.OK, GraspStatus.INVALID).astype(np.int8)
+        rows = np.empty((36, B))
+        U = np.empty((9, B))
+        E = np.empty((9, B))
+        C = np.empty((3, B))
+        margin = np.empty(B)
+        tol2 = SINGULARITY_TOLERANCE * SINGULARITY_TOLERANCE
+        with np.errstate(all='ignore'):
+            for lo in range(0, B, _CHUNK):
+                sl = slice(lo, min(lo + _CHUNK, B))
+                b = _kernel.basis(P[:, sl], N[:, sl])
+                sig2 = [s[0] * s[0] + s[1] * s[1] + s[2] * s[2] for s in b[3]]
+                nT2 = b[4][0] * b[4][0] + b[4][1] * b[4][1] + b[4][2] * b[4][2]
+                smax = np.maximum(np.maximum(sig2[0], sig2[1]), sig2[2])
+                degenerate = ((np.minimum(np.minimum(sig2[0], sig2[1]), sig2[2]) <= tol2 * b[2])
+                              | (nT2 <= tol2 * smax * smax))
+                ratio = np.full(sl.stop - sl.start, np.inf)
+                for num, den in _kernel.margin_terms(b):
+                    ratio = np.minimum(ratio, np.where(den > 0, num / den, 0.0))
+                m = np.sqrt(ratio)
+                st = status[sl]
+                st[(st == GraspStatus.OK) & degenerate] = GraspStatus.DEGENERATE
+                st[(st == GraspStatus.OK) & ~(m >= SINGULARITY_TOLERANCE)] = GraspStatus.SINGULAR
+                margin[sl] = np.where(st == GraspStatus.OK, m, 0.0)
+                rows[:, sl] = [v for r in _kernel.operator(b) for v in r]
+                U[:, sl] = [v for u in b[9] for v in u]
+                E[:, sl] = [v for e in b[10] for v in e]
+                C[:, sl] = b[0]
+        bad = status != GraspStatus.OK
+        rows[:, bad] = np.nan
+        self._P, self._N, self._b = P, N, (C, U, E)
+        self._rows = rows
+        self._status = status
+        self._margin = margin
+
+    # -- basic attributes --------------------------------------------------------------
+    @property
+    def shape(self):
+        """Batch shape: ``()`` for one grasp."""
+        return self._shape
+
+    @property
+    def status(self):
+        """:class:`GraspStatus` of the grasp, or an int8 array of codes for a batch."""
+        if not self._shape:
+            return self._status
+        return self._status.reshape(self._shape)
+
+    @property
+    def margin(self):
+        """Dimensionless singularity margin, shape ``(...)``; 0 at a singular grasp."""
+        if not self._shape:
+            return _margin(self._margin)
+        return self._margin.reshape(self._shape)
+
+    def _arr(self, flat, tail):
+        """Component list/array ``(k, B)`` -> ``(..., *tail)``."""
+        if not self._shape:
+            return np.array(flat, dtype=float).reshape(tail)
+        return np.asarray(flat).T.reshape(self._shape + tail)
+
+    @property
+    def points(self):
+        """Contact points ``p_i`` [m], shape ``(..., 3, 3)``."""
+        return self._arr(self._P, (3, 3))
+
+    @property
+    def normals(self):
+        """Unit inward normals ``n_i``, shape ``(..., 3, 3)``."""
+        return self._arr(self._N, (3, 3))
+
+    # -- the decomposition -------------------------------------------------------------
+    def _wrench(self, wrench, name):
+        w = _as_array(wrench, name, (6,))
+        if not self._shape:
+            if w.ndim != 1:
+                raise GraspError(f'Expected `{name}` to have shape (6,) for one grasp, '
+                                 f'got {w.shape}.')
+            wl = w.tolist()
+            _check_finite_list(wl, name, (6,))
+            return wl
+        try:
+            w = np.broadcast_to(w, self._shape + (6,))
+        except ValueError:
+            raise GraspError(f'Expected `{name}` to have shape (6,) or {self._shape + (6,)}, '
+                             f'got {w.shape}.') from None
+        if not np.isfinite(w).all():
+            raise GraspError(f'`{name}` must be finite.')
+        return np.ascontiguousarray(w.reshape(-1, 6).T)
+
+    def _apply(self, W):
+        """``P_i(W)`` as a flat list (single) or an ``(18, B)`` array (batch)."""
+        if not self._shape:
+            b = self._b
+            return _kernel.apply(b[0], self._rows, b[9], b[10], self._P, W)
+        C, U, E = self._b
+        R = self._rows
+        B = R.shape[1]
+        out = np.empty((18, B))
+        for lo in range(0, B, _CHUNK):
+            sl = slice(lo, min(lo + _CHUNK, B))
+            rows = [R[6 * r:6 * r + 6, sl] for r in range(6)]
+            u = [U[3 * i:3 * i + 3, sl] for i in range(3)]
+            e = [E[3 * i:3 * i + 3, sl] for i in range(3)]
+            out[:, sl] = _kernel.apply(C[:, sl], rows, u, e, self._P[:, sl], W[:, sl])
+        return out
+
+    def decompose(self, wrench):
+        """Split ``wrench`` into its three friction parts ``P_i(wrench)`` (eq. 11).
+
+        Parameters
+        ----------
+        wrench : array-like, shape (6,) or (..., 6)
+            ``(f; m)`` [N, N·m], moment about the frame origin; broadcast over the batch.
+
+        Returns
+        -------
+        parts : ndarray, shape (..., 3, 6)
+            ``F_i in F_i`` (zero moment about ``p_i``, force orthogonal to ``n_i``) with
+            ``parts.sum(axis=-2) == wrench``. NaN rows for non-OK batch members.
+
+        Raises
+        ------
+        GraspError
+            ``wrench`` has the wrong shape or is not finite.
+        """
+        return self._arr(self._apply(self._wrench(wrench, 'wrench')), (3, 6))
+
+    def _loaded(self, load, normal_forces):
+        """``load + sum_j N_j nu_j`` in the component layout of :meth:`_apply`."""
+        W = self._wrench(load, 'load')
+        Nf = _as_array(normal_forces, 'normal_forces', (3,))
+        if not self._shape:
+            if Nf.ndim != 1:
+                raise GraspError(f'Expected `normal_forces` to have shape (3,) for one '
+                                 f'grasp, got {Nf.shape}.')
+            nl = Nf.tolist()
+            _check_finite_list(nl, 'normal_forces', (3,))
+            nu = self._nu_list()
+            return [W[a] + nl[0] * nu[a] + nl[1] * nu[6 + a] + nl[2] * nu[12 + a]
+                    for a in range(6)]
+        try:
+            Nf = np.broadcast_to(Nf, self._shape + (3,)).reshape(-1, 3).T
+        except ValueError:
+            raise GraspError(f'Expected `normal_forces` to have shape (3,) or '
+                             f'{self._shape + (3,)}, got {Nf.shape}.') from None
+        if not np.isfinite(Nf).all():
+            raise GraspError('`normal_forces` must be finite.')
+        nu = self.nu.reshape(-1, 3, 6)
+        return W + np.einsum('bij,ib->jb', nu, Nf)
+
+    def friction_wrenches(self, load, normal_forces):
+        """Friction wrenches the fingers must exert to hold ``load`` (eq. 2).
+
+        Parameters
+        ----------
+        load : array-like, shape (6,) or (..., 6)
+            External wrench ``Phi`` on the object [N, N·m], moment about the origin.
+        normal_forces : array-like, shape (3,) or (..., 3)
+            Normal force magnitudes ``N_i`` [N] (positive pushes into the object).
+
+        Returns
+        -------
+        F : ndarray, shape (..., 3, 6)
+            ``F_i = -P_i(load + sum_j N_j nu_j)``, so that
+            ``load + sum_i N_i nu_i + sum_i F_i = 0``.
+        """
+        parts = self._apply(self._loaded(load, normal_forces))
+        if not self._shape:
+            return -np.array(parts).reshape(3, 6)
+        return -self._arr(parts, (3, 6))
+
+    def _nu_list(self):
+        nu = self._cache.get('nu_list')
+        if nu is None:
+            P, N = self._P, self._N
+            nu = []
+            for i in range(3):
+                px, py, pz = P[3 * i:3 * i + 3]
+                nx, ny, nz = N[3 * i:3 * i + 3]
+                nu += (nx, ny, nz, py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx)
+            self._cache['nu_list'] = nu
+        return nu
+
+    # -- the paper's screws, for inspection ---------------------------------------------
+    def _full_basis(self):
+        b = self._cache.get('basis')
+        if b is None:
+            with np.errstate(all='ignore'):
+                b = _kernel.basis(self._P, self._N)
+            self._cache['basis'] = b
+        return b
+
+    def _vec(self, v):
+        """Vector of components -> ``(..., 3)``."""
+        return self._arr(list(v), (3,))
+
+    def _fingers(self, vs):
+        """Per-finger vectors -> ``(..., 3, 3)``."""
+        return np.stack([self._vec(v) for v in vs], axis=-2)
+
+    @property
+    def nu(self):
+        """Unit normal lines ``nu_i = (n_i; p_i x n_i)``, shape ``(..., 3, 6)`` (eq. 1)."""
+        n = self.normals
+        return np.concatenate([n, cross(self.points, n)], axis=-1)
+
+    @property
+    def Sigma(self):
+        """Unit lines ``Sigma_i`` through ``p_j`` and ``p_k``, shape ``(..., 3, 6)``."""
+        b = self._full_basis()
+        s = self._fingers(b[3])
+        s = s / np.linalg.norm(s, axis=-1, keepdims=True)
+        p = self.points[..., [1, 2, 0], :]
+        return np.concatenate([s, cross(p, s)], axis=-1)
+
+    @property
+    def S(self):
+        """``S_i``, the line ``Pi_j cap Pi_k`` (unit direction) or ``Omega nu_j`` when the
+        planes are parallel, shape ``(..., 3, 6)``; moments about the frame origin."""
+        b = self._full_basis()
+        c = self._vec(b[0])[..., None, :]
+        ll = self._fingers(b[5])
+        m = self._fingers(b[6]) + cross(c, ll)
+        nl = np.linalg.norm(ll, axis=-1, keepdims=True)
+        scale = np.where(nl > 1e-12, nl, np.linalg.norm(m, axis=-1, keepdims=True))
+        return np.concatenate([ll, m], axis=-1) / scale
+
+    @property
+    def xi(self):
+        """``xi_i in Z_i`` with ``omega = u_i``, shape ``(..., 3, 6)``.
+
+        ``u_i`` is the unit vector along the line ``p p_i``, from ``p`` towards ``p_i``
+        (towards ``-d`` when ``p`` is the direction ``d`` at infinity).
+        """
+        b = self._full_basis()
+        # u_i = x - w q_i is (p - p_i) w: orient it from p to p_i as the paper does
+        sign = np.where(self._arr([b[8]], ()) >= 0, -1.0, 1.0)[..., None, None]
+        u = self._fingers(b[9]) * sign
+        u = u / np.linalg.norm(u, axis=-1, keepdims=True)
+        return np.concatenate([u, cross(self.points, u)], axis=-1)
+
+    @property
+    def eta(self):
+        """``eta_i`` of eq. (8), built from the unit :attr:`Sigma`, shape ``(..., 3, 6)``."""
+        sig = self.Sigma
+        n = self.normals
+        a = np.einsum('...id,...id->...i', n, sig[..., FORCE][..., [2, 0, 1], :])   # n_i.s_k
+        b = np.einsum('...id,...id->...i', n, sig[..., FORCE][..., [1, 2, 0], :])   # n_i.s_j
+        return a[..., None] * sig[..., [1, 2, 0], :] - b[..., None] * sig[..., [2, 0, 1], :]
+
+    @property
+    def p(self):
+        """Point where the tangent planes meet, homogeneous ``(..., 4)``.
+
+        ``(x, y, z, 1)`` for a finite point, ``(dx, dy, dz, 0)`` with a unit direction
+        when the planes meet at infinity (parallel planes, or normals parallel to one
+        plane).
+        """
+        b = self._full_basis()
+        x = self._vec(b[7])
+        w = self._arr([b[8]], ())
+        c = self._vec(b[0])
+        L = np.sqrt(self._arr([b[2]], ()))
+        nx = np.linalg.norm(x, axis=-1)
+        finite = np.abs(w) * L > SINGULARITY_TOLERANCE * nx
+        with np.errstate(all='ignore'):
+            pt = np.where(finite[..., None], x / w[..., None] + c, x / nx[..., None])
+        return np.concatenate([pt, finite[..., None].astype(float)], axis=-1)
+
+    @property
+    def tangent_frames(self):
+        """Orthonormal tangent frames ``(t1_i, t2_i)``, shape ``(..., 3, 2, 3)``.
+
+        ``t1_i`` is the unit ``u_i`` (along ``p_i p``, in the tangent plane), and
+        ``t2_i = n_i x t1_i``.
+        """
+        t = self._cache.get('frames')
+        if t is None:
+            t1 = self.xi[..., FORCE]
+            t = np.stack([t1, cross(self.normals, t1)], axis=-2)
+            self._cache['frames'] = t
+        return t
+
+    def friction_affine(self, load):
+        """The friction forces as affine functions of the normal forces.
+
+        Parameters
+        ----------
+        load : array-like, shape (6,) or (..., 6)
+            External wrench on the object [N, N·m].
+
+        Returns
+        -------
+        g : ndarray, shape (..., 3, 2)
+        G : ndarray, shape (..., 3, 2, 3)
+            The force finger ``i`` must exert tangentially, in :attr:`tangent_frames`, is
+            ``f_i(N) = g_i + G_i @ N`` [N].
+        """
+        T = self.tangent_frames
+        G = self._cache.get('G')
+        if G is None:
+            # column j: -P_i(nu_j), projected on the tangent frame of finger i
+            parts = np.stack([self.decompose(nu) for nu in np.moveaxis(self.nu, -2, 0)], -1)
+            G = -np.einsum('...iad,...idj->...iaj', T, parts[..., FORCE, :])
+            self._cache['G'] = G
+        f = self.decompose(load)[..., FORCE]
+        g = -np.einsum('...iad,...id->...ia', T, f)
+        return g, G
+
+    def min_normal_forces(self, load, mu, *, safety_factor=1.0, min_force=0.0,
+                          max_force=math.inf, objective='sum', warm_start=None):
+        """Smallest normal forces that hold ``load`` without slipping.
+
+        See :func:`grasp_friction_node.grip.min_normal_forces` for the problem, the
+        parameters and the returned :class:`~grasp_friction_node.grip.GripResult`.
+        """
+        from .grip import min_normal_forces
+        return min_normal_forces(self, load, mu, safety_factor=safety_factor,
+                                 min_force=min_force, max_force=max_force,
+                                 objective=objective, warm_start=warm_start)
+
+    def __repr__(self):
+        """Short description: batch shape, or the margin of one grasp."""
+        if not self._shape:
+            return f'Grasp(margin={self.margin:.3g})'
+        return f'Grasp(shape={self._shape}, ok={int((self._status == 0).sum())})'
+
+
