@@ -1,4 +1,5 @@
-"""Friction forces of a three-fingered grasp, by screw theory and a biorthogonal basis.
+"""
+Friction forces of a three-fingered grasp, by screw theory and a biorthogonal basis.
 
 The math core (this package's root) needs numpy only; the ROS 2 node lives in
 :mod:`grasp_friction_node.node`. Method: D. P. Chevallier and S. Payandeh, "On Computing

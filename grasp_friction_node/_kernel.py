@@ -1,4 +1,5 @@
-"""The paper's construction, written once for Python floats and numpy arrays alike.
+"""
+The paper's construction, written once for Python floats and numpy arrays alike.
 
 Every quantity is a component: a ``float`` for one grasp (numpy's per-call overhead would
 dominate a three-finger problem) or an array of shape ``(B,)`` for a batch. The code is
@@ -20,7 +21,8 @@ THIRD = 1.0 / 3.0
 
 
 def basis(P, N):
-    """Centred screws of Theorem 1, for one grasp or a batch.
+    """
+    Centred screws of Theorem 1, for one grasp or a batch.
 
     Parameters
     ----------
@@ -40,6 +42,7 @@ def basis(P, N):
         of ``S_i``; homogeneous ``p = (x; w)`` about ``c``; directions ``u_i`` of
         ``xi_i`` and ``e_i`` of ``eta_i``; ``den_xi = [xi_i|Sigma_i]`` and
         ``den_eta = [eta_i|S_i]``.
+
     """
     p0x, p0y, p0z, p1x, p1y, p1z, p2x, p2y, p2z = P
     n0x, n0y, n0z, n1x, n1y, n1z, n2x, n2y, n2z = N
@@ -112,7 +115,8 @@ def _norm2(v):
 
 
 def margin_terms(b):
-    """Squared numerators and denominators of the six normalised denominators.
+    """
+    Squared numerators and denominators of the six normalised denominators.
 
     The singularity margin is the smallest of ``|[xi_i|Sigma_i]| / (|u_i| |nT|)`` (the
     sine of the angle between the line ``p p_i`` and the contact plane) and
@@ -131,7 +135,8 @@ def margin_terms(b):
 
 
 def operator(b):
-    """The dual rows and primal directions that apply eq. (11).
+    """
+    Build the dual rows that apply eq. (11).
 
     Returns
     -------
@@ -139,6 +144,7 @@ def operator(b):
         ``swap(Sigma_i) / [xi_i|Sigma_i]`` for the three fingers, then
         ``swap(S_i) / [eta_i|S_i]``: ``x_i = rows[i] . X_c``, ``y_i = rows[3 + i] . X_c``
         (eq. 10) for a wrench ``X_c`` whose moment is taken about the centroid.
+
     """
     (q0, q1, q2), sigma, l, mS = b[1], b[3], b[5], b[6]
     den_xi, den_eta = b[11], b[12]
@@ -155,7 +161,8 @@ def operator(b):
 
 
 def apply(c, rows, u, e, P, W):
-    """Friction parts ``P_i(X)`` of a wrench ``X`` (eq. 11): their forces and moments.
+    """
+    Friction parts ``P_i(X)`` of a wrench ``X`` (eq. 11): their forces and moments.
 
     Parameters
     ----------
@@ -171,6 +178,7 @@ def apply(c, rows, u, e, P, W):
     Returns
     -------
     list of 18 components, finger-major ``(f_1, m_1, f_2, ...)``.
+
     """
     fx, fy, fz, mx, my, mz = W
     cx, cy, cz = c

@@ -1,4 +1,5 @@
-"""Theorem 1: the unique split of a wrench into three friction wrenches.
+"""
+Theorem 1: the unique split of a wrench into three friction wrenches.
 
 The paper's construction (eqs. 8-11): for contacts ``p_i`` with tangent planes ``Pi_i``
 meeting in one point ``p`` not in the plane of the contacts,
@@ -56,8 +57,9 @@ def _as_array(value, name, tail):
 def _check_finite_list(values, name, tail):
     if not all(map(math.isfinite, values)):
         bad = np.argwhere(~np.isfinite(np.reshape(values, tail)))[0]
-        raise GraspError(f'`{name}` must be finite, got {values[int(np.ravel_multi_index(bad, tail))]}'
-                         f' at index {tuple(int(b) for b in bad)}.')
+        value = values[int(np.ravel_multi_index(bad, tail))]
+        raise GraspError(f'`{name}` must be finite, got {value} at index '
+                         f'{tuple(int(b) for b in bad)}.')
 
 
 def _unit_normals_list(N):
@@ -79,7 +81,8 @@ def _margin(terms):
 
 
 class Grasp:
-    """A three-finger grasp: contacts, inward normals and the paper's screws.
+    """
+    A three-finger grasp: contacts, inward normals and the paper's screws.
 
     Parameters
     ----------
@@ -123,6 +126,7 @@ class Grasp:
     >>> g = Grasp(p, -p)
     >>> g.decompose([0, 0, -10, 0, 0, 0])[:, 2].round(4)
     array([-3.3333, -3.3333, -3.3333])
+
     """
 
     __slots__ = ('_P', '_N', '_b', '_rows', '_shape', '_status', '_margin', '_cache')
@@ -251,7 +255,7 @@ class Grasp:
 
     @property
     def normals(self):
-        """Unit inward normals ``n_i``, shape ``(..., 3, 3)``."""
+        """Return the unit inward normals ``n_i``, shape ``(..., 3, 3)``."""
         return self._arr(self._N, (3, 3))
 
     # -- the decomposition -------------------------------------------------------------
@@ -291,7 +295,8 @@ class Grasp:
         return out
 
     def decompose(self, wrench):
-        """Split ``wrench`` into its three friction parts ``P_i(wrench)`` (eq. 11).
+        """
+        Split ``wrench`` into its three friction parts ``P_i(wrench)`` (eq. 11).
 
         Parameters
         ----------
@@ -308,6 +313,7 @@ class Grasp:
         ------
         GraspError
             ``wrench`` has the wrong shape or is not finite.
+
         """
         return self._arr(self._apply(self._wrench(wrench, 'wrench')), (3, 6))
 
@@ -335,7 +341,8 @@ class Grasp:
         return W + np.einsum('bij,ib->jb', nu, Nf)
 
     def friction_wrenches(self, load, normal_forces):
-        """Friction wrenches the fingers must exert to hold ``load`` (eq. 2).
+        """
+        Friction wrenches the fingers must exert to hold ``load`` (eq. 2).
 
         Parameters
         ----------
@@ -349,6 +356,7 @@ class Grasp:
         F : ndarray, shape (..., 3, 6)
             ``F_i = -P_i(load + sum_j N_j nu_j)``, so that
             ``load + sum_i N_i nu_i + sum_i F_i = 0``.
+
         """
         parts = self._apply(self._loaded(load, normal_forces))
         if not self._shape:
@@ -386,13 +394,13 @@ class Grasp:
 
     @property
     def nu(self):
-        """Unit normal lines ``nu_i = (n_i; p_i x n_i)``, shape ``(..., 3, 6)`` (eq. 1)."""
+        """Return the normal lines ``nu_i = (n_i; p_i x n_i)`` (eq. 1), shape ``(..., 3, 6)``."""
         n = self.normals
         return np.concatenate([n, cross(self.points, n)], axis=-1)
 
     @property
     def Sigma(self):
-        """Unit lines ``Sigma_i`` through ``p_j`` and ``p_k``, shape ``(..., 3, 6)``."""
+        """Return the unit lines ``Sigma_i`` through ``p_j`` and ``p_k``, shape ``(..., 3, 6)``."""
         b = self._full_basis()
         s = self._fingers(b[3])
         s = s / np.linalg.norm(s, axis=-1, keepdims=True)
@@ -401,8 +409,12 @@ class Grasp:
 
     @property
     def S(self):
-        """``S_i``, the line ``Pi_j cap Pi_k`` (unit direction) or ``Omega nu_j`` when the
-        planes are parallel, shape ``(..., 3, 6)``; moments about the frame origin."""
+        """
+        Return ``S_i``, the line ``Pi_j cap Pi_k``, shape ``(..., 3, 6)``.
+
+        Unit direction, moment about the frame origin; ``Omega nu_j`` (a unit couple)
+        when ``Pi_j`` and ``Pi_k`` are parallel.
+        """
         b = self._full_basis()
         c = self._vec(b[0])[..., None, :]
         ll = self._fingers(b[5])
@@ -413,7 +425,8 @@ class Grasp:
 
     @property
     def xi(self):
-        """``xi_i in Z_i`` with ``omega = u_i``, shape ``(..., 3, 6)``.
+        """
+        ``xi_i in Z_i`` with ``omega = u_i``, shape ``(..., 3, 6)``.
 
         ``u_i`` is the unit vector along the line ``p p_i``, from ``p`` towards ``p_i``
         (towards ``-d`` when ``p`` is the direction ``d`` at infinity).
@@ -436,7 +449,8 @@ class Grasp:
 
     @property
     def p(self):
-        """Point where the tangent planes meet, homogeneous ``(..., 4)``.
+        """
+        Point where the tangent planes meet, homogeneous ``(..., 4)``.
 
         ``(x, y, z, 1)`` for a finite point, ``(dx, dy, dz, 0)`` with a unit direction
         when the planes meet at infinity (parallel planes, or normals parallel to one
@@ -455,7 +469,8 @@ class Grasp:
 
     @property
     def tangent_frames(self):
-        """Orthonormal tangent frames ``(t1_i, t2_i)``, shape ``(..., 3, 2, 3)``.
+        """
+        Orthonormal tangent frames ``(t1_i, t2_i)``, shape ``(..., 3, 2, 3)``.
 
         ``t1_i`` is the unit ``u_i`` (along ``p_i p``, in the tangent plane), and
         ``t2_i = n_i x t1_i``.
@@ -468,7 +483,8 @@ class Grasp:
         return t
 
     def friction_affine(self, load):
-        """The friction forces as affine functions of the normal forces.
+        """
+        Express the friction forces as affine functions of the normal forces.
 
         Parameters
         ----------
@@ -481,6 +497,7 @@ class Grasp:
         G : ndarray, shape (..., 3, 2, 3)
             The force finger ``i`` must exert tangentially, in :attr:`tangent_frames`, is
             ``f_i(N) = g_i + G_i @ N`` [N].
+
         """
         T = self.tangent_frames
         G = self._cache.get('G')
@@ -495,7 +512,8 @@ class Grasp:
 
     def min_normal_forces(self, load, mu, *, safety_factor=1.0, min_force=0.0,
                           max_force=math.inf, objective='sum', warm_start=None):
-        """Smallest normal forces that hold ``load`` without slipping.
+        """
+        Smallest normal forces that hold ``load`` without slipping.
 
         See :func:`grasp_friction_node.grip.min_normal_forces` for the problem, the
         parameters and the returned :class:`~grasp_friction_node.grip.GripResult`.
@@ -510,5 +528,3 @@ class Grasp:
         if not self._shape:
             return f'Grasp(margin={self.margin:.3g})'
         return f'Grasp(shape={self._shape}, ok={int((self._status == 0).sum())})'
-
-

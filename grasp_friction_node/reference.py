@@ -1,4 +1,5 @@
-"""Independent formulation: the Holzmann–McCarthy route, one 6x6 solve per grasp.
+"""
+Independent formulation: the Holzmann–McCarthy route, one 6x6 solve per grasp.
 
 Used as a test oracle and as the benchmark peer of :class:`~grasp_friction_node.Grasp`.
 Each friction wrench is a tangential force ``f_i = a_i t1_i + b_i t2_i`` through ``p_i``;
@@ -9,6 +10,7 @@ References
 ----------
 W. Holzmann and J. M. McCarthy, "Computing the Friction Forces Associated with a
 Three-Fingered Grasp", IEEE J. Robotics and Automation RA-1(4), 1985.
+
 """
 
 import math
@@ -19,7 +21,8 @@ from .screws import cross
 
 
 def tangent_basis(normals):
-    """Orthonormal ``(t1, t2)`` with ``t1 x t2 = n`` for unit normals, shape ``(..., 2, 3)``.
+    """
+    Orthonormal ``(t1, t2)`` with ``t1 x t2 = n`` for unit normals, shape ``(..., 2, 3)``.
 
     Branch-free in the sign of ``n_z`` (Duff et al., "Building an orthonormal basis,
     revisited", JCGT 2017).
@@ -35,7 +38,8 @@ def tangent_basis(normals):
 
 
 def tangent_force_matrix(points, normals):
-    """The 6x6 matrix ``G`` of tangent-force screws, shape ``(..., 6, 6)``.
+    """
+    Build the 6x6 matrix ``G`` of tangent-force screws, shape ``(..., 6, 6)``.
 
     Column ``2 i + a`` is the line through ``p_i`` along ``t_a`` of finger ``i``.
     """
@@ -50,18 +54,23 @@ def tangent_force_matrix(points, normals):
 
 
 def decompose(points, normals, wrench):
-    """Split ``wrench`` into three tangential contact wrenches, by one 6x6 solve.
+    """
+    Split ``wrench`` into three tangential contact wrenches, by one 6x6 solve.
 
     Parameters
     ----------
     points : array-like, shape (..., 3, 3)
+        Contact points [m].
     normals : array-like, shape (..., 3, 3)
+        Inward normals, any non-zero length.
     wrench : array-like, shape (..., 6)
+        ``(f; m)``, moment about the frame origin.
 
     Returns
     -------
     parts : ndarray, shape (..., 3, 6)
         The same quantity as :meth:`grasp_friction_node.Grasp.decompose`.
+
     """
     p = np.asarray(points, dtype=float)
     G, T = tangent_force_matrix(p, normals)
@@ -72,7 +81,8 @@ def decompose(points, normals, wrench):
 
 
 def decompose_one(points, normals, wrench):
-    """:func:`decompose` for one grasp, with the matrix assembled in Python floats.
+    """
+    :func:`decompose` for one grasp, with the matrix assembled in Python floats.
 
     The fastest single-grasp form of this route we could write: numpy is called only
     for the solve and the result.

@@ -1,4 +1,5 @@
-"""Screws, wrenches and lines: the conventions every module follows.
+"""
+Screws, wrenches and lines: the conventions every module follows.
 
 Conventions
 -----------
@@ -21,6 +22,7 @@ References
 ----------
 D. P. Chevallier and S. Payandeh, "On Computing the Friction Forces Associated with
 Three-Fingered Grasp" (the paper), Appendix.
+
 """
 
 import numpy as np
@@ -32,7 +34,8 @@ MOMENT = slice(3, 6)
 
 
 def cross(a, b):
-    """Cross product over the last axis, shape ``(..., 3)``.
+    """
+    Cross product over the last axis, shape ``(..., 3)``.
 
     Written out because :func:`numpy.cross` costs ~10 µs per call on small arrays.
     """
@@ -46,7 +49,8 @@ def cross(a, b):
 
 
 def line(point, direction):
-    """Zero-pitch screw ``(d; q x d)`` of the line through ``point`` along ``direction``.
+    """
+    Zero-pitch screw ``(d; q x d)`` of the line through ``point`` along ``direction``.
 
     Parameters
     ----------
@@ -58,6 +62,7 @@ def line(point, direction):
     Returns
     -------
     screw : ndarray, shape (..., 6)
+
     """
     direction = np.asarray(direction, dtype=float)
     moment = cross(point, direction)
@@ -65,31 +70,38 @@ def line(point, direction):
 
 
 def moment_about(screw, point):
-    """Helicoidal field ``X(q) = m + f x q``: the moment of ``screw`` about ``point``.
+    """
+    Helicoidal field ``X(q) = m + f x q``: the moment of ``screw`` about ``point``.
 
     Parameters
     ----------
     screw : array-like, shape (..., 6)
+        The screw ``(f; m)``.
     point : array-like, shape (..., 3)
+        The point ``q`` [m].
 
     Returns
     -------
     moment : ndarray, shape (..., 3)
+
     """
     screw = np.asarray(screw, dtype=float)
     return screw[..., MOMENT] + cross(screw[..., FORCE], point)
 
 
 def reciprocal(x, y):
-    """Reciprocal product ``[X|Y] = f_X . m_Y + f_Y . m_X`` (Definition 5).
+    """
+    Reciprocal product ``[X|Y] = f_X . m_Y + f_Y . m_X`` (Definition 5).
 
     Parameters
     ----------
     x, y : array-like, shape (..., 6)
+        Two screws.
 
     Returns
     -------
     product : ndarray, shape (...)
+
     """
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -98,15 +110,18 @@ def reciprocal(x, y):
 
 
 def omega(screw):
-    """The operation ``Omega X = (0; f_X)`` (Definition 6).
+    """
+    Apply ``Omega X = (0; f_X)`` (Definition 6).
 
     Parameters
     ----------
     screw : array-like, shape (..., 6)
+        The screw ``X``.
 
     Returns
     -------
     couple : ndarray, shape (..., 6)
+
     """
     screw = np.asarray(screw, dtype=float)
     out = np.zeros_like(screw)
@@ -115,6 +130,6 @@ def omega(screw):
 
 
 def swap(screw):
-    """``(m; f)`` for ``(f; m)``, so that ``[X|Y] == X @ swap(Y)``."""
+    """Exchange force and moment: ``[X|Y]`` is the dot product of ``X`` and the result."""
     screw = np.asarray(screw, dtype=float)
     return np.concatenate([screw[..., MOMENT], screw[..., FORCE]], axis=-1)

@@ -1,9 +1,8 @@
 """Hypothesis strategies and helpers: random grasps of every kind (shared by tests)."""
 
-import numpy as np
-from hypothesis import strategies as st
-
 from grasp_friction_node import Grasp, GraspError
+from hypothesis import strategies as st
+import numpy as np
 
 # a well-conditioned grasp has a margin at least this large
 WELL_CONDITIONED = 1e-2
@@ -15,7 +14,7 @@ def unit(v):
 
 
 def rotation(rng):
-    """A random rotation matrix (QR of a Gaussian matrix, sign-fixed)."""
+    """Draw a random rotation matrix (QR of a Gaussian matrix, sign-fixed)."""
     q, r = np.linalg.qr(rng.normal(size=(3, 3)))
     q = q * np.sign(np.diag(r))
     return q if np.linalg.det(q) > 0 else -q
@@ -41,7 +40,7 @@ def parallel_planes(rng, scale=1.0):
 
 
 def planes_at_infinity(rng, scale=1.0):
-    """Normals parallel to one plane: the tangent planes meet at infinity."""
+    """Draw normals parallel to one plane: the tangent planes meet at infinity."""
     z = unit(rng.normal(size=3))
     n = rng.normal(size=(3, 3))
     n = unit(n - np.outer(n @ z, z))
@@ -53,7 +52,7 @@ KINDS = {'generic': generic, 'parallel': parallel_planes, 'infinity': planes_at_
 
 
 def random_grasp(rng, kind='generic', scale=1.0, min_margin=WELL_CONDITIONED):
-    """A grasp of the given kind whose margin exceeds ``min_margin`` (retries)."""
+    """Draw a grasp of the given kind whose margin exceeds ``min_margin`` (retries)."""
     for _ in range(1000):
         p, n = KINDS[kind](rng, scale)
         try:

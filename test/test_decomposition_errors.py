@@ -1,9 +1,8 @@
 """Tier 3: every failure mode raises a clear error naming what was wrong."""
 
+from grasp_friction_node import Grasp, GraspError, SingularGraspError, SINGULARITY_TOLERANCE
 import numpy as np
 import pytest
-
-from grasp_friction_node import Grasp, GraspError, SINGULARITY_TOLERANCE, SingularGraspError
 
 P = np.array([[1.0, 0, 0], [-0.5, 0.8, 0.1], [-0.5, -0.8, -0.1]])
 N = -P

@@ -1,12 +1,11 @@
 """Tier 2: properties of the decomposition, each checked two ways."""
 
+from grasp_friction_node import Grasp, GraspStatus, reference
+from grasp_friction_node.screws import moment_about, omega, reciprocal
 from grasps import generic, grasps, KINDS, random_grasp, rotation
 from hypothesis import given, settings
 import numpy as np
 import pytest
-
-from grasp_friction_node import Grasp, GraspStatus, reference
-from grasp_friction_node.screws import moment_about, omega, reciprocal
 from test_decomposition_errors import p_in_contact_plane
 
 settings.register_profile('grasp', deadline=None, max_examples=150)

@@ -1,4 +1,5 @@
-"""Tier 1: the paper's worked examples, every printed intermediate.
+"""
+Tier 1: the paper's worked examples, every printed intermediate.
 
 The paper prints three decimals, so printed values are compared at 2e-3 (absolute, on
 unit-sized screws) or 2e-3 relative. Screws whose sign the paper leaves free (``S_i``,
@@ -7,11 +8,10 @@ numbers contradict its own equations, the test asserts the contradiction, so tha
 record in docs/paper_check.md is checked too.
 """
 
-import numpy as np
-import pytest
-
 from grasp_friction_node import Grasp
 from grasp_friction_node.screws import moment_about, reciprocal
+import numpy as np
+import pytest
 
 PRINTED = 2e-3
 R3 = np.sqrt(3) / 2
@@ -87,7 +87,7 @@ def test_example2_friction_forces(ex2):
 # --- Example 1: the polyhedron ----------------------------------------------------------
 P1 = np.array([[0.0, 2, 5], [2, 0, 4], [2, 2, 0]])
 N1 = np.eye(3)
-X1 = 10 * np.array([-1, 0, -1, 0, 3, 0]) / np.sqrt(2)        # printed: 10(-.707, 0, -.707; 0, 2.12, 0)
+X1 = 10 * np.array([-1, 0, -1, 0, 3, 0]) / np.sqrt(2)   # printed 10(-.707, 0, -.707; 0, 2.12, 0)
 
 
 @pytest.fixture
