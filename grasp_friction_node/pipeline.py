@@ -532,6 +532,7 @@ class Pipeline:
         self._grasp_key = None
         self._warm = None
         self._basis_reused = False
+        self._raw_contacts = None
         self.last_outcome = None
         self.last_result = None
         self._window = self.counters.as_dict()
@@ -557,10 +558,8 @@ class Pipeline:
             self._settings = settings
             self._warm = None
             self._grasp_key = None
-            if self._contacts.data is not None or self._contacts.error_kind:
-                raw = getattr(self, '_raw_contacts', None)
-                if raw is not None:
-                    self._set_contacts(raw)
+            if self._raw_contacts is not None:
+                self._set_contacts(self._raw_contacts)
         return ''
 
     # Input side -------------------------------------------------------------
@@ -693,6 +692,7 @@ class Pipeline:
             solve_time=solve_time, trigger=trigger, basis_reused=self._basis_reused,
             warm_started=warm is not None, points=grasp.points, normals=grasp.normals,
             tangent_frames=grasp.tangent_frames, mu=mu, load=wrench.wrench)
+        self._basis_reused = True  # the next solve on these contacts reuses this basis
         self._window_max_solve = max(self._window_max_solve, solve_time)
         self.last_result = result
         if not (np.isfinite(normal_forces).all() and np.isfinite(friction_wrenches).all()):

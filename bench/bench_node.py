@@ -1,0 +1,279 @@
+"""
+Latency of grasp_friction_node at 1 kHz, against a bare echo node in the same run.
+
+Three processes per measurement, on a ROS domain of their own with
+localhost discovery:
+
+- the system under test: either a bare *echo* node (subscribes
+  ``external_wrench``, publishes ``normal_forces = [f_x, f_y, f_z]``, the same
+  executor and QoS as the real node) or the installed ``grasp_friction_node``
+  executable started with ``--params-file config/params.yaml``;
+- a *publisher* process: fixed contacts (the paper's Example 2, stamped 0:
+  static), then the wrench at 1 kHz for ``--seconds`` (after one second of
+  warm-up that is not counted), each stamped with its publication time;
+- this process, the *receiver*, subscribed to ``normal_forces``.
+
+Latency is the receipt time of ``normal_forces`` minus the publication time
+of the wrench it answers (both ``time.time_ns()`` on this machine). The
+answers are matched to wrenches by value: message ``k`` carries the weight
+``5 + 0.0004 k`` N, and the answer's forces identify it (for the node, by
+nearest neighbour among the library's answers to every ``k``).
+
+Run: ``.venv/bin/python bench/bench_node.py [--seconds 10] [--rounds 1]``.
+"""
+
+import argparse
+import json
+import os
+from pathlib import Path
+import random
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+PARAMS = ROOT / 'config' / 'params.yaml'
+P2 = np.array([[1.0, 0.0, 0.0], [-0.5, 0.8660254037844386, 0.0],
+               [-0.5, -0.8660254037844386, 0.0]])
+N2 = -P2
+RATE = 1000.0
+WARMUP = 1.0
+BASE, STEP = 5.0, 0.0004
+
+
+def load(k):
+    """Return the external wrench of message ``k``: a weight of ``5 + 0.0004 k`` N along -z."""
+    return np.array([0.0, 0.0, -(BASE + STEP * k), 0.0, 0.0, 0.0])
+
+
+def _contacts_msg():
+    from geometry_msgs.msg import Pose, PoseArray
+    from grasp_friction_node.scenario import quaternion_from_z_axis
+    msg = PoseArray()
+    msg.header.frame_id = 'object'  # stamp 0: static contacts
+    for p, n in zip(P2, N2):
+        pose = Pose()
+        pose.position.x, pose.position.y, pose.position.z = map(float, p)
+        q = np.asarray(quaternion_from_z_axis(n), float).ravel()
+        pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = \
+            map(float, q)
+        msg.poses.append(pose)
+    return msg
+
+
+def run_publisher(seconds, out, contacts):
+    """Publish the contacts, then wrenches at 1 kHz; write ``[[k, t_pub_ns], ...]`` to ``out``."""
+    import rclpy
+    from geometry_msgs.msg import PoseArray, WrenchStamped
+    from rclpy.qos import QoSProfile
+    rclpy.init()
+    node = rclpy.create_node('bench_publisher')
+    qos = QoSProfile(depth=10)
+    pub_w = node.create_publisher(WrenchStamped, 'external_wrench', qos)
+    pub_c = node.create_publisher(PoseArray, 'contacts', qos) if contacts else None
+    deadline = time.monotonic() + 60.0
+    while (pub_w.get_subscription_count() < 1
+           or (pub_c is not None and pub_c.get_subscription_count() < 1)):
+        if time.monotonic() > deadline:
+            raise SystemExit('publisher: the node under test never subscribed')
+        time.sleep(0.05)
+    time.sleep(0.5)  # let the reliable endpoints finish matching
+    if pub_c is not None:
+        pub_c.publish(_contacts_msg())
+        time.sleep(0.2)
+    msg = WrenchStamped()
+    msg.header.frame_id = 'object'
+    n_warm = int(WARMUP * RATE)
+    n = n_warm + int(seconds * RATE)
+    sent = np.empty((n, 2), np.int64)
+    period = 1.0 / RATE
+    start = time.monotonic() + 0.01
+    for k in range(n):
+        target = start + k * period
+        delay = target - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        msg.wrench.force.z = -(BASE + STEP * k)
+        t = time.time_ns()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
+        pub_w.publish(msg)
+        sent[k] = (k, t)
+    time.sleep(0.5)
+    np.save(out, sent[n_warm:])
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def run_echo():
+    """Run the bare echo node: ``external_wrench`` -> ``normal_forces`` = force part."""
+    import rclpy
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import Float64MultiArray
+    rclpy.init()
+    node = rclpy.create_node('bench_echo')
+    qos = QoSProfile(depth=10)
+    pub = node.create_publisher(Float64MultiArray, 'normal_forces', qos)
+    out = Float64MultiArray()
+
+    def echo(msg):
+        f = msg.wrench.force
+        out.data = [f.x, f.y, f.z]
+        pub.publish(out)
+
+    node.create_subscription(WrenchStamped, 'external_wrench', echo, qos)
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    try:
+        ex.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def node_command():
+    """Return the command starting the installed node with the params file."""
+    exe = Path(sys.executable).parent / 'grasp_friction_node'
+    if not exe.exists():
+        found = shutil.which('grasp_friction_node')
+        if found is None:
+            raise SystemExit('grasp_friction_node is not installed (scripts/setup_venv.sh)')
+        exe = Path(found)
+    return [str(exe), '--ros-args', '--params-file', str(PARAMS)]
+
+
+def measure(sut, seconds, env):
+    """Run one measurement; return ``(sent, received)`` arrays of ``(k, t_ns)``."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import Float64MultiArray
+    if sut == 'echo':
+        cmd = [sys.executable, __file__, '--role', 'echo']
+    else:
+        cmd = node_command()
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, 'sent.npy')
+        sut_proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL,
+                                    stderr=subprocess.DEVNULL)
+        context = rclpy.Context()
+        rclpy.init(context=context)
+        node = rclpy.create_node('bench_receiver', context=context)
+        got = []
+        node.create_subscription(
+            Float64MultiArray, 'normal_forces',
+            lambda m: got.append((time.time_ns(), tuple(m.data))), QoSProfile(depth=100))
+        ex = SingleThreadedExecutor(context=context)
+        ex.add_node(node)
+        pub_cmd = [sys.executable, __file__, '--role', 'publisher', '--seconds', str(seconds),
+                   '--out', out] + (['--contacts'] if sut == 'node' else [])
+        pub_proc = subprocess.Popen(pub_cmd, env=env)
+        try:
+            while pub_proc.poll() is None:
+                ex.spin_once(timeout_sec=0.05)
+            end = time.monotonic() + 0.5
+            while time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.05)
+        finally:
+            sut_proc.terminate()
+            sut_proc.wait(timeout=20)
+            ex.shutdown()
+            node.destroy_node()
+            rclpy.try_shutdown(context=context)
+        if pub_proc.returncode != 0:
+            raise SystemExit(f'publisher failed with {pub_proc.returncode}')
+        sent = np.load(out)
+    return sent, got
+
+
+def match(sut, sent, got):
+    """Return receipt times [ns] per sent message (-1 if unanswered) and the match error."""
+    ks = sent[:, 0]
+    recv = np.full(len(sent), -1, np.int64)
+    if not got:
+        return recv, 0.0
+    t = np.array([g[0] for g in got], np.int64)
+    data = np.array([g[1] for g in got], float)
+    if sut == 'echo':
+        value = -data[:, 2]
+        expect = BASE + STEP * ks
+    else:
+        from grasp_friction_node import Grasp
+        from grasp_friction_node.pipeline import Settings
+        s = Settings()
+        grasp = Grasp(P2, N2)
+        expect = np.array([grasp.min_normal_forces(
+            load(k), s.mu, safety_factor=s.safety_factor, min_force=s.min_normal_force,
+            max_force=s.max_normal_force, objective=s.objective).normal_forces.sum()
+            for k in ks])
+        value = data.sum(axis=1)
+    order = np.argsort(expect)
+    idx = np.clip(np.searchsorted(expect[order], value), 1, len(ks) - 1)
+    left, right = order[idx - 1], order[idx]
+    pick = np.where(np.abs(expect[left] - value) <= np.abs(expect[right] - value), left, right)
+    err = np.abs(expect[pick] - value)
+    spacing = np.min(np.diff(np.sort(expect)))
+    ok = err < 0.25 * spacing  # answers to warm-up messages fall outside the table
+    for i in np.flatnonzero(ok):
+        j = pick[i]
+        if recv[j] < 0:
+            recv[j] = t[i]
+    return recv, float(err[ok].max() / spacing) if ok.any() else 0.0
+
+
+def main(argv=None):
+    """Parse the arguments; run a role, or the whole benchmark and print its table."""
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap.add_argument('--seconds', type=float, default=10.0, help='measured seconds per run')
+    ap.add_argument('--rounds', type=int, default=1, help='echo/node pairs to run')
+    ap.add_argument('--role', choices=['bench', 'publisher', 'echo'], default='bench')
+    ap.add_argument('--out', help=argparse.SUPPRESS)
+    ap.add_argument('--contacts', action='store_true', help=argparse.SUPPRESS)
+    ap.add_argument('--json', help='also write the rows to this JSON file')
+    args = ap.parse_args(argv)
+    if args.role == 'publisher':
+        return run_publisher(args.seconds, args.out, args.contacts)
+    if args.role == 'echo':
+        return run_echo()
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_DOMAIN_ID=os.environ.get('BENCH_DOMAIN_ID', str(random.randint(120, 200))))
+    os.environ.update(env)
+    rows = []
+    for _ in range(args.rounds):
+        for sut in ('echo', 'node'):
+            sent, got = measure(sut, args.seconds, env)
+            recv, rel_err = match(sut, sent, got)
+            answered = recv >= 0
+            lat = (recv[answered] - sent[answered, 1]) * 1e-6
+            rows.append({
+                'sut': sut, 'sent': int(len(sent)), 'answered': int(answered.sum()),
+                'answered_pct': 100.0 * answered.mean(),
+                'median_ms': float(np.median(lat)) if lat.size else float('nan'),
+                'p90_ms': float(np.percentile(lat, 90)) if lat.size else float('nan'),
+                'p99_ms': float(np.percentile(lat, 99)) if lat.size else float('nan'),
+                'max_ms': float(lat.max()) if lat.size else float('nan'),
+                'match_error': rel_err})
+    echo_median = np.median([r['median_ms'] for r in rows if r['sut'] == 'echo'])
+    print(f'{args.seconds:g} s at {RATE:g} Hz per run, ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}, '
+          f'{os.cpu_count()} CPUs')
+    print('| node | sent | answered | median ms | p90 ms | p99 ms | max ms | median above echo |')
+    print('|---|---|---|---|---|---|---|---|')
+    for r in rows:
+        above = r['median_ms'] - echo_median
+        print(f"| {r['sut']} | {r['sent']} | {r['answered_pct']:.2f} % | {r['median_ms']:.3f} | "
+              f"{r['p90_ms']:.3f} | {r['p99_ms']:.3f} | {r['max_ms']:.3f} | "
+              f"{'' if r['sut'] == 'echo' else f'{above:+.3f} ms'} |")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=2))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
