@@ -64,13 +64,17 @@ def _check_finite_list(values, name, tail):
 
 def _unit_normals_list(N):
     out = []
-    for i in range(3):
-        x, y, z = N[3 * i:3 * i + 3]
-        a = max(abs(x), abs(y), abs(z))
-        if a == 0.0:
-            raise GraspError(f'`normals[{i}]` has zero length; each normal must be non-zero.')
-        x, y, z = x / a, y / a, z / a
-        s = 1.0 / math.sqrt(x * x + y * y + z * z)
+    for i in (0, 3, 6):
+        x, y, z = N[i], N[i + 1], N[i + 2]
+        s = x * x + y * y + z * z
+        if not 1e-250 < s < 1e250:            # zero, or squares under/overflow: rescale
+            a = max(abs(x), abs(y), abs(z))
+            if a == 0.0:
+                raise GraspError(f'`normals[{i // 3}]` has zero length; each normal must be '
+                                 'non-zero.')
+            x, y, z = x / a, y / a, z / a
+            s = x * x + y * y + z * z
+        s = s ** -0.5
         out += (x * s, y * s, z * s)
     return out
 
@@ -150,74 +154,91 @@ class Grasp:
         _check_finite_list(N, 'normals', (3, 3))
         N = _unit_normals_list(N)
         b = _kernel.basis(P, N)
+        _, _, L2, sigma, nT, l, mS, x, w, u, e, den_xi, den_eta = b
         tol2 = SINGULARITY_TOLERANCE * SINGULARITY_TOLERANCE
-        sig2 = [s[0] * s[0] + s[1] * s[1] + s[2] * s[2] for s in b[3]]
-        for i, (j, k) in enumerate(((1, 2), (2, 0), (0, 1))):
-            if sig2[i] <= tol2 * b[2]:
-                raise GraspError(f'`points[{j}]` and `points[{k}]` coincide (distance '
-                                 f'{math.sqrt(sig2[i]):.3g} m); the contacts must be distinct.')
-        nT = b[4]
-        if nT[0] * nT[0] + nT[1] * nT[1] + nT[2] * nT[2] <= tol2 * max(sig2) ** 2:
+        sig2 = [s[0] * s[0] + s[1] * s[1] + s[2] * s[2] for s in sigma]
+        if min(sig2) <= tol2 * L2:
+            i = sig2.index(min(sig2))
+            raise GraspError(f'`points[{(i + 1) % 3}]` and `points[{(i + 2) % 3}]` coincide '
+                             f'(distance {math.sqrt(sig2[i]):.3g}); the contacts must be '
+                             'distinct.')
+        nT2 = nT[0] * nT[0] + nT[1] * nT[1] + nT[2] * nT[2]
+        if nT2 <= tol2 * max(sig2) ** 2:
             raise GraspError('`points` are collinear; the three contacts must span a plane.')
-        terms = _kernel.margin_terms(b)
-        if any(n <= tol2 * d for n, d in terms):
-            margin = _margin(terms)
-            x, w = b[7], b[8]
-            if x[0] * x[0] + x[1] * x[1] + x[2] * x[2] + w * w * b[2] <= tol2 * b[2]:
-                why = 'the tangent planes do not meet in a single point'
-            else:
-                why = 'the point p where the tangent planes meet lies in the plane of the contacts'
-            raise SingularGraspError(f"Theorem 1's condition fails: {why} (singularity margin "
-                                     f'{margin:.3g} < {SINGULARITY_TOLERANCE:g}).')
+        for i in range(3):
+            ui, ei, li, mi = u[i], e[i], l[i], mS[i]
+            u2 = ui[0] * ui[0] + ui[1] * ui[1] + ui[2] * ui[2]
+            e2 = ei[0] * ei[0] + ei[1] * ei[1] + ei[2] * ei[2]
+            s2 = (L2 * (li[0] * li[0] + li[1] * li[1] + li[2] * li[2])
+                  + mi[0] * mi[0] + mi[1] * mi[1] + mi[2] * mi[2])
+            if (den_xi[i] * den_xi[i] <= tol2 * nT2 * u2
+                    or den_eta[i] * den_eta[i] <= tol2 * e2 * s2):
+                self._singular(b)
         self._P, self._N, self._b = P, N, b
         self._rows = _kernel.operator(b)
         self._status = GraspStatus.OK
-        self._margin = terms
+        self._margin = None
+
+    @staticmethod
+    def _singular(b):
+        margin = _margin(_kernel.margin_terms(b))
+        tol2 = SINGULARITY_TOLERANCE * SINGULARITY_TOLERANCE
+        x, w, L2 = b[7], b[8], b[2]
+        if x[0] * x[0] + x[1] * x[1] + x[2] * x[2] + w * w * L2 <= tol2 * L2:
+            why = 'the tangent planes do not meet in a single point'
+        else:
+            why = 'the point p where the tangent planes meet lies in the plane of the contacts'
+        raise SingularGraspError(f"Theorem 1's condition fails: {why} (singularity margin "
+                                 f'{margin:.3g} < {SINGULARITY_TOLERANCE:g}).')
 
     def _init_batch(self, P, N):
         B = P.shape[0]
-        P = np.ascontiguousarray(P.T)               # (9, B): components
-        N = np.ascontiguousarray(N.T)
-        Nv = N.reshape(3, 3, B)
-        scale = np.abs(Nv).max(axis=1)              # (3, B)
-        finite = np.isfinite(P).all(axis=0) & np.isfinite(N).all(axis=0)
-        valid = finite & (scale > 0).all(axis=0)
-        with np.errstate(all='ignore'):
-            Nv = Nv / scale[:, None, :]
-            Nv = Nv / np.sqrt((Nv * Nv).sum(axis=1))[:, None, :]
-        N = np.where(valid, Nv.reshape(9, B), np.nan)
-        P = np.where(valid, P, np.nan)
-        status = np.where(valid, GraspStatus.OK, GraspStatus.INVALID).astype(np.int8)
+        Pc = np.empty((9, B))                  # finger-major components, as the kernel
+        Nc = np.empty((9, B))
         rows = np.empty((36, B))
         U = np.empty((9, B))
         E = np.empty((9, B))
         C = np.empty((3, B))
         margin = np.empty(B)
+        status = np.empty(B, dtype=np.int8)
         tol2 = SINGULARITY_TOLERANCE * SINGULARITY_TOLERANCE
         with np.errstate(all='ignore'):
             for lo in range(0, B, _CHUNK):
                 sl = slice(lo, min(lo + _CHUNK, B))
-                b = _kernel.basis(P[:, sl], N[:, sl])
+                p = Pc[:, sl]
+                p[...] = P[sl].T
+                n = Nc[:, sl].reshape(3, 3, -1)
+                n[...] = N[sl].T.reshape(3, 3, -1)
+                scale = np.abs(n).max(axis=1)
+                valid = (np.isfinite(p).all(axis=0) & np.isfinite(n).all(axis=(0, 1))
+                         & (scale > 0).all(axis=0))
+                n /= scale[:, None]
+                n /= np.sqrt((n * n).sum(axis=1))[:, None]
+                b = _kernel.basis(p, n.reshape(9, -1))
                 sig2 = [s[0] * s[0] + s[1] * s[1] + s[2] * s[2] for s in b[3]]
                 nT2 = b[4][0] * b[4][0] + b[4][1] * b[4][1] + b[4][2] * b[4][2]
                 smax = np.maximum(np.maximum(sig2[0], sig2[1]), sig2[2])
                 degenerate = ((np.minimum(np.minimum(sig2[0], sig2[1]), sig2[2]) <= tol2 * b[2])
                               | (nT2 <= tol2 * smax * smax))
-                ratio = np.full(sl.stop - sl.start, np.inf)
+                ratio = None
                 for num, den in _kernel.margin_terms(b):
-                    ratio = np.minimum(ratio, np.where(den > 0, num / den, 0.0))
-                m = np.sqrt(ratio)
+                    r = num / den
+                    ratio = r if ratio is None else np.fmin(ratio, r)
                 st = status[sl]
-                st[(st == GraspStatus.OK) & degenerate] = GraspStatus.DEGENERATE
-                st[(st == GraspStatus.OK) & ~(m >= SINGULARITY_TOLERANCE)] = GraspStatus.SINGULAR
-                margin[sl] = np.where(st == GraspStatus.OK, m, 0.0)
+                st[...] = GraspStatus.OK
+                st[~(ratio >= tol2)] = GraspStatus.SINGULAR
+                st[degenerate] = GraspStatus.DEGENERATE
+                st[~valid] = GraspStatus.INVALID
+                margin[sl] = np.where(st == GraspStatus.OK, np.sqrt(ratio), 0.0)
                 rows[:, sl] = [v for r in _kernel.operator(b) for v in r]
                 U[:, sl] = [v for u in b[9] for v in u]
                 E[:, sl] = [v for e in b[10] for v in e]
                 C[:, sl] = b[0]
         bad = status != GraspStatus.OK
-        rows[:, bad] = np.nan
-        self._P, self._N, self._b = P, N, (C, U, E)
+        if bad.any():
+            for arr in (Pc, Nc, rows):
+                arr[:, bad] = np.nan
+        self._P, self._N, self._b = Pc, Nc, (C, U, E)
         self._rows = rows
         self._status = status
         self._margin = margin
@@ -239,7 +260,9 @@ class Grasp:
     def margin(self):
         """Dimensionless singularity margin, shape ``(...)``; 0 at a singular grasp."""
         if not self._shape:
-            return _margin(self._margin)
+            if self._margin is None:
+                self._margin = _margin(_kernel.margin_terms(self._b))
+            return self._margin
         return self._margin.reshape(self._shape)
 
     def _arr(self, flat, tail):
@@ -278,21 +301,22 @@ class Grasp:
         return np.ascontiguousarray(w.reshape(-1, 6).T)
 
     def _apply(self, W):
-        """``P_i(W)`` as a flat list (single) or an ``(18, B)`` array (batch)."""
+        """``P_i(W)``, shape ``(..., 3, 6)``; ``W`` as returned by :meth:`_wrench`."""
         if not self._shape:
             b = self._b
-            return _kernel.apply(b[0], self._rows, b[9], b[10], self._P, W)
+            return np.array(_kernel.apply(b[0], self._rows, b[9], b[10], self._P, W)
+                            ).reshape(3, 6)
         C, U, E = self._b
         R = self._rows
         B = R.shape[1]
-        out = np.empty((18, B))
+        out = np.empty((B, 18))
         for lo in range(0, B, _CHUNK):
             sl = slice(lo, min(lo + _CHUNK, B))
             rows = [R[6 * r:6 * r + 6, sl] for r in range(6)]
             u = [U[3 * i:3 * i + 3, sl] for i in range(3)]
             e = [E[3 * i:3 * i + 3, sl] for i in range(3)]
-            out[:, sl] = _kernel.apply(C[:, sl], rows, u, e, self._P[:, sl], W[:, sl])
-        return out
+            out[sl].T[...] = _kernel.apply(C[:, sl], rows, u, e, self._P[:, sl], W[:, sl])
+        return out.reshape(self._shape + (3, 6))
 
     def decompose(self, wrench):
         """
@@ -315,7 +339,7 @@ class Grasp:
             ``wrench`` has the wrong shape or is not finite.
 
         """
-        return self._arr(self._apply(self._wrench(wrench, 'wrench')), (3, 6))
+        return self._apply(self._wrench(wrench, 'wrench'))
 
     def _loaded(self, load, normal_forces):
         """``load + sum_j N_j nu_j`` in the component layout of :meth:`_apply`."""
@@ -358,10 +382,7 @@ class Grasp:
             ``load + sum_i N_i nu_i + sum_i F_i = 0``.
 
         """
-        parts = self._apply(self._loaded(load, normal_forces))
-        if not self._shape:
-            return -np.array(parts).reshape(3, 6)
-        return -self._arr(parts, (3, 6))
+        return -self._apply(self._loaded(load, normal_forces))
 
     def _nu_list(self):
         nu = self._cache.get('nu_list')
