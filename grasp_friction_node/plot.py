@@ -1,4 +1,5 @@
-"""PNG plot of a solved grasp sequence: normal forces, friction use, required mu.
+"""
+PNG plot of a solved grasp sequence: normal forces, friction use, required mu.
 
 matplotlib is imported inside :func:`plot_series` only, and through its
 object-oriented API with the Agg canvas, so the library never needs it and the
@@ -31,7 +32,8 @@ def _shade(ax, t, mask, **kwargs):
 
 def plot_series(path, t, normal_forces, friction_use, required_mu, mu, infeasible,
                 invalid=None, title='grasp friction'):
-    """Write a three-panel PNG of a solved sequence of grasps.
+    """
+    Write a three-panel PNG of a solved sequence of grasps.
 
     Parameters
     ----------

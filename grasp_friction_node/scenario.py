@@ -1,4 +1,5 @@
-"""A generated recording of a three-finger grasp: an object lifted, shaken and tilted.
+"""
+A generated recording of a three-finger grasp: an object lifted, shaken and tilted.
 
 The grasp is fixed: three fingertips on a cylinder (radius 35 mm), a thumb on
 one side and two fingers opposite it, slightly above and below the thumb. The
@@ -30,13 +31,16 @@ GRAVITY = np.array([0.0, 0.0, -9.81])
 
 @dataclass(frozen=True)
 class Scenario:
-    """A generated recording, as arrays.
+    """
+    A generated recording, as arrays.
 
     Attributes
     ----------
     stamps_ns : ndarray of int64, shape (n,)
-        Header stamp of sample ``k`` [ns]; the contacts and the wrench of a
-        sample share it.
+        Header stamp of wrench sample ``k`` [ns].
+    contacts_stamps_ns : ndarray of int64, shape (m,)
+        Header stamps of the contacts messages [ns] (a lower rate; a subset
+        of ``stamps_ns``).
     points : ndarray, shape (3, 3)
         Fingertip contact points in the object frame [m] (fixed).
     normals : ndarray, shape (3, 3)
@@ -58,6 +62,7 @@ class Scenario:
     """
 
     stamps_ns: np.ndarray
+    contacts_stamps_ns: np.ndarray
     points: np.ndarray
     normals: np.ndarray
     wrenches: np.ndarray
@@ -74,7 +79,8 @@ class Scenario:
 
 
 def grasp_geometry(radius=0.035):
-    """Return ``(points, normals)`` of the scenario's three-finger grasp on a cylinder.
+    """
+    Return ``(points, normals)`` of the scenario's three-finger grasp on a cylinder.
 
     The cylinder axis is the object's z axis. The thumb is at azimuth 0 and
     height 0; the two fingers at azimuths 180 -/+ 50 degrees, heights +/- 10 mm.
@@ -99,16 +105,21 @@ def _hann(t, start, stop):
     return np.where((s >= 0) & (s <= 1), 0.5 - 0.5 * np.cos(2 * np.pi * np.clip(s, 0, 1)), 0.0)
 
 
-def generate(duration=8.0, rate=100.0, *, mass=0.5, lift_accel=4.0, shake_accel=14.0,
-             shake_hz=3.0, tilt_deg=60.0, noise=0.02, seed=7, start_ns=1_700_000_000 * 10**9):
-    """Generate the lift / shake / tilt recording.
+def generate(duration=8.0, rate=100.0, *, contacts_rate=25.0, mass=0.5, lift_accel=4.0,
+             shake_accel=14.0, shake_hz=3.0, tilt_deg=60.0, noise=0.02, seed=7,
+             start_ns=1_700_000_000 * 10**9):
+    """
+    Generate the lift / shake / tilt recording.
 
     Parameters
     ----------
     duration : float
         Length of the recording [s]; the phases scale with it.
     rate : float
-        Sample rate of both input topics [Hz].
+        Sample rate of the external wrench (a force/torque sensor) [Hz].
+    contacts_rate : float
+        Rate of the contacts messages [Hz]; rounded so that ``rate`` is a
+        multiple of it (the contacts are re-sent with every k-th wrench stamp).
     mass : float
         Object mass [kg].
     lift_accel : float
@@ -132,8 +143,9 @@ def generate(duration=8.0, rate=100.0, *, mass=0.5, lift_accel=4.0, shake_accel=
     Scenario
 
     """
-    if duration <= 0 or rate <= 0:
-        raise ValueError(f'duration and rate must be positive, got {duration}, {rate}')
+    if duration <= 0 or rate <= 0 or contacts_rate <= 0:
+        raise ValueError(f'duration and rates must be positive, got {duration}, {rate}, '
+                         f'{contacts_rate}')
     n = max(int(round(duration * rate)), 1)
     period_ns = int(round(1e9 / rate))
     stamps_ns = start_ns + period_ns * np.arange(n, dtype=np.int64)
@@ -166,12 +178,15 @@ def generate(duration=8.0, rate=100.0, *, mass=0.5, lift_accel=4.0, shake_accel=
     wrenches = np.concatenate([force, moment], axis=1)
     wrenches += rng.normal(0.0, noise, (n, 6)) * np.array([1, 1, 1, 0.01, 0.01, 0.01])
     points, normals = grasp_geometry()
-    return Scenario(stamps_ns=stamps_ns, points=points, normals=normals, wrenches=wrenches,
-                    tilt=tilt, phases=phases, frame_id='object', mass=float(mass), com=com)
+    every = max(int(round(rate / contacts_rate)), 1)
+    return Scenario(stamps_ns=stamps_ns, contacts_stamps_ns=stamps_ns[::every], points=points,
+                    normals=normals, wrenches=wrenches, tilt=tilt, phases=phases,
+                    frame_id='object', mass=float(mass), com=com)
 
 
 def quaternion_from_z_axis(normals):
-    """Return unit quaternions ``(x, y, z, w)`` whose rotation takes z onto each normal.
+    """
+    Return unit quaternions ``(x, y, z, w)`` whose rotation takes z onto each normal.
 
     The shortest-arc rotation; for a normal along -z, a half turn about x.
     This is how a ``geometry_msgs/PoseArray`` carries contact normals (the
@@ -199,26 +214,28 @@ def quaternion_from_z_axis(normals):
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
-#: Default topic names, the node's input names.
-CONTACTS_TOPIC = 'contacts'
-WRENCH_TOPIC = 'external_wrench'
+#: Default topic names: the node's inputs, resolved in the root namespace.
+CONTACTS_TOPIC = '/contacts'
+WRENCH_TOPIC = '/external_wrench'
 
 
 def write_bag(scenario, path, *, storage='mcap', contacts_type='pose_array',
               contacts_topic=CONTACTS_TOPIC, wrench_topic=WRENCH_TOPIC,
               contacts_delay_ns=400_000, wrench_delay_ns=200_000):
-    """Write a scenario as a rosbag2 bag on the node's input topics.
+    """
+    Write a scenario as a rosbag2 bag on the node's input topics.
 
-    Every sample gives one contacts message (``geometry_msgs/PoseArray`` or
+    Every wrench sample gives one ``geometry_msgs/WrenchStamped`` and every
+    contacts stamp one contacts message (``geometry_msgs/PoseArray``, or
     ``sensor_msgs/PointCloud2`` in the packed x y z normal_x normal_y normal_z
-    layout, FLOAT64 so that the points survive exactly) and one
-    ``geometry_msgs/WrenchStamped``, both with the sample's header stamp. The
-    bag's receive time of each message is its stamp plus a small transport
-    delay, so the wrench of a sample is logged before its contacts.
+    layout, FLOAT64 so that the points survive exactly), each with its header
+    stamp. The bag's receive time of each message is its stamp plus a small
+    transport delay, so a sample's wrench is logged before its contacts.
 
     Parameters
     ----------
     scenario : Scenario
+        What to write (from :func:`generate`).
     path : str or pathlib.Path
         Bag directory to create; it must not exist.
     storage : {'mcap', 'sqlite3'}
@@ -261,8 +278,8 @@ def write_bag(scenario, path, *, storage='mcap', contacts_type='pose_array',
     elif contacts_type == 'point_cloud2':
         contacts_msgtype = 'sensor_msgs/msg/PointCloud2'
         fields, step = messages.point_cloud2_fields('packed', '<f8')
-        field_msgs = [t['sensor_msgs/msg/PointField'](name=name, offset=off, datatype=dt,
-                                                        count=1)
+        point_field = t['sensor_msgs/msg/PointField']
+        field_msgs = [point_field(name=name, offset=off, datatype=dt, count=1)
                       for name, off, dt in fields]
         data = np.frombuffer(messages.point_cloud2_data(
             scenario.points, scenario.normals, 'packed', '<f8'), np.uint8)
@@ -276,17 +293,24 @@ def write_bag(scenario, path, *, storage='mcap', contacts_type='pose_array',
         raise ValueError(
             f"contacts_type must be 'pose_array' or 'point_cloud2', got {contacts_type!r}")
 
-    count = 0
+    # Every message with its receive time; a sample's wrench is logged before its contacts.
+    log = [(int(stamp) + wrench_delay_ns, 0, k) for k, stamp in enumerate(scenario.stamps_ns)]
+    log += [(int(stamp) + contacts_delay_ns, 1, k)
+            for k, stamp in enumerate(scenario.contacts_stamps_ns)]
+    log.sort()
     with Writer(path, version=9, storage_plugin=plugins[storage]) as writer:
         wrench_conn = writer.add_connection(wrench_topic, 'geometry_msgs/msg/WrenchStamped',
                                             typestore=ts)
         contacts_conn = writer.add_connection(contacts_topic, contacts_msgtype, typestore=ts)
-        for stamp, wrench in zip(scenario.stamps_ns.tolist(), scenario.wrenches):
-            header = messages.build_header(types, stamp, scenario.frame_id)
-            writer.write(wrench_conn, stamp + wrench_delay_ns, ts.serialize_cdr(
-                messages.build_wrench_stamped(types, header, wrench),
-                'geometry_msgs/msg/WrenchStamped'))
-            writer.write(contacts_conn, stamp + contacts_delay_ns,
-                         ts.serialize_cdr(contacts_msg(header), contacts_msgtype))
-            count += 2
-    return count
+        for t_ns, is_contacts, k in log:
+            if is_contacts:
+                header = messages.build_header(types, scenario.contacts_stamps_ns[k],
+                                               scenario.frame_id)
+                writer.write(contacts_conn, t_ns,
+                             ts.serialize_cdr(contacts_msg(header), contacts_msgtype))
+            else:
+                header = messages.build_header(types, scenario.stamps_ns[k], scenario.frame_id)
+                writer.write(wrench_conn, t_ns, ts.serialize_cdr(
+                    messages.build_wrench_stamped(types, header, scenario.wrenches[k]),
+                    'geometry_msgs/msg/WrenchStamped'))
+    return len(log)
