@@ -44,6 +44,8 @@ OUTPUT_TOPICS = {
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
 }
 NODE_NAME = 'grasp_friction_node'
+#: Outcome counters of the node's diagnostics shown when not zero.
+UNANSWERED = ('waiting', 'stale', 'frame_mismatch', 'singular', 'infeasible', 'error')
 
 
 class DemoError(Exception):
@@ -210,8 +212,9 @@ def run_demo(output='demo_output', *, duration=8.0, params_file=None, timeout=30
     Raises
     ------
     DemoError
-        The output directory is refused, the node does not start, or it
-        answered nothing. Nothing is left at ``output`` then.
+        The output directory is refused or the node does not start (nothing
+        is left at ``output`` then), or the node answered nothing (the
+        outputs are kept for a look at ``node.log``).
 
     """
     from . import scenario
@@ -233,6 +236,9 @@ def run_demo(output='demo_output', *, duration=8.0, params_file=None, timeout=30
         print(text, file=stream, flush=True)
 
     work = Path(tempfile.mkdtemp(prefix=f'.{out.name}.', suffix='.partial', dir=out.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(work, 0o777 & ~umask)   # mkdtemp makes it private; the result should not be
     try:
         input_bag = work / 'input_bag'
         sc = scenario.generate(duration=duration)
@@ -267,7 +273,8 @@ def run_demo(output='demo_output', *, duration=8.0, params_file=None, timeout=30
         f'  node        received {diag.get("received_contacts", "?")} contacts + '
         f'{diag.get("received_wrench", "?")} wrench; answered {diag.get("answered", "?")} '
         f'pairs, {diag.get("infeasible_solves", "?")} infeasible, '
-        f'{diag.get("invalid", "?")} invalid, {diag.get("stale", "?")} stale',
+        f'{diag.get("invalid", "?")} invalid'
+        + ''.join(f', {k} {diag[k]}' for k in UNANSWERED if diag.get(k, '0') != '0'),
         f'  recorded    {n_live} normal_forces, '
         f"{len(recorded['friction_wrenches'])} x 3 friction wrenches, "
         f"{live['counts']['/markers']} marker arrays, "
