@@ -30,6 +30,7 @@ from grasp_friction_node.messages import build_header
 from grasp_friction_node.messages import build_wrench_stamped, friction_cone_triangles
 from grasp_friction_node.messages import MessageTypes, normal_forces_layout, slip_colour
 from grasp_friction_node.pipeline import PARAMETER_SPECS, PARAMETERS, Pipeline, Settings
+from grasp_friction_node.pipeline import WAITING
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import ParameterType, SetParametersResult
 import rclpy
@@ -203,12 +204,18 @@ class GraspFrictionNode(Node):
         self._log('node_error', f'callback failed: {exc!r}', error=True)
 
     def _log(self, kind, text, error=False):
-        """Log ``text`` at most once per LOG_THROTTLE seconds for each ``kind``."""
+        """Log ``text`` at most once per LOG_THROTTLE seconds for each ``kind``.
+
+        Waiting for the first message of a kind is normal and logged as INFO,
+        callback failures as ERROR, everything else as WARN.
+        """
         logger = self._loggers.get(kind)
         if logger is None:
             logger = self._loggers[kind] = self.get_logger().get_child(kind)
         if error:
             logger.error(text, throttle_duration_sec=LOG_THROTTLE)
+        elif kind == WAITING:
+            logger.info(text, throttle_duration_sec=LOG_THROTTLE)
         else:
             logger.warning(text, throttle_duration_sec=LOG_THROTTLE)
 

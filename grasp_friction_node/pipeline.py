@@ -725,11 +725,11 @@ class Pipeline:
         ``frame_mismatch``, ``infeasible`` or ``error``, or its answer is
         best effort; WARN if nothing was answered yet, the last message was
         ``waiting`` or ``stale``, or any message since the previous report
-        went unanswered; OK otherwise.
+        went unanswered for another reason than ``waiting``; OK otherwise.
         """
         counts = self.counters.as_dict()
         since = {k: counts[k] - self._window[k] for k in counts}
-        unanswered = sum(since[k] for k in OUTCOMES if k != ANSWERED)
+        unanswered = sum(since[k] for k in OUTCOMES if k not in (ANSWERED, WAITING))
         last = self.last_outcome
         result = self.last_result
         if last is None:

@@ -19,7 +19,8 @@ import uuid
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Pose, PoseArray, WrenchStamped
 from grasp_friction_node import Grasp
-from grasp_friction_node.messages import point_cloud2_data, point_cloud2_fields, slip_colour
+from grasp_friction_node.messages import contacts_from_pose_array, point_cloud2_data
+from grasp_friction_node.messages import point_cloud2_fields, slip_colour
 from grasp_friction_node.node import GraspFrictionNode
 from grasp_friction_node.pipeline import Settings
 from grasp_friction_node.scenario import quaternion_from_z_axis
@@ -91,8 +92,16 @@ def wrench_msg(w, stamp_ns=1_000_000_000, frame='object'):
     return stamp(msg, stamp_ns, frame)
 
 
-def expected(points, normals, load, s=Settings()):
-    """Call the library directly with the settings' solver parameters."""
+def expected(points, normals, load, s=Settings(), via_pose_array=True):
+    """Call the library directly with the settings' solver parameters.
+
+    With ``via_pose_array`` the normals are first sent through a PoseArray's
+    quaternions, as the node receives them (a last-bit difference in a normal
+    moves the solver's answer by more than 1e-9).
+    """
+    if via_pose_array:
+        c = contacts_from_pose_array(pose_array(points, normals))
+        points, normals = c.points, c.normals
     return Grasp(points, normals).min_normal_forces(
         load, s.mu, safety_factor=s.safety_factor, min_force=s.min_normal_force,
         max_force=s.max_normal_force, objective=s.objective)
@@ -194,13 +203,13 @@ def namespace():
     return f'/t{uuid.uuid4().hex[:10]}'
 
 
-def start(context, namespace, contacts_type=PoseArray, qos=None, **params):
+def start(context, namespace, msg_type=PoseArray, client_qos=None, **params):
     """Create the node under test and a client in one executor; wait for discovery."""
     params.setdefault('diagnostics_rate', 20.0)
     overrides = [Parameter(k, value=v) for k, v in params.items()]
     node = GraspFrictionNode(context=context, namespace=namespace,
                              parameter_overrides=overrides)
-    client = Client(context, namespace, contacts_type, qos)
+    client = Client(context, namespace, msg_type, client_qos)
     client.executor.add_node(node)
     client.wait_for_graph()
     return node, client
@@ -275,7 +284,8 @@ def test_point_cloud_contacts_and_sensor_data_qos(context, namespace):
         client.pub_contacts.publish(point_cloud(PG, NG))
         client.spin_until(lambda: node.pipeline.counters.received_contacts == 1)
         forces, friction, _ = client.answer(wrench=wrench_msg(load))
-        assert_answer(forces, friction, expected(np.float32(PG), np.float32(NG), load))
+        assert_answer(forces, friction, expected(np.float32(PG), np.float32(NG), load,
+                                                 via_pose_array=False))
         client.spin_for(0.3)
         assert client.markers == []
     finally:
@@ -337,12 +347,13 @@ def test_parameter_changes_take_effect_on_the_next_solve(context, namespace):
     load = np.array([0.0, 0.5, -3.0, 0.0, 0.0, 0.01])
     try:
         client.pub_contacts.publish(pose_array(PG, NG))
-        forces, _, _ = client.answer(wrench=wrench_msg(load))
-        assert_answer(forces, _, expected(PG, NG, load))
+        forces, friction, _ = client.answer(wrench=wrench_msg(load))
+        assert_answer(forces, friction, expected(PG, NG, load))
         ok = node.set_parameters([Parameter('friction_coefficient', value=[0.9, 0.8, 0.9]),
                                   Parameter('min_normal_force', value=1.0)])
         assert all(r.successful for r in ok)
-        new = Settings(friction_coefficient=(0.9, 0.8, 0.9), min_normal_force=1.0)
+        new = Settings(friction_coefficient=(0.9, 0.8, 0.9), min_normal_force=1.0,
+                       diagnostics_rate=20.0)
         forces, friction, _ = client.answer(wrench=wrench_msg(load))
         assert_answer(forces, friction, expected(PG, NG, load, new))
         ok = node.set_parameters([Parameter('friction_coefficient', value=0.7)])  # scalar

@@ -90,8 +90,9 @@ def random_cloud(rng):
     width = [3, 3, 3, 0, 1, 4, 1000][rng.integers(7)]
     height = [1, 1, 1, 0, 3, 2][rng.integers(6)]
     if rng.random() < 0.5:
-        data = point_cloud2_data(rng.normal(0, 0.05, (3, 3)),
-                                 [[number(rng) for _ in range(3)] for _ in range(3)], layout)
+        with np.errstate(over='ignore'):   # 1e308 becomes inf in float32, on purpose
+            data = point_cloud2_data(rng.normal(0, 0.05, (3, 3)),
+                                     [[number(rng) for _ in range(3)] for _ in range(3)], layout)
     else:
         data = rng.bytes(int(rng.integers(0, 400)))
     if rng.random() < 0.3:
@@ -148,13 +149,20 @@ def test_fuzz_then_a_good_pair(context, contacts_type):
             published += 1
             assert client.spin_until(
                 lambda: c.received_contacts + c.received_wrench == published, 10.0)
+        # every answer so far has arrived on every output, none lost
+        def drained():
+            return all(len(out) == c.answered for out in [client.forces] + client.friction)
+
+        assert client.spin_until(drained)
         # the node is alive and answers a good pair correctly
         load = np.array([0.1, -0.3, -2.5, 0.01, 0.0, -0.01])
         client.pub_contacts.publish(pose_array(PG, NG) if cls is PoseArray
                                     else point_cloud(PG, NG))
+        assert client.spin_until(lambda: c.received_contacts + c.received_wrench > published
+                                 and drained())
         forces, friction, header_ = client.answer(wrench=wrench_msg(load))
         ref = (expected(PG, NG, load) if cls is PoseArray
-               else expected(np.float32(PG), np.float32(NG), load))
+               else expected(np.float32(PG), np.float32(NG), load, via_pose_array=False))
         assert_answer(forces, friction, ref)
         assert header_.frame_id == 'object'
         client.spin_for(0.3)

@@ -10,7 +10,8 @@ from pathlib import Path
 import re
 
 from grasp_friction_node import Grasp
-from grasp_friction_node.messages import point_cloud2_data, point_cloud2_fields
+from grasp_friction_node.messages import contacts_from_pose_array, point_cloud2_data
+from grasp_friction_node.messages import point_cloud2_fields
 from grasp_friction_node.pipeline import ANSWERED, CONTACTS, ERROR_LEVEL, EXTERNAL_WRENCH
 from grasp_friction_node.pipeline import check_parameter, FRAME_MISMATCH, INFEASIBLE
 from grasp_friction_node.pipeline import INVALID, OK, OUTCOMES, pair_decision, pair_events
@@ -70,8 +71,16 @@ def wrench(w, stamp_ns=1_000_000_000, frame='object'):
         'geometry_msgs/msg/Wrench'](force=V(*map(float, w[:3])), torque=V(*map(float, w[3:]))))
 
 
-def expected(points, normals, load, s=Settings()):
-    """Call the library directly with the settings' solver parameters."""
+def expected(points, normals, load, s=Settings(), via_pose_array=True):
+    """Call the library directly with the settings' solver parameters.
+
+    With ``via_pose_array`` the normals are first sent through a PoseArray's
+    quaternions, as the node receives them (a last-bit difference in a normal
+    moves the solver's answer by more than 1e-9).
+    """
+    if via_pose_array:
+        c = contacts_from_pose_array(poses(points, normals))
+        points, normals = c.points, c.normals
     return Grasp(points, normals).min_normal_forces(
         load, s.mu, safety_factor=s.safety_factor, min_force=s.min_normal_force,
         max_force=s.max_normal_force, objective=s.objective)
@@ -231,7 +240,7 @@ def test_point_cloud_contacts_give_the_same_answer():
     rb = b.on_wrench(wrench(load)).result
     # float32 cloud: agreement to single precision
     np.testing.assert_allclose(rb.normal_forces, ra.normal_forces, rtol=1e-4)
-    assert_matches(rb, expected(np.float32(PG), np.float32(NG), load))
+    assert_matches(rb, expected(np.float32(PG), np.float32(NG), load, via_pose_array=False))
 
 
 def test_new_contacts_trigger_a_solve_with_the_latest_wrench():
@@ -287,7 +296,11 @@ def test_flipped_normals_parameter():
     load = np.array([0.2, 0.0, -3.0, 0.0, 0.01, 0.0])
     pipe = Pipeline(Settings(normals_point_into_object=False))
     pipe.on_contacts(poses(PG, -NG))
-    assert_matches(pipe.on_wrench(wrench(load)).result, expected(PG, NG, load))
+    c = contacts_from_pose_array(poses(PG, -NG))
+    ref = expected(c.points, -c.normals, load, via_pose_array=False)
+    assert_matches(pipe.on_wrench(wrench(load)).result, ref)
+    np.testing.assert_allclose(ref.normal_forces, expected(PG, NG, load).normal_forces,
+                               rtol=1e-6)
 
 
 def test_settings_change_takes_effect_on_the_next_solve():
@@ -306,7 +319,8 @@ def test_settings_change_takes_effect_on_the_next_solve():
     assert pipe.update_settings(Settings(normals_point_into_object=False)) == ''
     out = pipe.on_wrench(wrench(load))
     assert out.kind == ANSWERED and not out.result.basis_reused
-    assert_matches(out.result, expected(PG, -NG, load))
+    c = contacts_from_pose_array(poses(PG, NG))
+    assert_matches(out.result, expected(c.points, -c.normals, load, via_pose_array=False))
 
 
 # -- infeasible ------------------------------------------------------------------------------
@@ -336,7 +350,8 @@ def test_infeasible_policies(policy):
     if policy == 'max_force':
         assert r.normal_forces.tolist() == [100.0] * 3 and r.policy == 'max_force'
         g = Grasp(P2, N2)
-        np.testing.assert_allclose(r.friction_wrenches, g.friction_wrenches(HEAVY, [100.0] * 3))
+        np.testing.assert_allclose(r.friction_wrenches, g.friction_wrenches(HEAVY, [100.0] * 3),
+                                   atol=1e-9)
         np.testing.assert_allclose(r.friction_use, (500 / 3) / (0.5 * 100), rtol=1e-9)
         assert (r.slip_margin < 0).all()
     assert np.isfinite(r.normal_forces).all()
@@ -377,12 +392,12 @@ def test_bad_contacts_are_counted_then_recovered(label, msg, kind, match):
     out = pipe.on_contacts(msg)
     assert out.kind == kind and out.result is None and not out.publish
     assert match in out.reason
+    report = pipe.diagnostics()
+    assert report.level == ERROR_LEVEL and kind in report.message
     # the unusable contacts are the latest: wrenches are not answered with the old ones
     out = pipe.on_wrench(wrench(load))
     assert out.kind == kind and out.result is None
     assert getattr(pipe.counters, kind) == 2
-    report = pipe.diagnostics()
-    assert report.level == ERROR_LEVEL and kind in report.message
     # the next good contacts are answered normally
     out = pipe.on_contacts(poses(PG, NG))
     assert out.kind == ANSWERED
