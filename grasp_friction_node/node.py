@@ -204,7 +204,8 @@ class GraspFrictionNode(Node):
         self._log('node_error', f'callback failed: {exc!r}', error=True)
 
     def _log(self, kind, text, error=False):
-        """Log ``text`` at most once per LOG_THROTTLE seconds for each ``kind``.
+        """
+        Log ``text`` at most once per LOG_THROTTLE seconds for each ``kind``.
 
         Waiting for the first message of a kind is normal and logged as INFO,
         callback failures as ERROR, everything else as WARN.

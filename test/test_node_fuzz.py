@@ -149,6 +149,7 @@ def test_fuzz_then_a_good_pair(context, contacts_type):
             published += 1
             assert client.spin_until(
                 lambda: c.received_contacts + c.received_wrench == published, 10.0)
+
         # every answer so far has arrived on every output, none lost
         def drained():
             return all(len(out) == c.answered for out in [client.forces] + client.friction)

@@ -72,7 +72,8 @@ def wrench(w, stamp_ns=1_000_000_000, frame='object'):
 
 
 def expected(points, normals, load, s=Settings(), via_pose_array=True):
-    """Call the library directly with the settings' solver parameters.
+    """
+    Call the library directly with the settings' solver parameters.
 
     With ``via_pose_array`` the normals are first sent through a PoseArray's
     quaternions, as the node receives them (a last-bit difference in a normal
