@@ -737,7 +737,7 @@ class _Series:
 # -- the replay -------------------------------------------------------------------------
 
 def replay(in_bag, out_bag=None, *, settings=None, topics=Topics(), storage=None, csv=None,
-           plot=None, progress=False, chunk=CHUNK):
+           plot=None, progress=False, chunk=CHUNK, batch=True):
     """
     Replay a bag through the node's pipeline with batched solves.
 
@@ -760,6 +760,9 @@ def replay(in_bag, out_bag=None, *, settings=None, topics=Topics(), storage=None
         Draw a progress bar on stderr.
     chunk : int
         Messages per batched solve.
+    batch : bool
+        False: let the pipeline solve every pair on its own (single-grasp
+        solves, as the live node); for comparisons and benchmarks.
 
     Returns
     -------
@@ -786,7 +789,7 @@ def replay(in_bag, out_bag=None, *, settings=None, topics=Topics(), storage=None
         reader = open_bag(in_bag)
         try:
             _run(reader, summary, outputs, settings, topics, storage, csv, plot, progress,
-                 int(chunk))
+                 int(chunk), batch)
         finally:
             try:
                 reader.close()
@@ -797,7 +800,8 @@ def replay(in_bag, out_bag=None, *, settings=None, topics=Topics(), storage=None
     return summary
 
 
-def _run(reader, summary, outputs, settings, topics, storage, csv, plot, progress, chunk):
+def _run(reader, summary, outputs, settings, topics, storage, csv, plot, progress, chunk,
+         batch):
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     contacts_type = CONTACTS_MSGTYPES[settings.contacts_type]
@@ -834,7 +838,7 @@ def _run(reader, summary, outputs, settings, topics, storage, csv, plot, progres
                                                 typestore=ts) for i in range(3)]
         encoder = _Encoder(ts, settings.joint_names)
         answers = _BatchAnswers(settings)
-        pipeline = _ReplayPipeline(settings, answers)
+        pipeline = _ReplayPipeline(settings, answers) if batch else Pipeline(settings)
         series = _Series() if (csv is not None or plot is not None) else None
         bar = Progress(total, progress)
         buf_kind, buf_msg, buf_raw, buf_t = [], [], [], []
@@ -843,7 +847,8 @@ def _run(reader, summary, outputs, settings, topics, storage, csv, plot, progres
 
         def flush():
             nonlocal done
-            answers.prepare(buf_kind, buf_msg, buf_raw)
+            if batch:
+                answers.prepare(buf_kind, buf_msg, buf_raw)
             answered = []
             for k, (kind, msg) in enumerate(zip(buf_kind, buf_msg)):
                 answers.current = k
@@ -912,6 +917,8 @@ def _run(reader, summary, outputs, settings, topics, storage, csv, plot, progres
         summary.contacts_messages = counters['received_contacts']
         summary.wrench_messages = counters['received_wrench']
         summary.batched, summary.single = answers.batched, answers.single
+        if not batch:
+            summary.single = counters['answered'] + counters['infeasible']
     except BaseException:
         if writer is not None:
             try:

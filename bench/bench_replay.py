@@ -1,0 +1,178 @@
+"""
+Benchmark the bag replay end to end (read, solve, write) against per-message loops.
+
+Usage: ``.venv/bin/python bench/bench_replay.py [--seconds S] [--wrench-rate HZ]
+[--contacts-rate HZ] [--repeat N]``
+
+The bag is the demo scenario (lift, shake, tilt) recorded with a 1 kHz wrench and
+100 Hz contacts by default: every message answers one pair under the node's rule,
+so 20 s give 22 000 pairs. Rows, each the best of ``--repeat`` runs, wall time:
+
+- ``replay`` (mcap and sqlite3): ``grasp_friction_node.replay.replay``, the node's
+  pipeline with batched solves, writing the node's four outputs per pair;
+- ``replay, pipeline solves``: the same with ``batch=False``, every pair solved by the
+  pipeline itself (single-grasp solves with basis reuse and warm start, as the node);
+- ``per-message loop``: the plain single-grasp API on every message: read,
+  deserialise, convert (messages.py), pair with the latest other message,
+  ``Grasp(points, normals).min_normal_forces(...)``, build and serialise the four
+  outputs with messages.py and rosbags, write;
+- ``read only`` and ``write only``: the floor set by rosbags for the same bag.
+"""
+
+import argparse
+from pathlib import Path
+import shutil
+import sys
+import tempfile
+import time
+
+from grasp_friction_node import Grasp
+from grasp_friction_node import messages as gm
+from grasp_friction_node.pipeline import Settings
+from grasp_friction_node.replay import NORMAL_FORCES_MSGTYPE, replay, WRENCH_MSGTYPE
+from grasp_friction_node.scenario import generate, write_bag
+import numpy as np
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.typesys import get_typestore, Stores
+
+
+def per_message_loop(bag, out, settings):
+    """Replay ``bag`` message by message with the single-grasp API; return pairs written."""
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    types = gm.MessageTypes.from_typestore(ts)
+    layout = gm.normal_forces_layout(types, settings.joint_names)
+    mu = settings.mu
+    pairs = 0
+    contacts = load = None
+    with Reader(bag) as reader, Writer(out, version=9,
+                                       storage_plugin=StoragePlugin.MCAP) as writer:
+        c_forces = writer.add_connection('/normal_forces', NORMAL_FORCES_MSGTYPE, typestore=ts)
+        c_fric = [writer.add_connection(f'/friction_wrench/finger_{i + 1}', WRENCH_MSGTYPE,
+                                        typestore=ts) for i in range(3)]
+        for conn, t_ns, raw in reader.messages():
+            msg = ts.deserialize_cdr(raw, conn.msgtype)
+            if conn.topic == '/contacts':
+                contacts = gm.contacts_from_pose_array(msg)
+            else:
+                load = gm.wrench_from_msg(msg)
+            if contacts is None or load is None:
+                continue
+            res = Grasp(contacts.points, contacts.normals).min_normal_forces(
+                load.wrench, mu, safety_factor=settings.safety_factor,
+                min_force=settings.min_normal_force, max_force=settings.max_normal_force,
+                objective=settings.objective)
+            header = gm.build_header(types, max(contacts.stamp_ns, load.stamp_ns),
+                                     contacts.frame_id)
+            writer.write(c_forces, t_ns, ts.serialize_cdr(
+                gm.build_normal_forces(types, layout, res.normal_forces),
+                NORMAL_FORCES_MSGTYPE))
+            for i in range(3):
+                writer.write(c_fric[i], t_ns, ts.serialize_cdr(
+                    gm.build_wrench_stamped(types, header, res.friction_wrenches[i]),
+                    WRENCH_MSGTYPE))
+            pairs += 1
+    return pairs
+
+
+def read_only(bag):
+    """Read and deserialise every message; return the count."""
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    n = 0
+    with Reader(bag) as reader:
+        for conn, _, raw in reader.messages():
+            ts.deserialize_cdr(raw, conn.msgtype)
+            n += 1
+    return n
+
+
+def write_only(out, pairs):
+    """Write ``4 * pairs`` pre-serialised output messages; return ``pairs``."""
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    types = gm.MessageTypes.from_typestore(ts)
+    forces = bytes(ts.serialize_cdr(gm.build_normal_forces(
+        types, gm.normal_forces_layout(types, ('a', 'b', 'c')), [1.0, 2.0, 3.0]),
+        NORMAL_FORCES_MSGTYPE))
+    fric = bytes(ts.serialize_cdr(gm.build_wrench_stamped(
+        types, gm.build_header(types, 1, 'object'), np.arange(6.0)), WRENCH_MSGTYPE))
+    with Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = [writer.add_connection('/normal_forces', NORMAL_FORCES_MSGTYPE, typestore=ts)]
+        conns += [writer.add_connection(f'/f{i}', WRENCH_MSGTYPE, typestore=ts)
+                  for i in range(3)]
+        for k in range(pairs):
+            writer.write(conns[0], k, forces)
+            writer.write(conns[1], k, fric)
+            writer.write(conns[2], k, fric)
+            writer.write(conns[3], k, fric)
+    return pairs
+
+
+def best_of(repeat, fn):
+    """Return ``(best seconds, result)`` over ``repeat`` calls of ``fn(run_index)``."""
+    best, result = float('inf'), None
+    for k in range(repeat):
+        t0 = time.perf_counter()
+        result = fn(k)
+        best = min(best, time.perf_counter() - t0)
+    return best, result
+
+
+def main(argv=None):
+    """Run the benchmark and print one table."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--seconds', type=float, default=20.0, help='recording length [s]')
+    parser.add_argument('--wrench-rate', type=float, default=1000.0, help='[Hz]')
+    parser.add_argument('--contacts-rate', type=float, default=100.0, help='[Hz]')
+    parser.add_argument('--repeat', type=int, default=3, help='runs per row (best kept)')
+    args = parser.parse_args(argv)
+
+    settings = Settings()
+    tmp = Path(tempfile.mkdtemp(prefix='bench_replay_'))
+    try:
+        sc = generate(duration=args.seconds, rate=args.wrench_rate,
+                      contacts_rate=args.contacts_rate)
+        bags = {}
+        for storage in ('mcap', 'sqlite3'):
+            bags[storage] = tmp / f'in_{storage}'
+            n_messages = write_bag(sc, bags[storage], storage=storage)
+
+        def out(name, k):
+            path = tmp / f'{name}_{k}'
+            shutil.rmtree(path, ignore_errors=True)
+            return path
+
+        rows = []
+        for storage in ('mcap', 'sqlite3'):
+            sec, s = best_of(args.repeat, lambda k, st=storage: replay(
+                bags[st], out(f'replay_{st}', k)))
+            assert s.single == 0, 'the batched path was not used'
+            rows.append((f'replay, batched solves ({storage})', s.messages, s.pairs, sec))
+        sec, s = best_of(args.repeat, lambda k: replay(bags['mcap'], out('pipe', k),
+                                                       batch=False))
+        rows.append(('replay, pipeline solves one by one (mcap)', s.messages, s.pairs, sec))
+        sec, pairs = best_of(args.repeat, lambda k: per_message_loop(
+            bags['mcap'], out('loop', k), settings))
+        rows.append(('per-message loop, single-grasp API (mcap)', n_messages, pairs, sec))
+        sec, n = best_of(args.repeat, lambda k: read_only(bags['mcap']))
+        rows.append(('read + deserialise only (mcap)', n, 0, sec))
+        sec, p = best_of(args.repeat, lambda k: write_only(out('write', k), rows[0][2]))
+        rows.append(('write 4 outputs per pair only (mcap)', 0, p, sec))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+    print(f'bag: {args.seconds:g} s, wrench {args.wrench_rate:g} Hz, contacts '
+          f'{args.contacts_rate:g} Hz; best of {args.repeat}; Python '
+          f'{sys.version.split()[0]}, numpy {np.__version__}')
+    print()
+    print(f"| {'path':<44} | {'messages':>8} | {'pairs':>6} | {'time [s]':>8} | "
+          f"{'pairs/s':>8} | {'messages/s':>10} |")
+    print(f"|{'-' * 46}|{'-' * 10}:|{'-' * 8}:|{'-' * 10}:|{'-' * 10}:|{'-' * 12}:|")
+    for name, msgs, pairs, sec in rows:
+        pps = f'{pairs / sec:,.0f}' if pairs else ''
+        mps = f'{msgs / sec:,.0f}' if msgs else ''
+        print(f'| {name:<44} | {msgs or "":>8} | {pairs or "":>6} | {sec:8.3f} | {pps:>8} | '
+              f'{mps:>10} |')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
