@@ -146,7 +146,8 @@ class Grasp:
         if pts.ndim == 2:
             self._init_single(pts.ravel().tolist(), nrm.ravel().tolist())
         else:
-            self._init_batch(pts.reshape(-1, 9), nrm.reshape(-1, 9))
+            # copies: a Grasp must not change when the caller's arrays do
+            self._init_batch(np.array(pts.reshape(-1, 9)), np.array(nrm.reshape(-1, 9)))
 
     # -- construction ------------------------------------------------------------------
     def _init_single(self, P, N):
@@ -192,29 +193,39 @@ class Grasp:
                                  f'{margin:.3g} < {SINGULARITY_TOLERANCE:g}).')
 
     def _init_batch(self, P, N):
+        # Only the inputs, status and margin are stored: the screws are recomputed chunk
+        # by chunk when needed, which is cheaper than writing and re-reading ~60 doubles
+        # per grasp through memory.
         B = P.shape[0]
-        Pc = np.empty((9, B))                  # finger-major components, as the kernel
-        Nc = np.empty((9, B))
-        rows = np.empty((36, B))
-        U = np.empty((9, B))
-        E = np.empty((9, B))
-        C = np.empty((3, B))
-        margin = np.empty(B)
-        status = np.empty(B, dtype=np.int8)
+        self._P, self._N, self._b, self._rows = P, N, None, None
+        self._status = np.empty(B, dtype=np.int8)
+        self._margin = np.empty(B)
+        for sl, margin, status in self._chunks(with_operator=False):
+            self._status[sl] = status
+            self._margin[sl] = margin
+
+    def _chunks(self, with_operator=True):
+        """Yield ``(slice, basis, operator_or_status)`` over chunks of a batch.
+
+        With ``with_operator=False`` (construction) it yields ``(slice, margin, status)``.
+        """
+        P, N = self._P, self._N
+        B = P.shape[0]
         tol2 = SINGULARITY_TOLERANCE * SINGULARITY_TOLERANCE
-        with np.errstate(all='ignore'):
-            for lo in range(0, B, _CHUNK):
-                sl = slice(lo, min(lo + _CHUNK, B))
-                p = Pc[:, sl]
-                p[...] = P[sl].T
-                n = Nc[:, sl].reshape(3, 3, -1)
-                n[...] = N[sl].T.reshape(3, 3, -1)
+        for lo in range(0, B, _CHUNK):
+            sl = slice(lo, min(lo + _CHUNK, B))
+            with np.errstate(all='ignore'):
+                p = np.ascontiguousarray(P[sl].T)             # (9, m) components
+                n = np.ascontiguousarray(N[sl].T).reshape(3, 3, -1)
                 scale = np.abs(n).max(axis=1)
-                valid = (np.isfinite(p).all(axis=0) & np.isfinite(n).all(axis=(0, 1))
-                         & (scale > 0).all(axis=0))
-                n /= scale[:, None]
+                n = n / scale[:, None]
                 n /= np.sqrt((n * n).sum(axis=1))[:, None]
-                b = _kernel.basis(p, n.reshape(9, -1))
+                n = n.reshape(9, -1)
+                b = _kernel.basis(p, n)
+                if with_operator:
+                    yield sl, p, n, b, _kernel.operator(b)
+                    continue
+                valid = np.isfinite(p).all(axis=0) & np.isfinite(n).all(axis=0)
                 sig2 = [s[0] * s[0] + s[1] * s[1] + s[2] * s[2] for s in b[3]]
                 nT2 = b[4][0] * b[4][0] + b[4][1] * b[4][1] + b[4][2] * b[4][2]
                 smax = np.maximum(np.maximum(sig2[0], sig2[1]), sig2[2])
@@ -224,24 +235,11 @@ class Grasp:
                 for num, den in _kernel.margin_terms(b):
                     r = num / den
                     ratio = r if ratio is None else np.fmin(ratio, r)
-                st = status[sl]
-                st[...] = GraspStatus.OK
+                st = np.full(sl.stop - sl.start, GraspStatus.OK, dtype=np.int8)
                 st[~(ratio >= tol2)] = GraspStatus.SINGULAR
                 st[degenerate] = GraspStatus.DEGENERATE
                 st[~valid] = GraspStatus.INVALID
-                margin[sl] = np.where(st == GraspStatus.OK, np.sqrt(ratio), 0.0)
-                rows[:, sl] = [v for r in _kernel.operator(b) for v in r]
-                U[:, sl] = [v for u in b[9] for v in u]
-                E[:, sl] = [v for e in b[10] for v in e]
-                C[:, sl] = b[0]
-        bad = status != GraspStatus.OK
-        if bad.any():
-            for arr in (Pc, Nc, rows):
-                arr[:, bad] = np.nan
-        self._P, self._N, self._b = Pc, Nc, (C, U, E)
-        self._rows = rows
-        self._status = status
-        self._margin = margin
+                yield sl, np.where(st == GraspStatus.OK, np.sqrt(ratio), 0.0), st
 
     # -- basic attributes --------------------------------------------------------------
     @property
@@ -273,13 +271,13 @@ class Grasp:
 
     @property
     def points(self):
-        """Contact points ``p_i`` [m], shape ``(..., 3, 3)``."""
-        return self._arr(self._P, (3, 3))
+        """Contact points ``p_i`` [m], shape ``(..., 3, 3)``; NaN for non-OK members."""
+        return self._arr(self._components()[0], (3, 3))
 
     @property
     def normals(self):
         """Return the unit inward normals ``n_i``, shape ``(..., 3, 3)``."""
-        return self._arr(self._N, (3, 3))
+        return self._arr(self._components()[1], (3, 3))
 
     # -- the decomposition -------------------------------------------------------------
     def _wrench(self, wrench, name):
@@ -306,16 +304,14 @@ class Grasp:
             b = self._b
             return np.array(_kernel.apply(b[0], self._rows, b[9], b[10], self._P, W)
                             ).reshape(3, 6)
-        C, U, E = self._b
-        R = self._rows
-        B = R.shape[1]
-        out = np.empty((B, 18))
-        for lo in range(0, B, _CHUNK):
-            sl = slice(lo, min(lo + _CHUNK, B))
-            rows = [R[6 * r:6 * r + 6, sl] for r in range(6)]
-            u = [U[3 * i:3 * i + 3, sl] for i in range(3)]
-            e = [E[3 * i:3 * i + 3, sl] for i in range(3)]
-            out[sl].T[...] = _kernel.apply(C[:, sl], rows, u, e, self._P[:, sl], W[:, sl])
+        out = np.empty((self._P.shape[0], 18))
+        buf = np.empty((18, _CHUNK))
+        for sl, p, _, b, rows in self._chunks():
+            dst = buf[:, :sl.stop - sl.start]
+            for k, v in enumerate(_kernel.apply(b[0], rows, b[9], b[10], p, W[:, sl])):
+                dst[k] = v
+            out[sl] = dst.T
+        out[self._status != GraspStatus.OK] = np.nan
         return out.reshape(self._shape + (3, 6))
 
     def decompose(self, wrench):
@@ -401,9 +397,22 @@ class Grasp:
         b = self._cache.get('basis')
         if b is None:
             with np.errstate(all='ignore'):
-                b = _kernel.basis(self._P, self._N)
+                b = _kernel.basis(*self._components())
             self._cache['basis'] = b
         return b
+
+    def _components(self):
+        """Points and unit normals as 9 components each (floats, or ``(B,)`` arrays)."""
+        if not self._shape:
+            return self._P, self._N
+        bad = self._status != GraspStatus.OK
+        with np.errstate(all='ignore'):
+            n = self._N.reshape(-1, 3, 3)
+            n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+        p, n = self._P.copy(), n.reshape(-1, 9)
+        p[bad] = np.nan
+        n[bad] = np.nan
+        return p.T, n.T
 
     def _vec(self, v):
         """Vector of components -> ``(..., 3)``."""
