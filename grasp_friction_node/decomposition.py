@@ -205,7 +205,8 @@ class Grasp:
             self._margin[sl] = margin
 
     def _chunks(self, with_operator=True):
-        """Yield ``(slice, basis, operator_or_status)`` over chunks of a batch.
+        """
+        Yield ``(slice, basis, operator_or_status)`` over chunks of a batch.
 
         With ``with_operator=False`` (construction) it yields ``(slice, margin, status)``.
         """
