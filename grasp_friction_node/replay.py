@@ -61,6 +61,8 @@ NORMAL_FORCES_MSGTYPE = 'std_msgs/msg/Float64MultiArray'
 STORAGES = ('mcap', 'sqlite3')
 #: Messages fed to the pipeline per batched solve.
 CHUNK = 8192
+#: Answers serialised and handed to the bag writer at a time.
+WRITE_BATCH = 1024
 #: Largest difference (in units of the contact radius) between the predicted and
 #: the actual unit normals / points for a batched answer to be used.
 GEOMETRY_MATCH = 1e-12
@@ -510,13 +512,23 @@ class _BatchAnswers:
 class _AnsweringGrasp:
     """A :class:`~grasp_friction_node.Grasp` whose solves come from a batch when they can."""
 
-    __slots__ = ('_grasp', '_answers')
+    __slots__ = ('_grasp', '_answers', '_values')
+
+    #: Read-only properties of a grasp that the pipeline reads on every solve; a grasp
+    #: is immutable, so they are computed once.
+    CACHED = frozenset(('points', 'normals', 'tangent_frames', 'margin', 'nu'))
 
     def __init__(self, grasp, answers):
         self._grasp = grasp
         self._answers = answers
+        self._values = {}
 
     def __getattr__(self, name):
+        if name in _AnsweringGrasp.CACHED:
+            values = self._values
+            if name not in values:
+                values[name] = getattr(self._grasp, name)
+            return values[name]
         return getattr(self._grasp, name)
 
     def min_normal_forces(self, load, mu, **kwargs):
@@ -529,6 +541,24 @@ class _AnsweringGrasp:
         return result
 
 
+class _ReplaySettings(Settings):
+    """The same settings, with ``mu`` computed once (the pipeline reads it every solve)."""
+
+    @classmethod
+    def of(cls, settings):
+        """Return ``settings`` as this class, with the same values."""
+        new = cls(**settings.as_mapping())
+        mu = Settings.mu.fget(new)
+        mu.setflags(write=False)
+        object.__setattr__(new, '_mu', mu)
+        return new
+
+    @property
+    def mu(self):
+        """Friction coefficient per finger, shape (3,) (read-only, shared)."""
+        return self._mu
+
+
 class _ReplayPipeline(Pipeline):
     """
     The node's :class:`~grasp_friction_node.pipeline.Pipeline`, answering from a batch.
@@ -538,7 +568,7 @@ class _ReplayPipeline(Pipeline):
     """
 
     def __init__(self, settings, answers):
-        super().__init__(settings)
+        super().__init__(_ReplaySettings.of(settings))
         self._answers = answers
 
     def _set_contacts(self, contacts):
@@ -802,8 +832,6 @@ def replay(in_bag, out_bag=None, *, settings=None, topics=Topics(), storage=None
 
 def _run(reader, summary, outputs, settings, topics, storage, csv, plot, progress, chunk,
          batch):
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
     contacts_type = CONTACTS_MSGTYPES[settings.contacts_type]
     other = 'point_cloud2' if settings.contacts_type == 'pose_array' else 'pose_array'
     c_conns = _find_connection(
@@ -826,16 +854,10 @@ def _run(reader, summary, outputs, settings, topics, storage, csv, plot, progres
     summary.storage = out_storage if summary.out_bag else None
     writer = None
     if summary.out_bag:
-        plugin = StoragePlugin.MCAP if out_storage == 'mcap' else StoragePlugin.SQLITE3
-        writer = Writer(outputs.path(summary.out_bag), version=9, storage_plugin=plugin)
-        writer.open()
+        out_topics = [(topics.resolved('normal_forces'), NORMAL_FORCES_MSGTYPE)]
+        out_topics += [(topics.friction(i), WRENCH_MSGTYPE) for i in range(3)]
+        writer = _OutputBag(outputs.path(summary.out_bag), out_storage, out_topics)
     try:
-        out_conns = None
-        if writer is not None:
-            out_conns = [writer.add_connection(topics.resolved('normal_forces'),
-                                               NORMAL_FORCES_MSGTYPE, typestore=ts)]
-            out_conns += [writer.add_connection(topics.friction(i), WRENCH_MSGTYPE,
-                                                typestore=ts) for i in range(3)]
         encoder = _Encoder(ts, settings.joint_names)
         answers = _BatchAnswers(settings)
         pipeline = _ReplayPipeline(settings, answers) if batch else Pipeline(settings)
@@ -861,8 +883,11 @@ def _run(reader, summary, outputs, settings, topics, storage, csv, plot, progres
                     series.add(buf_t[k], outcome)
                 if outcome.publish:
                     answered.append((buf_t[k], outcome.result))
+                    if writer is not None and len(answered) >= WRITE_BATCH:
+                        summary.written_messages += writer.write(*_encode(encoder, answered))
+                        answered.clear()
             if writer is not None and answered:
-                summary.written_messages += _write(writer, out_conns, encoder, answered)
+                summary.written_messages += writer.write(*_encode(encoder, answered))
             done += len(buf_kind)
             bar.update(done)
             for buf in (buf_kind, buf_msg, buf_raw, buf_t):
@@ -921,10 +946,7 @@ def _run(reader, summary, outputs, settings, topics, storage, csv, plot, progres
             summary.single = counters['answered'] + counters['infeasible']
     except BaseException:
         if writer is not None:
-            try:
-                writer.close()
-            except Exception:
-                pass
+            writer.abort()
         raise
     if writer is not None:
         writer.close()
@@ -936,14 +958,13 @@ def _run(reader, summary, outputs, settings, topics, storage, csv, plot, progres
         series.plot(outputs.path(plot), t0_ns, settings.mu, title)
 
 
-def _write(writer, conns, encoder, answered):
-    """Write the node's outputs for ``[(receive ns, PairResult)]``; return the count."""
+def _encode(encoder, answered):
+    """Return ``(receive times, [normal_forces, finger 1, 2, 3 bytes])`` for the answers."""
     t = [a[0] for a in answered]
     forces = np.array([a[1].normal_forces for a in answered], dtype=float)
     wrenches = np.array([a[1].friction_wrenches for a in answered], dtype=float)
     stamps = np.array([a[1].stamp_ns for a in answered], dtype=np.int64)
     frames = [a[1].frame_id for a in answered]
-    forces_raw = encoder.normal_forces(forces)
     per_finger = [[None] * len(answered) for _ in range(3)]
     for frame in sorted(set(frames)):
         sel = [k for k, f in enumerate(frames) if f == frame]
@@ -951,14 +972,48 @@ def _write(writer, conns, encoder, answered):
             raws = encoder.wrench_stamped(stamps[sel], frame, wrenches[sel, i])
             for k, raw in zip(sel, raws):
                 per_finger[i][k] = raw
-    f_conn, w_conns = conns[0], conns[1:]
+    return t, [encoder.normal_forces(forces)] + per_finger
+
+
+def _write_records(writer, conns, t, columns):
+    """Write ``columns[j][k]`` on ``conns[j]`` at ``t[k]``, message by message."""
     write = writer.write
     for k, t_ns in enumerate(t):
-        write(f_conn, t_ns, forces_raw[k])
-        write(w_conns[0], t_ns, per_finger[0][k])
-        write(w_conns[1], t_ns, per_finger[1][k])
-        write(w_conns[2], t_ns, per_finger[2][k])
-    return 4 * len(t)
+        for conn, column in zip(conns, columns):
+            write(conn, t_ns, column[k])
+
+
+def _open_writer(path, storage, topics):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
+    writer = Writer(path, version=9, storage_plugin=plugin)
+    writer.open()
+    ts = _typestore()
+    return writer, [writer.add_connection(topic, msgtype, typestore=ts)
+                    for topic, msgtype in topics]
+
+
+class _OutputBag:
+    """The output bag: a rosbags Writer with the node's output connections."""
+
+    def __init__(self, path, storage, topics):
+        self._writer, self._conns = _open_writer(path, storage, topics)
+
+    def write(self, t, columns):
+        """Write one batch (see :func:`_write_records`); return the number of messages."""
+        _write_records(self._writer, self._conns, t, columns)
+        return len(t) * len(columns)
+
+    def close(self):
+        """Finish the bag (writes metadata.yaml)."""
+        self._writer.close()
+
+    def abort(self):
+        """Stop writing; the caller removes the partial bag."""
+        try:
+            self._writer.close()
+        except Exception:  # a half-written bag may not close cleanly
+            pass
 
 
 def read_outputs(path, topics=Topics()):
