@@ -19,7 +19,9 @@ import argparse
 import json
 import math
 from pathlib import Path
+import signal
 import sys
+import threading
 
 from .pipeline import PARAMETERS
 
@@ -431,6 +433,11 @@ def main(argv=None):
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help (0) or a usage error (2), already printed
         return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    # SIGTERM unwinds like Ctrl-C, so that partial outputs are removed and the demo's
+    # node is stopped.
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         return COMMANDS[args.command](args)
     except UserError as exc:
@@ -439,6 +446,13 @@ def main(argv=None):
     except KeyboardInterrupt:
         print(f'{PROG} {args.command}: interrupted', file=sys.stderr)
         return EXIT_INTERRUPTED
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _terminate(signum, frame):
+    raise KeyboardInterrupt(f'signal {signum}')
 
 
 if __name__ == '__main__':
