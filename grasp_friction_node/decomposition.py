@@ -193,26 +193,31 @@ class Grasp:
                                  f'{margin:.3g} < {SINGULARITY_TOLERANCE:g}).')
 
     def _init_batch(self, P, N):
-        # Only the inputs, status and margin are stored: the screws are recomputed chunk
-        # by chunk when needed, which is cheaper than writing and re-reading ~60 doubles
-        # per grasp through memory.
-        B = P.shape[0]
+        # Only the inputs are stored. The screws are recomputed chunk by chunk when
+        # needed (cheaper than writing and re-reading ~60 doubles per grasp through
+        # memory), and status and margin come from the first pass over the batch.
         self._P, self._N, self._b, self._rows = P, N, None, None
-        self._status = np.empty(B, dtype=np.int8)
-        self._margin = np.empty(B)
-        for sl, margin, status in self._chunks(with_operator=False):
-            self._status[sl] = status
-            self._margin[sl] = margin
+        self._status = self._margin = None
+
+    def _batch_status(self):
+        if self._status is None:
+            for _ in self._chunks(with_operator=False):
+                pass
+        return self._status, self._margin
 
     def _chunks(self, with_operator=True):
         """
-        Yield ``(slice, basis, operator_or_status)`` over chunks of a batch.
+        Yield ``(slice, points, basis, operator)`` over chunks of a batch.
 
-        With ``with_operator=False`` (construction) it yields ``(slice, margin, status)``.
+        Fills the per-member status and margin on the first pass. Without the operator
+        (``with_operator=False``) it yields only the slices.
         """
         P, N = self._P, self._N
         B = P.shape[0]
         tol2 = SINGULARITY_TOLERANCE * SINGULARITY_TOLERANCE
+        first = self._status is None
+        if first:
+            status, margins = np.empty(B, dtype=np.int8), np.empty(B)
         for lo in range(0, B, _CHUNK):
             sl = slice(lo, min(lo + _CHUNK, B))
             with np.errstate(all='ignore'):
@@ -223,24 +228,30 @@ class Grasp:
                 n /= np.sqrt((n * n).sum(axis=1))[:, None]
                 n = n.reshape(9, -1)
                 b = _kernel.basis(p, n)
-                if with_operator:
-                    yield sl, p, n, b, _kernel.operator(b)
-                    continue
-                valid = np.isfinite(p).all(axis=0) & np.isfinite(n).all(axis=0)
-                sig2 = [s[0] * s[0] + s[1] * s[1] + s[2] * s[2] for s in b[3]]
-                nT2 = b[4][0] * b[4][0] + b[4][1] * b[4][1] + b[4][2] * b[4][2]
-                smax = np.maximum(np.maximum(sig2[0], sig2[1]), sig2[2])
-                degenerate = ((np.minimum(np.minimum(sig2[0], sig2[1]), sig2[2]) <= tol2 * b[2])
-                              | (nT2 <= tol2 * smax * smax))
-                ratio = None
-                for num, den in _kernel.margin_terms(b):
-                    r = num / den
-                    ratio = r if ratio is None else np.fmin(ratio, r)
-                st = np.full(sl.stop - sl.start, GraspStatus.OK, dtype=np.int8)
-                st[~(ratio >= tol2)] = GraspStatus.SINGULAR
-                st[degenerate] = GraspStatus.DEGENERATE
-                st[~valid] = GraspStatus.INVALID
-                yield sl, np.where(st == GraspStatus.OK, np.sqrt(ratio), 0.0), st
+                if first:
+                    status[sl], margins[sl] = self._chunk_status(p, n, b, tol2)
+                rows = _kernel.operator(b) if with_operator else None
+            yield sl, p, b, rows
+        if first:
+            self._status, self._margin = status, margins
+
+    @staticmethod
+    def _chunk_status(p, n, b, tol2):
+        valid = np.isfinite(p).all(axis=0) & np.isfinite(n).all(axis=0)
+        sig2 = [s[0] * s[0] + s[1] * s[1] + s[2] * s[2] for s in b[3]]
+        nT2 = b[4][0] * b[4][0] + b[4][1] * b[4][1] + b[4][2] * b[4][2]
+        smax = np.maximum(np.maximum(sig2[0], sig2[1]), sig2[2])
+        degenerate = ((np.minimum(np.minimum(sig2[0], sig2[1]), sig2[2]) <= tol2 * b[2])
+                      | (nT2 <= tol2 * smax * smax))
+        ratio = None
+        for num, den in _kernel.margin_terms(b):
+            r = num / den
+            ratio = r if ratio is None else np.fmin(ratio, r)
+        st = np.full(p.shape[1], GraspStatus.OK, dtype=np.int8)
+        st[~(ratio >= tol2)] = GraspStatus.SINGULAR
+        st[degenerate] = GraspStatus.DEGENERATE
+        st[~valid] = GraspStatus.INVALID
+        return st, np.where(st == GraspStatus.OK, np.sqrt(ratio), 0.0)
 
     # -- basic attributes --------------------------------------------------------------
     @property
@@ -253,7 +264,7 @@ class Grasp:
         """:class:`GraspStatus` of the grasp, or an int8 array of codes for a batch."""
         if not self._shape:
             return self._status
-        return self._status.reshape(self._shape)
+        return self._batch_status()[0].reshape(self._shape)
 
     @property
     def margin(self):
@@ -262,7 +273,7 @@ class Grasp:
             if self._margin is None:
                 self._margin = _margin(_kernel.margin_terms(self._b))
             return self._margin
-        return self._margin.reshape(self._shape)
+        return self._batch_status()[1].reshape(self._shape)
 
     def _arr(self, flat, tail):
         """Component list/array ``(k, B)`` -> ``(..., *tail)``."""
@@ -307,12 +318,12 @@ class Grasp:
                             ).reshape(3, 6)
         out = np.empty((self._P.shape[0], 18))
         buf = np.empty((18, _CHUNK))
-        for sl, p, _, b, rows in self._chunks():
+        for sl, p, b, rows in self._chunks():
             dst = buf[:, :sl.stop - sl.start]
             for k, v in enumerate(_kernel.apply(b[0], rows, b[9], b[10], p, W[:, sl])):
                 dst[k] = v
             out[sl] = dst.T
-        out[self._status != GraspStatus.OK] = np.nan
+        out[self._batch_status()[0] != GraspStatus.OK] = np.nan
         return out.reshape(self._shape + (3, 6))
 
     def decompose(self, wrench):
@@ -406,7 +417,7 @@ class Grasp:
         """Points and unit normals as 9 components each (floats, or ``(B,)`` arrays)."""
         if not self._shape:
             return self._P, self._N
-        bad = self._status != GraspStatus.OK
+        bad = self._batch_status()[0] != GraspStatus.OK
         with np.errstate(all='ignore'):
             n = self._N.reshape(-1, 3, 3)
             n = n / np.linalg.norm(n, axis=-1, keepdims=True)
@@ -558,4 +569,4 @@ class Grasp:
         """Short description: batch shape, or the margin of one grasp."""
         if not self._shape:
             return f'Grasp(margin={self.margin:.3g})'
-        return f'Grasp(shape={self._shape}, ok={int((self._status == 0).sum())})'
+        return f'Grasp(shape={self._shape}, ok={int((self.status == 0).sum())})'
