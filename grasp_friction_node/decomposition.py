@@ -320,7 +320,9 @@ class Grasp:
         buf = np.empty((18, _CHUNK))
         for sl, p, b, rows in self._chunks():
             dst = buf[:, :sl.stop - sl.start]
-            for k, v in enumerate(_kernel.apply(b[0], rows, b[9], b[10], p, W[:, sl])):
+            with np.errstate(all='ignore'):          # bad members are NaN, masked below
+                parts = _kernel.apply(b[0], rows, b[9], b[10], p, W[:, sl])
+            for k, v in enumerate(parts):
                 dst[k] = v
             out[sl] = dst.T
         out[self._batch_status()[0] != GraspStatus.OK] = np.nan
