@@ -1,0 +1,1635 @@
+"""Dedicated solvers for the grip-force problem: three variables, three 3-D cones.
+
+The grip problem of :mod:`grasp_friction_node.grip`, scaled so that forces are of order
+one, is a second-order cone program (SOCP) in the normal forces ``N`` (3 numbers)
+
+    minimise  c . x    subject to  ||g_i + G_i N|| <= k_i N_i  (i = 1, 2, 3),  rows on x,
+
+with ``x = N`` (objective ``sum``) or ``x = (N, t)`` (objective ``max``). Three solvers
+share this module, all numpy-only and all written once for two kinds of *components*:
+a component is a Python ``float`` (one grasp: numpy's ~1 µs per call would dominate a
+problem this small) or a 1-D array ``(B,)`` (a batch, one member per element). The code
+is straight-line arithmetic on components; the few branches go through :class:`_Ops`.
+
+1. :func:`ipm`: a primal-dual interior-point method for any SOCP with ``n <= 4``
+   variables, three 3-D second-order cones and a few linear rows (Nesterov-Todd scaling,
+   Mehrotra predictor-corrector, infeasible start). Robust, ~10 iterations; the cold
+   solver.
+2. :func:`newton`: Newton's method on the KKT system of a guessed *active set*
+   (:data:`pattern`), with :func:`certify` checking the KKT conditions afterwards.
+   Quadratically convergent; the warm start (the previous solution's active set and
+   point), and the polish that makes :func:`ipm`'s answer exact.
+3. :func:`equal_forces` and :func:`min_max_ratio_1d`: closed forms for the one-actuator
+   objective ``N_1 = N_2 = N_3`` (one variable).
+
+and :func:`min_max_ratio`, the quasi-convex problem ``min max_i |f_i(N)| / (w_i N_i)``
+(best effort, required friction), solved by a generalised Dinkelbach iteration whose
+convex sub-problems go to :func:`ipm`, polished by :func:`newton` on its own KKT system.
+
+Active sets
+-----------
+A pattern is a tuple of *elements*; each contributes rows to the Jacobian ``R`` of the
+active constraints (written ``c_k(x) <= 0``) and a multiplier per row:
+
+- ``('s', i)``: cone ``i`` on its surface, ``|f_i| - k_i N_i = 0`` (1 row, ``lam >= 0``);
+- ``('a', i)``: cone ``i`` at its apex, ``N_i = 0, f_i = 0`` (3 rows; the multipliers
+  ``-lam`` must lie in the second-order cone);
+- ``('l', i)`` / ``('u', i)``: ``N_i`` at its lower / upper limit (1 row, ``lam >= 0``);
+- ``('t', i)``: ``N_i = t``, finger ``i`` carries the largest force (objective ``max``).
+
+With ``m`` rows and ``n`` variables the solver handles ``m = n`` (a vertex: ``x`` from
+the rows alone) and ``m = n - 1`` (a curve: one null direction, second-order step along
+it). Stationarity is ``c + R^T lam = 0``.
+"""
+
+import math
+
+import numpy as np
+
+#: Element kinds of an active-set pattern (see the module docstring).
+SURFACE, APEX, LOWER, UPPER, TOP = 's', 'a', 'l', 'u', 't'
+
+
+class _Ops:
+    """Scalar or array versions of the few non-arithmetic operations."""
+
+    def __init__(self, batch):
+        self.batch = batch
+        if batch:
+            self.sqrt = np.sqrt
+            self.minimum = np.minimum
+            self.maximum = np.maximum
+            self.where = np.where
+            self.abs = np.abs
+        else:
+            self.sqrt = _fsqrt
+            self.minimum = min
+            self.maximum = max
+            self.where = _fwhere
+            self.abs = abs
+
+    def every(self, v):
+        """Return whether every member satisfies ``v``."""
+        return bool(np.all(v)) if self.batch else bool(v)
+
+
+def _fsqrt(v):
+    return math.sqrt(v) if v > 0.0 else 0.0
+
+
+def _fwhere(cond, a, b):
+    return a if cond else b
+
+
+SCALAR = _Ops(False)
+BATCH = _Ops(True)
+
+
+# ------------------------------------------------------------------------------------
+# Problem data
+# ------------------------------------------------------------------------------------
+class Cones:
+    """The three friction cones ``||g_i + G_i N|| <= w_i N_i`` in component form.
+
+    Parameters
+    ----------
+    g : list of 3 lists of 2 components
+        ``g[i][a]``: friction of finger ``i`` at ``N = 0``, tangent axis ``a`` [scaled N].
+    G : list of 3 lists of 2 lists of 3 components
+        ``G[i][a][j] = d f_ia / d N_j``.
+    w : list of 3 components
+        Cone slopes ``k_i = mu_i / s`` (or the weights of the ratio problem).
+    lo, hi : list of 3 components
+        Limits on ``N_i`` [scaled N]; ``lo >= 0``, ``hi`` may be ``inf``.
+    """
+
+    __slots__ = ('g', 'G', 'w', 'lo', 'hi')
+
+    def __init__(self, g, G, w, lo, hi):
+        self.g, self.G, self.w, self.lo, self.hi = g, G, w, lo, hi
+
+    def friction(self, N):
+        """``f_i(N) = g_i + G_i N`` as ``[[f_00, f_01], [f_10, f_11], [f_20, f_21]]``."""
+        g, G = self.g, self.G
+        n0, n1, n2 = N[0], N[1], N[2]
+        return [[g[i][a] + G[i][a][0] * n0 + G[i][a][1] * n1 + G[i][a][2] * n2
+                 for a in (0, 1)] for i in range(3)]
+
+
+# ------------------------------------------------------------------------------------
+# Interior-point method (cold start)
+# ------------------------------------------------------------------------------------
+def _soc_step(ops, u0, u1, u2, d0, d1, d2):
+    """Largest ``alpha`` with ``u + alpha d`` in the cone (``u`` interior); may be inf."""
+    a = d0 * d0 - d1 * d1 - d2 * d2
+    b = u0 * d0 - u1 * d1 - u2 * d2
+    c = u0 * u0 - u1 * u1 - u2 * u2
+    disc = b * b - a * c
+    if ops.batch:
+        hit = (a < 0) | ((b < 0) & (disc >= 0))
+        with np.errstate(all='ignore'):
+            alpha = c / (np.sqrt(np.maximum(disc, 0.0)) - b)
+        return np.where(hit & (alpha >= 0), alpha, np.inf)
+    if a < 0.0 or (b < 0.0 and disc >= 0.0):
+        den = math.sqrt(disc if disc > 0.0 else 0.0) - b
+        if den > 0.0:
+            return c / den
+        return 0.0
+    return math.inf
+
+
+def _lin_step(ops, u, d):
+    if ops.batch:
+        with np.errstate(all='ignore'):
+            return np.where(d < 0, -u / d, np.inf)
+    return -u / d if d < 0.0 else math.inf
+
+
+class ConicProblem:
+    """``min c.x`` s.t. ``(a_i.x + al_i, B_i x + be_i)`` in the cone, ``D_l.x + de_l >= 0``.
+
+    Components as in :class:`Cones`. ``c`` is a list of ``n`` floats (shared by all
+    members); ``a[i]`` and ``B[i][r]`` lists of ``n`` components; ``al[i]``, ``be[i][r]``
+    components; ``D[l]`` lists of ``n`` components, ``de[l]`` components.
+    """
+
+    __slots__ = ('c', 'a', 'al', 'B', 'be', 'D', 'de', 'n')
+
+    def __init__(self, c, a, al, B, be, D, de):
+        self.c, self.a, self.al, self.B, self.be, self.D, self.de = c, a, al, B, be, D, de
+        self.n = len(c)
+
+
+def _chol(H, n, ops):
+    """Cholesky factor (lower, list of rows) of the SPD ``n x n`` matrix ``H``."""
+    L = [[None] * n for _ in range(n)]
+    for i in range(n):
+        for j in range(i + 1):
+            s = H[i][j]
+            for k in range(j):
+                s = s - L[i][k] * L[j][k]
+            if i == j:
+                L[i][i] = ops.sqrt(ops.maximum(s, 1e-300))
+            else:
+                L[i][j] = s / L[j][j]
+    return L
+
+
+def _chol_solve(L, b, n):
+    y = [None] * n
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s = s - L[i][k] * y[k]
+        y[i] = s / L[i][i]
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s = s - L[k][i] * y[k]
+        y[i] = s / L[i][i]
+    return y
+
+
+def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
+    """Primal-dual interior-point method for a :class:`ConicProblem`.
+
+    Parameters
+    ----------
+    prob : ConicProblem
+    x0 : list of n components
+        Starting point (need not be feasible).
+    ops : _Ops
+        :data:`SCALAR` or :data:`BATCH`.
+    tol : float
+        Target relative KKT error (duality gap and residuals, see :func:`_residuals`).
+    max_iter : int
+
+    Returns
+    -------
+    x : list of n components
+    z : list of 3 lists of 3 components
+        Cone multipliers (dual variables), used to guess the active set.
+    zl, sl : lists of components
+        Multipliers and slacks of the linear rows.
+    err : component
+        Relative KKT error reached (``inf`` where the iteration broke down, e.g. on an
+        infeasible member).
+    iterations : int or int array
+
+    Notes
+    -----
+    Nesterov-Todd scaling ``W`` with ``W z = W^-1 s = lam``; the Newton system is
+    reduced to the ``n x n`` normal equations ``M^T W^-2 M dx = ...`` and refined once.
+    For a cone ``s = (a.x + al, B x + be)`` the block of ``M^T W^-2 M`` is
+    ``(2 v v^T - C) / eta^2`` with ``v = M^T J w`` and the fixed ``C = a a^T - B^T B``.
+    Members that converge (or break down) are frozen while the rest iterate.
+    """
+    n = prob.n
+    A, Bm, Dm = prob.a, prob.B, prob.D
+    L = len(Dm)
+    zero = 0.0 * x0[0]
+    one = zero + 1.0
+    Cm = []
+    for i in range(3):
+        ai, B0, B1 = A[i], Bm[i][0], Bm[i][1]
+        Cm.append([[ai[p] * ai[q] - B0[p] * B0[q] - B1[p] * B1[q] for q in range(p + 1)]
+                   for p in range(n)])
+    x = [v + zero for v in x0]
+    # start: s = M x + m pushed into the cones; z = unit points of the cones
+    S = [list(_cone_val(prob, i, x)) for i in range(3)]
+    Sl = [_lin_val(prob, r_, x) for r_ in range(L)]
+    shift = one
+    for i in range(3):
+        s0, s1, s2 = S[i]
+        shift = ops.maximum(shift, ops.sqrt(s1 * s1 + s2 * s2) - s0 + 1.0)
+    for r_ in range(L):
+        shift = ops.maximum(shift, 1.0 - Sl[r_])
+    for i in range(3):
+        S[i][0] = S[i][0] + shift
+    Sl = [v + shift for v in Sl]
+    Z = [[one, zero, zero] for _ in range(3)]
+    Zl = [one for _ in range(L)]
+    state = (x, S, Z, Sl, Zl)
+    with np.errstate(all='ignore'):
+        if ops.batch:
+            done = np.zeros(np.shape(zero), bool)
+            iters = np.zeros(np.shape(zero), int)
+            for _ in range(max_iter):
+                err = _residuals(prob, *state, ops)[4]
+                done |= (err <= tol) | ~np.isfinite(err)
+                if done.all():
+                    break
+                iters += ~done
+                new = _ipm_step(prob, Cm, state, ops)
+                ok = ~done
+                for v in _flat(new):
+                    ok &= np.isfinite(v)
+                state = _select(ok, new, state)
+                done |= ~ok
+            err = _residuals(prob, *state, ops)[4]
+            return (*_unpack(state), err, iters)
+        iters = 0
+        err = math.inf
+        for _ in range(max_iter):
+            try:
+                err = _residuals(prob, *state, ops)[4]
+                if not err > tol:
+                    break
+                new = _ipm_step(prob, Cm, state, ops)
+                if not all(map(math.isfinite, _flat(new))):
+                    break
+            except (ZeroDivisionError, OverflowError, ValueError):
+                break
+            state = new
+            iters += 1
+        try:
+            err = _residuals(prob, *state, ops)[4]
+        except (ZeroDivisionError, OverflowError, ValueError):
+            err = math.inf
+        return (*_unpack(state), err, iters)
+
+
+def _unpack(state):
+    x, S, Z, Sl, Zl = state
+    return x, Z, Zl, Sl
+
+
+def _flat(state):
+    x, S, Z, Sl, Zl = state
+    out = list(x) + list(Sl) + list(Zl)
+    for i in range(3):
+        out += S[i]
+        out += Z[i]
+    return out
+
+
+def _select(mask, new, old):
+    """Batch: ``new`` where ``mask`` else ``old``, for an IPM state."""
+    w = np.where
+    x, S, Z, Sl, Zl = new
+    x0, S0, Z0, Sl0, Zl0 = old
+    return ([w(mask, a, b) for a, b in zip(x, x0)],
+            [[w(mask, a, b) for a, b in zip(s, s0)] for s, s0 in zip(S, S0)],
+            [[w(mask, a, b) for a, b in zip(z, z0)] for z, z0 in zip(Z, Z0)],
+            [w(mask, a, b) for a, b in zip(Sl, Sl0)],
+            [w(mask, a, b) for a, b in zip(Zl, Zl0)])
+
+
+def _cone_val(prob, i, x):
+    """``(a_i.x + al_i, B_i x + be_i)``."""
+    ai, B0, B1 = prob.a[i], prob.B[i][0], prob.B[i][1]
+    s0, s1, s2 = prob.al[i], prob.be[i][0], prob.be[i][1]
+    for j in range(prob.n):
+        xj = x[j]
+        s0 = s0 + ai[j] * xj
+        s1 = s1 + B0[j] * xj
+        s2 = s2 + B1[j] * xj
+    return s0, s1, s2
+
+
+def _cone_lin(prob, i, x):
+    """Linear part ``(a_i.x, B_i x)``."""
+    ai, B0, B1 = prob.a[i], prob.B[i][0], prob.B[i][1]
+    s0 = ai[0] * x[0]
+    s1 = B0[0] * x[0]
+    s2 = B1[0] * x[0]
+    for j in range(1, prob.n):
+        xj = x[j]
+        s0 = s0 + ai[j] * xj
+        s1 = s1 + B0[j] * xj
+        s2 = s2 + B1[j] * xj
+    return s0, s1, s2
+
+
+def _lin_val(prob, r_, x):
+    s = prob.de[r_]
+    Dl = prob.D[r_]
+    for j in range(prob.n):
+        s = s + Dl[j] * x[j]
+    return s
+
+
+def _lin_lin(prob, r_, x):
+    Dl = prob.D[r_]
+    s = Dl[0] * x[0]
+    for j in range(1, prob.n):
+        s = s + Dl[j] * x[j]
+    return s
+
+
+def _ipm_step(prob, Cm, state, ops):
+    """One Mehrotra predictor-corrector step; returns the new state."""
+    x, S, Z, Sl, Zl = state
+    n = prob.n
+    A, Bm, Dm = prob.a, prob.B, prob.D
+    L = len(Dm)
+    rngn, rngL = range(n), range(L)
+    sqrt = ops.sqrt
+    rp, rpl, rd, gap, err = _residuals(prob, x, S, Z, Sl, Zl, ops)
+    mu = gap / (3 + L)
+    zero = 0.0 * x[0]
+    one = zero + 1.0
+    # Nesterov-Todd scaling and the normal matrix
+    ETA, W, LAM = [], [], []
+    H = [[zero] * (p + 1) for p in rngn]
+    for i in range(3):
+        s0, s1, s2 = S[i]
+        z0, z1, z2 = Z[i]
+        ss = sqrt(s0 * s0 - s1 * s1 - s2 * s2)
+        zs = sqrt(z0 * z0 - z1 * z1 - z2 * z2)
+        a0, a1, a2 = s0 / ss, s1 / ss, s2 / ss
+        b0, b1, b2 = z0 / zs, z1 / zs, z2 / zs
+        gam2 = 2.0 * sqrt((1.0 + a0 * b0 + a1 * b1 + a2 * b2) * 0.5)
+        w0, w1, w2 = (a0 + b0) / gam2, (a1 - b1) / gam2, (a2 - b2) / gam2
+        eta = sqrt(ss / zs)
+        t = w1 * z1 + w2 * z2
+        cc = z0 + t / (1.0 + w0)
+        LAM.append((eta * (w0 * z0 + t), eta * (z1 + cc * w1), eta * (z2 + cc * w2)))
+        ETA.append(eta)
+        W.append((w0, w1, w2))
+        ai, B0, B1 = A[i], Bm[i][0], Bm[i][1]
+        v = [ai[j] * w0 - B0[j] * w1 - B1[j] * w2 for j in rngn]
+        ie2 = 1.0 / (eta * eta)
+        Ci = Cm[i]
+        for p in rngn:
+            vp2 = 2.0 * v[p]
+            Hp, Cp = H[p], Ci[p]
+            for q in range(p + 1):
+                Hp[q] = Hp[q] + (vp2 * v[q] - Cp[q]) * ie2
+    LAML, DL, SDL = [], [], []
+    for r_ in rngL:
+        LAML.append(sqrt(Sl[r_] * Zl[r_]))
+        dl = Zl[r_] / Sl[r_]
+        DL.append(dl)
+        SDL.append(sqrt(dl))
+        Dl = Dm[r_]
+        for p in rngn:
+            Hp, dp = H[p], Dl[p] * dl
+            for q in range(p + 1):
+                Hp[q] = Hp[q] + dp * Dl[q]
+    Hf = [[H[max(p, q)][min(p, q)] for q in rngn] for p in rngn]
+    reg = zero
+    for p in rngn:
+        reg = ops.maximum(reg, ops.abs(Hf[p][p]))
+    for p in rngn:
+        # keeps the factorisation defined on degenerate members
+        Hf[p][p] = Hf[p][p] + 1e-13 * reg + 1e-300
+    Lc = _chol(Hf, n, ops)
+
+    def winv(i, u0, u1, u2):
+        w0, w1, w2 = W[i]
+        t = -(w1 * u1 + w2 * u2)
+        cc = u0 + t / (1.0 + w0)
+        ie = 1.0 / ETA[i]
+        return (w0 * u0 + t) * ie, (u1 - cc * w1) * ie, (u2 - cc * w2) * ie
+
+    def winv2(i, u0, u1, u2):
+        w0, w1, w2 = W[i]
+        p = w0 * u0 - w1 * u1 - w2 * u2
+        ie2 = 1.0 / (ETA[i] * ETA[i])
+        return ((2.0 * w0 * p - u0) * ie2, (u1 - 2.0 * w1 * p) * ie2,
+                (u2 - 2.0 * w2 * p) * ie2)
+
+    def direction(what, whatl):
+        T = []
+        for i in range(3):
+            a_ = winv(i, *what[i])
+            b_ = winv2(i, *rp[i])
+            T.append((a_[0] + b_[0], a_[1] + b_[1], a_[2] + b_[2]))
+        Tl = [SDL[r_] * whatl[r_] + DL[r_] * rpl[r_] for r_ in rngL]
+        rhs = []
+        for j in rngn:
+            v = -rd[j]
+            for i in range(3):
+                t = T[i]
+                v = v + A[i][j] * t[0] + Bm[i][0][j] * t[1] + Bm[i][1][j] * t[2]
+            for r_ in rngL:
+                v = v + Dm[r_][j] * Tl[r_]
+            rhs.append(v)
+        dx = _chol_solve(Lc, rhs, n)
+        # one step of iterative refinement on M^T dz = rd
+        e = list(rd)
+        for i in range(3):
+            q = winv2(i, *_cone_lin(prob, i, dx))
+            t = T[i]
+            d0, d1, d2 = t[0] - q[0], t[1] - q[1], t[2] - q[2]
+            for j in rngn:
+                e[j] = e[j] - A[i][j] * d0 - Bm[i][0][j] * d1 - Bm[i][1][j] * d2
+        for r_ in rngL:
+            dzl = Tl[r_] - DL[r_] * _lin_lin(prob, r_, dx)
+            for j in rngn:
+                e[j] = e[j] - Dm[r_][j] * dzl
+        corr = _chol_solve(Lc, e, n)
+        dx = [dx[j] - corr[j] for j in rngn]
+        dS, dZ = [], []
+        for i in range(3):
+            m_ = _cone_lin(prob, i, dx)
+            rpi = rp[i]
+            dS.append((m_[0] - rpi[0], m_[1] - rpi[1], m_[2] - rpi[2]))
+            q = winv2(i, *m_)
+            t = T[i]
+            dZ.append((t[0] - q[0], t[1] - q[1], t[2] - q[2]))
+        dSl, dZl = [], []
+        for r_ in rngL:
+            m_ = _lin_lin(prob, r_, dx)
+            dSl.append(m_ - rpl[r_])
+            dZl.append(Tl[r_] - DL[r_] * m_)
+        return dx, dS, dZ, dSl, dZl
+
+    def steplen(dS, dZ, dSl, dZl):
+        alpha = one
+        for i in range(3):
+            alpha = ops.minimum(alpha, _soc_step(ops, *S[i], *dS[i]))
+            alpha = ops.minimum(alpha, _soc_step(ops, *Z[i], *dZ[i]))
+        for r_ in rngL:
+            alpha = ops.minimum(alpha, _lin_step(ops, Sl[r_], dSl[r_]))
+            alpha = ops.minimum(alpha, _lin_step(ops, Zl[r_], dZl[r_]))
+        return alpha
+
+    # predictor: d = -lam o lam, so lam \ d = -lam
+    dx, dS, dZ, dSl, dZl = direction([(-a, -b, -c) for a, b, c in LAM], [-v for v in LAML])
+    aa = steplen(dS, dZ, dSl, dZl)
+    gap_a = zero
+    for i in range(3):
+        s, z, ds, dz = S[i], Z[i], dS[i], dZ[i]
+        for r in range(3):
+            gap_a = gap_a + (s[r] + aa * ds[r]) * (z[r] + aa * dz[r])
+    for r_ in rngL:
+        gap_a = gap_a + (Sl[r_] + aa * dSl[r_]) * (Zl[r_] + aa * dZl[r_])
+    sig = gap_a / gap
+    smu = ops.minimum(ops.maximum(sig * sig * sig, 0.0), 1.0) * mu
+    # corrector: d = -lam o lam - (W^-1 ds_a) o (W dz_a) + sigma mu e, W dz_a = -lam - W^-1 ds_a
+    what = []
+    for i in range(3):
+        q0, q1, q2 = winv(i, *dS[i])
+        l0, l1, l2 = LAM[i]
+        p0, p1, p2 = -l0 - q0, -l1 - q1, -l2 - q2
+        d0 = smu - (l0 * l0 + l1 * l1 + l2 * l2) - (q0 * p0 + q1 * p1 + q2 * p2)
+        d1 = -2.0 * l0 * l1 - (q0 * p1 + p0 * q1)
+        d2 = -2.0 * l0 * l2 - (q0 * p2 + p0 * q2)
+        v0 = (l0 * d0 - l1 * d1 - l2 * d2) / (l0 * l0 - l1 * l1 - l2 * l2)   # lam \ d
+        what.append((v0, (d1 - v0 * l1) / l0, (d2 - v0 * l2) / l0))
+    whatl = []
+    for r_ in rngL:
+        q = SDL[r_] * dSl[r_]
+        lm = LAML[r_]
+        whatl.append((smu - lm * lm + q * (lm + q)) / lm)
+    dx, dS, dZ, dSl, dZl = direction(what, whatl)
+    alpha = ops.minimum(one, 0.99 * steplen(dS, dZ, dSl, dZl))
+    x = [x[j] + alpha * dx[j] for j in rngn]
+    S = [[s[r] + alpha * ds[r] for r in range(3)] for s, ds in zip(S, dS)]
+    Z = [[z[r] + alpha * dz[r] for r in range(3)] for z, dz in zip(Z, dZ)]
+    Sl = [Sl[r_] + alpha * dSl[r_] for r_ in rngL]
+    Zl = [Zl[r_] + alpha * dZl[r_] for r_ in rngL]
+    return x, S, Z, Sl, Zl
+
+
+def _residuals(prob, x, S, Z, Sl, Zl, ops):
+    """Residuals ``s - M x - m``, ``c - M^T z``, gap ``s.z`` and the relative KKT error."""
+    n = prob.n
+    c, A, al, Bm, be, Dm, de = prob.c, prob.a, prob.al, prob.B, prob.be, prob.D, prob.de
+    L = len(Dm)
+    rp = []
+    mnorm = 1.0
+    xnorm = 1.0
+    for j in range(n):
+        xnorm = ops.maximum(xnorm, ops.abs(x[j]))
+    for i in range(3):
+        ai, B0, B1 = A[i], Bm[i][0], Bm[i][1]
+        m0, m1, m2 = al[i], be[i][0], be[i][1]
+        mnorm = ops.maximum(mnorm, ops.maximum(ops.abs(m0), ops.maximum(
+            ops.abs(m1), ops.abs(m2))))
+        for j in range(n):
+            xj = x[j]
+            m0 = m0 + ai[j] * xj
+            m1 = m1 + B0[j] * xj
+            m2 = m2 + B1[j] * xj
+        s = S[i]
+        rp.append((s[0] - m0, s[1] - m1, s[2] - m2))
+    rpl = []
+    for r_ in range(L):
+        v = de[r_]
+        mnorm = ops.maximum(mnorm, ops.abs(v))
+        for j in range(n):
+            v = v + Dm[r_][j] * x[j]
+        rpl.append(Sl[r_] - v)
+    rd = []
+    for j in range(n):
+        v = c[j]
+        for i in range(3):
+            z = Z[i]
+            v = v - A[i][j] * z[0] - Bm[i][0][j] * z[1] - Bm[i][1][j] * z[2]
+        for r_ in range(L):
+            v = v - Dm[r_][j] * Zl[r_]
+        rd.append(v)
+    gap = 0.0
+    for i in range(3):
+        s, z = S[i], Z[i]
+        gap = gap + s[0] * z[0] + s[1] * z[1] + s[2] * z[2]
+    for r_ in range(L):
+        gap = gap + Sl[r_] * Zl[r_]
+    pobj = 0.0
+    for j in range(n):
+        pobj = pobj + c[j] * x[j]
+    err_p = 0.0
+    for r in rp:
+        for v in r:
+            err_p = ops.maximum(err_p, ops.abs(v))
+    for v in rpl:
+        err_p = ops.maximum(err_p, ops.abs(v))
+    err_d = 0.0
+    for v in rd:
+        err_d = ops.maximum(err_d, ops.abs(v))
+    cnorm = max(1.0, max(abs(v) for v in c))
+    err = ops.maximum(ops.maximum(gap / ops.maximum(1.0, ops.abs(pobj)),
+                                  err_p / (mnorm * xnorm)), err_d / cnorm)
+    return rp, rpl, rd, gap, err
+
+
+# ------------------------------------------------------------------------------------
+# Active-set Newton (warm start and polish)
+# ------------------------------------------------------------------------------------
+#: Problem kinds for :func:`newton`: ``x = N`` with ``c = (1, 1, 1)``; ``x = (N, t)``
+#: with ``c = e_t`` and the rows ``N_i - t <= 0``; ``x = (N, rho)`` with ``c = e_rho`` and
+#: cones ``|f_i| <= rho w_i N_i`` (the min-max ratio problem).
+SUM, MAX, RATIO = 'sum', 'max', 'ratio'
+
+_C = {SUM: (1.0, 1.0, 1.0), MAX: (0.0, 0.0, 0.0, 1.0), RATIO: (0.0, 0.0, 0.0, 1.0)}
+
+
+def pattern_rows(pattern):
+    """Count the Jacobian rows of an active-set ``pattern``."""
+    return sum(3 if el[0] == APEX else 1 for el in pattern)
+
+
+def _evaluate(cones, kind, pattern, x, f, ops):
+    """Rows, residuals and surface data of the active constraints at ``x``."""
+    n = 3 if kind == SUM else 4
+    rho = x[3] if kind == RATIO else 1.0
+    zero = 0.0 * x[0]
+    rows, res, surf = [], [], []
+    w, G = cones.w, cones.G
+    for el in pattern:
+        typ, i = el
+        if typ == SURFACE:
+            f0, f1 = f[i]
+            r = ops.sqrt(f0 * f0 + f1 * f1)
+            u0, u1 = f0 / r, f1 / r
+            Gi0, Gi1 = G[i][0], G[i][1]
+            row = [Gi0[0] * u0 + Gi1[0] * u1, Gi0[1] * u0 + Gi1[1] * u1,
+                   Gi0[2] * u0 + Gi1[2] * u1]
+            row[i] = row[i] - rho * w[i]
+            if n == 4:
+                row.append(-w[i] * x[i] if kind == RATIO else zero)
+            rows.append(row)
+            res.append(r - rho * w[i] * x[i])
+            # Hessian of |f_i| in N: G^T q q^T G / r, q = (-u1, u0)
+            qG = (Gi1[0] * u0 - Gi0[0] * u1, Gi1[1] * u0 - Gi0[1] * u1,
+                  Gi1[2] * u0 - Gi0[2] * u1)
+            surf.append((len(rows) - 1, i, qG, r))
+        elif typ == APEX:
+            row = [zero] * n
+            row[i] = zero + rho * w[i]
+            if kind == RATIO:
+                row[3] = w[i] * x[i]
+            rows.append(row)
+            res.append(rho * w[i] * x[i])
+            for a in (0, 1):
+                row = [zero + G[i][a][j] for j in range(3)]
+                if n == 4:
+                    row.append(zero)
+                rows.append(row)
+                res.append(f[i][a])
+        else:
+            row = [zero] * n
+            if typ == LOWER:
+                row[i] = zero - 1.0
+                res.append(cones.lo[i] - x[i])
+            elif typ == UPPER:
+                row[i] = zero + 1.0
+                res.append(x[i] - cones.hi[i])
+            else:               # TOP: N_i - t <= 0
+                row[i] = zero + 1.0
+                row[3] = zero - 1.0
+                res.append(x[i] - x[3])
+            rows.append(row)
+    return rows, res, surf
+
+
+def _dot(a, b):
+    s = a[0] * b[0]
+    for k in range(1, len(a)):
+        s = s + a[k] * b[k]
+    return s
+
+
+def _null(rows, n):
+    """Return a vector orthogonal to the ``n - 1`` rows (generalised cross product)."""
+    if n == 3:
+        a, b = rows
+        return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    a, b, c = rows
+
+    def det3(i, j, k):
+        return (a[i] * (b[j] * c[k] - b[k] * c[j]) - a[j] * (b[i] * c[k] - b[k] * c[i])
+                + a[k] * (b[i] * c[j] - b[j] * c[i]))
+    return [det3(1, 2, 3), -det3(0, 2, 3), det3(0, 1, 3), -det3(0, 1, 2)]
+
+
+def _hess_vec(cones, kind, surf, lam, v):
+    """``sum_surfaces lam_k Hess(c_k) v`` (the Hessian of the Lagrangian times ``v``)."""
+    n = len(v)
+    out = [0.0 * v[0]] * n
+    for (k, i, qG, r) in surf:
+        t = lam[k] * (qG[0] * v[0] + qG[1] * v[1] + qG[2] * v[2]) / r
+        out[0] = out[0] + t * qG[0]
+        out[1] = out[1] + t * qG[1]
+        out[2] = out[2] + t * qG[2]
+        if kind == RATIO:
+            out[i] = out[i] - lam[k] * cones.w[i] * v[3]
+            out[3] = out[3] - lam[k] * cones.w[i] * v[i]
+    return out
+
+
+def _gram_solve(rows, b, ops):
+    m = len(rows)
+    gram = [[_dot(rows[p], rows[q]) for q in range(m)] for p in range(m)]
+    return _chol_solve(_chol(gram, m, ops), b, m)
+
+
+def _multipliers(rows, c, ops):
+    """Least-squares ``lam`` with ``c + R^T lam = 0``."""
+    return [-v for v in _gram_solve(rows, [_dot(rw, c) for rw in rows], ops)]
+
+
+def newton(cones, kind, pattern, x, ops, *, lam=None, max_iter=20, tol=1e-13):
+    """Newton's method on the KKT system of the active set ``pattern``.
+
+    Parameters
+    ----------
+    cones : Cones
+    kind : {'sum', 'max', 'ratio'}
+    pattern : tuple of elements
+        With ``m`` rows (:func:`pattern_rows`), ``m == n`` or ``m == n - 1``.
+    x : list of n components
+        Starting point (the previous solution when warm).
+    ops : _Ops
+    lam : list of m components, optional
+        Multiplier estimates (for the second-order step along a curve).
+    max_iter : int
+    tol : float
+        Stop when the step is below ``tol`` relative to ``max(1, |x|)``.
+
+    Returns
+    -------
+    x : list of n components
+    lam : list of m components
+        Least-squares multipliers at the final point.
+    iterations : int
+
+    Notes
+    -----
+    ``m == n``: ``x`` solves the active constraints alone (a vertex), ``dx = -R^-1 r``.
+    ``m == n - 1``: the solution lies on a curve with tangent ``z`` (``R z = 0``); the
+    step is ``dx = dp + alpha z`` with ``dp = -R^+ r`` and ``alpha`` from stationarity
+    along the curve, ``z.(c + H dx) = 0``, ``H`` the Hessian of the Lagrangian.
+    Raises ``ZeroDivisionError``/``ValueError`` (floats) or gives NaN (arrays) when the
+    pattern does not describe a regular point; :func:`certify` then fails.
+    """
+    c = _C[kind]
+    n = len(c)
+    m = pattern_rows(pattern)
+    if m not in (n, n - 1):
+        raise ValueError(f'pattern {pattern} has {m} rows for {n} variables')
+    x = list(x)
+    it = 0
+    for it in range(1, max_iter + 1):
+        f = cones.friction(x)
+        rows, res, surf = _evaluate(cones, kind, pattern, x, f, ops)
+        y = _gram_solve(rows, [-r for r in res], ops)
+        dx = [_dot([rw[j] for rw in rows], y) for j in range(n)]
+        if m == n - 1:
+            if lam is None:
+                lam = _multipliers(rows, c, ops)
+            z = _null(rows, n)
+            Hz = _hess_vec(cones, kind, surf, lam, z)
+            Hd = _hess_vec(cones, kind, surf, lam, dx)
+            alpha = -(_dot(z, c) + _dot(z, Hd)) / _dot(z, Hz)
+            dx = [dx[j] + alpha * z[j] for j in range(n)]
+            Hd = [Hd[j] + alpha * Hz[j] for j in range(n)]
+            lam = [-v for v in _gram_solve(rows, [_dot(rw, [c[j] + Hd[j] for j in range(n)])
+                                                  for rw in rows], ops)]
+        x = [x[j] + dx[j] for j in range(n)]
+        step = ops.abs(dx[0])
+        scale = ops.maximum(1.0, ops.abs(x[0]))
+        for j in range(1, n):
+            step = ops.maximum(step, ops.abs(dx[j]))
+            scale = ops.maximum(scale, ops.abs(x[j]))
+        if ops.every(~(step > tol * scale)) if ops.batch else not step > tol * scale:
+            break
+    f = cones.friction(x)
+    rows, res, surf = _evaluate(cones, kind, pattern, x, f, ops)
+    return x, _multipliers(rows, c, ops), it
+
+
+def certify(cones, kind, pattern, x, lam, ops, *, tol=1e-9):
+    """Check the KKT conditions of an active-set solution.
+
+    Parameters
+    ----------
+    cones, kind, pattern : as for :func:`newton`
+    x : list of n components
+    lam : list of m components
+        Multipliers (from :func:`newton`).
+    ops : _Ops
+    tol : float
+        Relative tolerance (forces are scaled to order one, multipliers are
+        dimensionless).
+
+    Returns
+    -------
+    ok : bool or bool array
+        Active constraints hold, every other constraint holds, multipliers have the right
+        signs (apex multipliers in the cone) and ``c + R^T lam = 0``, all within ``tol``:
+        ``x`` is optimal (the problem is convex, or quasi-convex with this certificate for
+        ``'ratio'``, see :func:`min_max_ratio`).
+    violated : element or None
+        (Scalar mode) the most violated inactive constraint.
+    negative : int or None
+        (Scalar mode) index in ``pattern`` of the most negative multiplier.
+    """
+    c = _C[kind]
+    n = len(c)
+    rho = x[3] if kind == RATIO else 1.0
+    f = cones.friction(x)
+    rows, res, surf = _evaluate(cones, kind, pattern, x, f, ops)
+    scale = ops.maximum(1.0, ops.abs(x[0]))
+    for j in range(1, 3):
+        scale = ops.maximum(scale, ops.abs(x[j]))
+    ptol = tol * scale
+    err = 0.0 * x[0]
+    for r in res:
+        err = ops.maximum(err, ops.abs(r))
+    ok = ~(err > ptol) if ops.batch else not err > ptol
+    for j in range(n):
+        v = c[j]
+        for k, rw in enumerate(rows):
+            v = v + rw[j] * lam[k]
+        ok = (ok & ~(ops.abs(v) > tol)) if ops.batch else (ok and not abs(v) > tol)
+    # surfaces need a defined gradient: |f_i| well away from zero
+    for (k, i, qG, r) in surf:
+        good = r > 1e-7 * scale
+        ok = (ok & good) if ops.batch else (ok and good)
+    active = {}
+    k = 0
+    for idx, el in enumerate(pattern):
+        active[el] = (idx, k)
+        k += 3 if el[0] == APEX else 1
+    violated, negative = None, None
+    worst_v, worst_n = ptol, -tol
+    for i in range(3):
+        if (SURFACE, i) in active or (APEX, i) in active:
+            continue
+        v = ops.sqrt(f[i][0] * f[i][0] + f[i][1] * f[i][1]) - rho * cones.w[i] * x[i]
+        if ops.batch:
+            ok = ok & ~(v > ptol)
+        elif v > worst_v:
+            worst_v, violated = v, (SURFACE, i)
+    for i in range(3):
+        checks = [((LOWER, i), cones.lo[i] - x[i]), ((UPPER, i), x[i] - cones.hi[i])]
+        if kind == MAX:
+            checks.append(((TOP, i), x[i] - x[3]))
+        for el, v in checks:
+            if el in active:
+                continue
+            if ops.batch:
+                ok = ok & ~(v > ptol)
+            elif v > worst_v:
+                worst_v, violated = v, el
+    for el, (idx, k) in active.items():
+        if el[0] == APEX:
+            z0, z1, z2 = -lam[k], -lam[k + 1], -lam[k + 2]
+            v = z0 - ops.sqrt(z1 * z1 + z2 * z2)
+        else:
+            v = lam[k]
+        if ops.batch:
+            ok = ok & ~(v < -tol)
+        elif v < worst_n:
+            worst_n, negative = v, idx
+    if ops.batch:
+        for v in x:
+            ok = ok & np.isfinite(v)
+        return ok, None, None
+    ok = ok and violated is None and negative is None
+    return ok, violated, negative
+
+
+# ------------------------------------------------------------------------------------
+# The grip problem: set-up, active-set guess, drivers
+# ------------------------------------------------------------------------------------
+def grip_problem(cones, kind, zero):
+    """Build the :class:`ConicProblem` of ``min sum N`` (``kind='sum'``) or ``min max N``.
+
+    ``zero`` is ``0.0`` or a zero array of the batch shape; rows for limits that are
+    absent (``lo = 0``, ``hi = inf``) are made inert (``0 x + 1 >= 0``) in a batch and
+    left out for one grasp.
+    """
+    n = 3 if kind == SUM else 4
+    batch = not isinstance(zero, float)
+    a, al, B, be = [], [], [], []
+    for i in range(3):
+        row = [zero] * n
+        row[i] = zero + cones.w[i]
+        a.append(row)
+        al.append(zero)
+        B.append([[zero + v for v in cones.G[i][r]] + [zero] * (n - 3) for r in range(2)])
+        be.append([zero + cones.g[i][r] for r in range(2)])
+    D, de = [], []
+    for i in range(3):
+        lo, hi = cones.lo[i], cones.hi[i]
+        if batch:
+            if np.any(lo > 0):
+                row = [zero] * n
+                row[i] = zero + 1.0
+                D.append(row)
+                de.append(zero - lo)
+            fin = np.isfinite(hi)
+            if np.any(fin):
+                row = [zero] * n
+                row[i] = np.where(fin, -1.0, 0.0)
+                D.append(row)
+                de.append(np.where(fin, hi, 1.0))
+        else:
+            if lo > 0.0:
+                row = [0.0] * n
+                row[i] = 1.0
+                D.append(row)
+                de.append(-lo)
+            if hi < math.inf:
+                row = [0.0] * n
+                row[i] = -1.0
+                D.append(row)
+                de.append(hi)
+    if kind == MAX:
+        for i in range(3):
+            row = [zero] * n
+            row[i] = zero - 1.0
+            row[3] = zero + 1.0
+            D.append(row)
+            de.append(zero)
+    return ConicProblem(list(_C[kind]), a, al, B, be, D, de)
+
+
+def start_point(cones, kind, ops):
+    """Start where each finger holds its share alone: ``N_i = max(lo_i, |g_i| / w_i)``."""
+    N = []
+    for i in range(3):
+        g0, g1 = cones.g[i]
+        v = ops.maximum(cones.lo[i], ops.sqrt(g0 * g0 + g1 * g1) / cones.w[i])
+        v = ops.minimum(v, cones.hi[i])
+        N.append(v)
+    if kind == MAX:
+        N.append(ops.maximum(ops.maximum(N[0], N[1]), N[2]))
+    return N
+
+
+def _row_codes(cones, kind):
+    """Which linear rows :func:`grip_problem` made, as (element, index) in order."""
+    out = []
+    for i in range(3):
+        lo, hi = cones.lo[i], cones.hi[i]
+        if isinstance(lo, float):
+            if lo > 0.0:
+                out.append((LOWER, i))
+            if hi < math.inf:
+                out.append((UPPER, i))
+        else:
+            if np.any(lo > 0):
+                out.append((LOWER, i))
+            if np.any(np.isfinite(hi)):
+                out.append((UPPER, i))
+    if kind == MAX:
+        out += [(TOP, i) for i in range(3)]
+    return out
+
+
+#: Candidate elements, in the fixed order used to encode a pattern as a bit mask.
+ELEMENTS = tuple((t, i) for t in (SURFACE, APEX, LOWER, UPPER, TOP) for i in range(3))
+_BIT = {el: 1 << k for k, el in enumerate(ELEMENTS)}
+
+
+def encode(pattern):
+    """Bit mask of a pattern (see :data:`ELEMENTS`)."""
+    return sum(_BIT[el] for el in pattern)
+
+
+def decode(code):
+    """Pattern of a bit mask."""
+    return tuple(el for k, el in enumerate(ELEMENTS) if code >> k & 1)
+
+
+def guess_pattern(cones, kind, prob, x, Z, Zl, Sl, ops):
+    """Active set suggested by an interior-point solution, as bit masks.
+
+    A cone is inactive where its multiplier is negligible next to its slack, at its
+    apex where the slack is negligible next to the multiplier (only if ``lo_i = 0``), and
+    on its surface otherwise. A linear row is active where its multiplier exceeds its
+    slack. Returns the code (int, or int array).
+    """
+    code = 0 if not ops.batch else np.zeros(np.shape(x[0]), np.int64)
+    for i in range(3):
+        s0 = _cone_val(prob, i, x)[0]
+        z0 = Z[i][0]
+        q = z0 / (ops.abs(s0) + ops.abs(z0) + 1e-300)
+        apex = (q > 0.999) & (cones.lo[i] <= 0.0) if ops.batch else (
+            q > 0.999 and cones.lo[i] <= 0.0)
+        surf = (q >= 1e-3) & ~apex if ops.batch else (q >= 1e-3 and not apex)
+        code = code + ops.where(surf, _BIT[(SURFACE, i)], 0) + ops.where(apex, _BIT[(APEX, i)], 0)
+    for (el, r_) in zip(_row_codes(cones, kind), range(len(Zl))):
+        act = Zl[r_] > Sl[r_]
+        code = code + ops.where(act, _BIT[el], 0)
+    if ops.batch:
+        return code
+    return int(code)
+
+
+def _trim(pattern, n, lam=None):
+    """Drop elements until the pattern has at most ``n`` rows; apex implies its bound."""
+    pat = list(pattern)
+    # an apex already fixes N_i = 0: a lower bound on the same finger is redundant
+    for el in list(pat):
+        if el[0] == APEX and (LOWER, el[1]) in pat:
+            pat.remove((LOWER, el[1]))
+    while pattern_rows(pat) > n:
+        # prefer dropping bounds and top rows over cones
+        for typ in (TOP, UPPER, LOWER, SURFACE, APEX):
+            cand = [el for el in pat if el[0] == typ]
+            if cand:
+                pat.remove(cand[-1])
+                break
+    return tuple(pat)
+
+
+def _update(pattern, violated, negative, n):
+    """One primal active-set change: drop the negative multiplier, add the violation."""
+    pat = list(pattern)
+    if negative is not None:
+        el = pat.pop(negative)
+        if el[0] == APEX:        # the finger is needed: its cone touches, off the apex
+            pat.append((SURFACE, el[1]))
+    if violated is not None:
+        if violated[0] == SURFACE and (APEX, violated[1]) in pat:
+            return None
+        pat.append(violated)
+    pat = _trim(pat, n)
+    if pattern_rows(pat) not in (n, n - 1):
+        return None
+    return tuple(pat)
+
+
+def solve_scalar(cones, kind, *, warm=None, polish=True):
+    """One grasp: warm Newton if possible, else interior point plus Newton polish.
+
+    Parameters
+    ----------
+    cones : Cones
+        Float components.
+    kind : {'sum', 'max'}
+    warm : (pattern, x) or None
+        Active set and point of a previous solution.
+    polish : bool
+
+    Returns
+    -------
+    x : list of floats or None
+        Solution (``None``: the interior-point method did not converge, the problem is
+        probably infeasible).
+    pattern : tuple or None
+        Certified active set (``None`` if only the interior-point accuracy is reached).
+    iterations : int
+        Interior-point plus Newton iterations.
+    """
+    ops = SCALAR
+    n = 3 if kind == SUM else 4
+    its = 0
+    if warm is not None:
+        pattern, x = warm
+        for _ in range(3):
+            try:
+                x1, lam, it = newton(cones, kind, pattern, x, ops, max_iter=8)
+                its += it
+                ok, viol, neg = certify(cones, kind, pattern, x1, lam, ops)
+            except (ZeroDivisionError, ValueError, OverflowError):
+                break
+            if ok:
+                return x1, pattern, its
+            pattern = _update(pattern, viol, neg, n)
+            if pattern is None:
+                break
+            x = x1
+    prob = grip_problem(cones, kind, 0.0)
+    x0 = start_point(cones, kind, ops)
+    x, Z, Zl, Sl, err, it = ipm(prob, x0, ops)
+    its += it
+    if not err <= 1e-4:
+        return None, None, its
+    if not polish:
+        return (x if err <= 1e-6 else None), None, its
+    pattern = _trim(decode(guess_pattern(cones, kind, prob, x, Z, Zl, Sl, ops)), n)
+    xp = x
+    for _ in range(3):
+        if pattern_rows(pattern) not in (n, n - 1):
+            break
+        try:
+            x1, lam, it = newton(cones, kind, pattern, xp, ops)
+            its += it
+            ok, viol, neg = certify(cones, kind, pattern, x1, lam, ops)
+        except (ZeroDivisionError, ValueError, OverflowError):
+            break
+        if ok:
+            return x1, pattern, its
+        pattern = _update(pattern, viol, neg, n)
+        if pattern is None:
+            break
+        xp = x1
+    return (x if err <= 1e-6 else None), None, its
+
+
+# ------------------------------------------------------------------------------------
+# The min-max friction ratio (best effort, required friction)
+# ------------------------------------------------------------------------------------
+def _ratio_problem(cones, rho, d, zero):
+    """Phase-one problem of the ratio iteration, in homogeneous coordinates.
+
+    Variables ``x = (y_1, y_2, y_3, t)`` with ``N = y / tau`` and ``tau = 1 - sum(y)``, so
+    that the domain is compact and ``N`` at infinity (``tau = 0``) is included:
+
+        min t   s.t.  |tau g_i + G_i y| <= rho w_i y_i + t d_i,
+                      lo_i tau <= y_i <= hi_i tau,  tau >= 0.
+    """
+    batch = not isinstance(zero, float)
+    a, al, B, be = [], [], [], []
+    for i in range(3):
+        row = [zero, zero, zero, zero + d[i]]
+        row[i] = zero + rho * cones.w[i]
+        a.append(row)
+        al.append(zero)
+        B.append([[zero + cones.G[i][r][j] - cones.g[i][r] for j in range(3)] + [zero]
+                  for r in range(2)])
+        be.append([zero + cones.g[i][r] for r in range(2)])
+    D, de = [], []
+    for i in range(3):
+        lo, hi = cones.lo[i], cones.hi[i]
+        row = [zero + lo, zero + lo, zero + lo, zero]
+        row[i] = row[i] + 1.0
+        D.append(row)
+        de.append(zero - lo)
+        fin = np.isfinite(hi) if batch else hi < math.inf
+        if (np.any(fin) if batch else fin):
+            h = np.where(fin, hi, 0.0) if batch else hi
+            on = np.where(fin, 1.0, 0.0) if batch else 1.0
+            row = [zero - h, zero - h, zero - h, zero]
+            row[i] = row[i] - on
+            D.append(row)
+            de.append(np.where(fin, hi, 1.0) if batch else hi)
+    D.append([zero - 1.0, zero - 1.0, zero - 1.0, zero])
+    de.append(zero + 1.0)
+    return ConicProblem([0.0, 0.0, 0.0, 1.0], a, al, B, be, D, de)
+
+
+def ratios(cones, N, ops):
+    """``|f_i(N)| / (w_i N_i)`` (0 where ``f_i = 0``, inf where only ``N_i = 0``)."""
+    f = cones.friction(N)
+    out = []
+    for i in range(3):
+        r = ops.sqrt(f[i][0] * f[i][0] + f[i][1] * f[i][1])
+        den = cones.w[i] * N[i]
+        if ops.batch:
+            with np.errstate(all='ignore'):
+                q = np.where(r > 0, r / den, 0.0)
+            q = np.where((r > 0) & ~(den > 0), np.inf, q)
+        else:
+            q = (r / den if den > 0.0 else math.inf) if r > 0.0 else 0.0
+        out.append(q)
+    return out
+
+
+def _hom_ratio(cones, y, ops):
+    """Ratios at the homogeneous point ``y`` (``tau = 1 - sum y``)."""
+    tau = 1.0 - y[0] - y[1] - y[2]
+    out = []
+    for i in range(3):
+        G = cones.G[i]
+        f0 = tau * cones.g[i][0] + G[0][0] * y[0] + G[0][1] * y[1] + G[0][2] * y[2]
+        f1 = tau * cones.g[i][1] + G[1][0] * y[0] + G[1][1] * y[1] + G[1][2] * y[2]
+        r = ops.sqrt(f0 * f0 + f1 * f1)
+        den = cones.w[i] * y[i]
+        if ops.batch:
+            with np.errstate(all='ignore'):
+                q = np.where(r > 1e-14, r / den, 0.0)
+            q = np.where((r > 1e-14) & ~(den > 0), np.inf, q)
+        else:
+            q = (r / den if den > 0.0 else math.inf) if r > 1e-14 else 0.0
+        out.append(q)
+    return out, tau
+
+
+def min_max_ratio(cones, ops, *, warm=None, max_outer=12):
+    """``rho* = min over N in [lo, hi] of max_i |f_i(N)| / (w_i N_i)``.
+
+    Parameters
+    ----------
+    cones : Cones
+        ``w`` are the weights (friction coefficients ``mu_i``, or ones).
+    ops : _Ops
+    warm : (pattern, x) or None
+        Active set and ``x = (N, rho)`` of a previous solution (scalar mode).
+    max_outer : int
+        Dinkelbach iterations.
+
+    Returns
+    -------
+    rho : component
+        The minimum (an infimum approached as ``N -> inf`` when ``finite`` is false).
+    N : list of 3 components
+        A minimiser (``inf`` where ``finite`` is false).
+    finite : bool or bool array
+        ``False`` when the infimum is only approached as the forces grow without bound
+        (possible with ``hi = inf``).
+    pattern : tuple or None
+        (Scalar mode) certified active set of ``x = (N, rho)``, for a warm start.
+    iterations : int or int array
+
+    Notes
+    -----
+    The problem is quasi-convex. Generalised Dinkelbach iteration (Crouzeix, Ferland and
+    Schaible, 1985): with ``rho_k`` the worst ratio at the current point, solve the convex
+    phase-one problem of :func:`_ratio_problem` (scaled by the current denominators,
+    ``d_i = w_i y_i``); its optimum is negative iff a better point exists, and the worst
+    ratio at its solution is ``rho_{k+1} < rho_k``. It converges superlinearly. The
+    result is then polished by :func:`newton` on the KKT system in ``x = (N, rho)``; a
+    KKT point is the global minimum: with multipliers ``lam >= 0`` (not all zero by
+    ``sum lam_i w_i N_i = 1``), ``N*`` minimises the convex ``sum lam_i (|f_i| - rho* w_i
+    N_i)`` over the box, which is zero at ``N*`` and would be negative at any point with
+    all ratios below ``rho*``.
+    """
+    its = 0 if not ops.batch else np.zeros(np.shape(cones.w[0] + 0.0 * cones.g[0][0]), int)
+    if warm is not None and not ops.batch:
+        pattern, x = warm
+        try:
+            x1, lam, it = newton(cones, RATIO, pattern, x, ops, max_iter=8)
+            its += it
+            ok = certify(cones, RATIO, pattern, x1, lam, ops)[0]
+        except (ZeroDivisionError, ValueError, OverflowError):
+            ok = False
+        if ok:
+            return x1[3], x1[:3], True, pattern, its
+    zero = 0.0 * (cones.g[0][0] + cones.w[0])
+    N0 = start_point(cones, SUM, ops)
+    N0 = [ops.maximum(v, 1e-3) for v in N0]
+    tot = 1.0 + N0[0] + N0[1] + N0[2]
+    y = [v / tot for v in N0]
+    q, tau = _hom_ratio(cones, y, ops)
+    rho = ops.maximum(ops.maximum(q[0], q[1]), q[2])
+    rho = ops.where(rho < 1e30, rho, 1e30)
+    best_y = y
+    last = None
+    for _ in range(max_outer):
+        dmax = ops.maximum(ops.maximum(cones.w[0] * y[0], cones.w[1] * y[1]),
+                           cones.w[2] * y[2])
+        d = [ops.maximum(cones.w[i] * y[i], 1e-3 * dmax) + 1e-12 for i in range(3)]
+        prob = _ratio_problem(cones, rho, d, zero)
+        x, Z, Zl, Sl, err, it = ipm(prob, y + [zero], ops, tol=1e-11)
+        its = its + it
+        ynew = x[:3]
+        q, tau = _hom_ratio(cones, ynew, ops)
+        rnew = ops.maximum(ops.maximum(q[0], q[1]), q[2])
+        better = (rnew < rho) & np.isfinite(rnew) if ops.batch else (
+            rnew < rho and math.isfinite(rnew))
+        if ops.batch:
+            gain = np.where(better, rho - rnew, 0.0)
+            y = [np.where(better, a, b) for a, b in zip(ynew, y)]
+            rho = np.where(better, rnew, rho)
+            last = (prob, x, Z, Zl, Sl, better)
+            if not np.any(gain > 1e-12 * np.maximum(rho, 1e-12)):
+                break
+        else:
+            if better:
+                gain = rho - rnew
+                y, rho = ynew, rnew
+                last = (prob, x, Z, Zl, Sl)
+            else:
+                gain = 0.0
+            if not gain > 1e-12 * max(rho, 1e-12):
+                break
+    best_y = y
+    tau = 1.0 - best_y[0] - best_y[1] - best_y[2]
+    finite = tau > 1e-9 * ops.maximum(ops.maximum(best_y[0], best_y[1]), best_y[2])
+    # at infinity the value is that of the homogeneous part alone (tau = 0)
+    tot = best_y[0] + best_y[1] + best_y[2]
+    q, _ = _hom_ratio(cones, [v / tot for v in best_y], ops)
+    if ops.batch:
+        rho = np.where(finite, rho, np.maximum(np.maximum(q[0], q[1]), q[2]))
+    elif not finite:
+        rho = max(q)
+    if ops.batch:
+        with np.errstate(all='ignore'):
+            N = [np.where(finite, v / tau, np.inf) for v in best_y]
+        return rho, N, finite, None, its
+    N = [v / tau for v in best_y] if finite else [math.inf] * 3
+    pattern = None
+    if finite and last is not None:
+        pattern, xr = _polish_ratio(cones, N, rho, last)
+        if pattern is not None:
+            N, rho = xr[:3], xr[3]
+    return rho, N, finite, pattern, its
+
+
+def _polish_ratio(cones, N, rho, last):
+    """Newton polish of a Dinkelbach result (scalar mode); ``(None, None)`` on failure."""
+    ops = SCALAR
+    prob, x, Z, Zl, Sl = last
+    pat = []
+    for i in range(3):
+        s0 = _cone_val(prob, i, x)[0]
+        z0 = Z[i][0]
+        q = z0 / (abs(s0) + abs(z0) + 1e-300)
+        if q >= 1e-3:
+            pat.append((APEX, i) if (q > 0.999 and cones.lo[i] <= 0.0) else (SURFACE, i))
+    rows = []
+    for i in range(3):
+        rows.append((LOWER, i))
+        if cones.hi[i] < math.inf:
+            rows.append((UPPER, i))
+    for el, r_ in zip(rows, range(len(Zl))):
+        if Zl[r_] > Sl[r_] and not (el[0] == LOWER and (APEX, el[1]) in pat):
+            if el[0] == LOWER and cones.lo[el[1]] <= 0.0:
+                continue
+            pat.append(el)
+    pattern = _trim(tuple(pat), 4)
+    xp = list(N) + [rho]
+    for _ in range(3):
+        if pattern_rows(pattern) not in (3, 4):
+            return None, None
+        try:
+            x1, lam, it = newton(cones, RATIO, pattern, xp, ops)
+            ok, viol, neg = certify(cones, RATIO, pattern, x1, lam, ops)
+        except (ZeroDivisionError, ValueError, OverflowError):
+            return None, None
+        if ok:
+            return pattern, x1
+        pattern = _update(pattern, viol, neg, 4)
+        if pattern is None:
+            return None, None
+        xp = x1
+    return None, None
+
+
+# ------------------------------------------------------------------------------------
+# One actuator: N_1 = N_2 = N_3 (closed forms)
+# ------------------------------------------------------------------------------------
+def _equal_data(cones, ops):
+    """``f_i(t 1) = g_i + t a_i``: returns ``a_i``, the box ``[L, U]`` on ``t``."""
+    a = [[cones.G[i][r][0] + cones.G[i][r][1] + cones.G[i][r][2] for r in range(2)]
+         for i in range(3)]
+    L = ops.maximum(ops.maximum(cones.lo[0], cones.lo[1]), cones.lo[2])
+    U = ops.minimum(ops.minimum(cones.hi[0], cones.hi[1]), cones.hi[2])
+    return a, L, U
+
+
+def equal_forces(cones, ops):
+    """``min t`` s.t. ``|g_i + t a_i| <= w_i t``, ``t`` in ``[max lo, min hi]``.
+
+    In ``s = 1/t`` each cone is a convex quadratic inequality
+    ``|g_i|^2 s^2 + 2 g_i.a_i s + |a_i|^2 - w_i^2 <= 0``; the smallest ``t`` is one over
+    the largest feasible ``s``.
+
+    Returns
+    -------
+    t : component
+        The common force (NaN where infeasible).
+    feasible : bool or bool array
+    """
+    a, L, U = _equal_data(cones, ops)
+    with np.errstate(all='ignore'):
+        if ops.batch:
+            s_lo = np.where(np.isfinite(U), 1.0 / U, 0.0)
+            s_hi = np.where(L > 0, 1.0 / L, np.inf)
+        else:
+            s_lo = 1.0 / U if U < math.inf else 0.0
+            s_hi = 1.0 / L if L > 0.0 else math.inf
+        feas = (L <= U)
+        zero_ok = L <= 0.0
+        for i in range(3):
+            g0, g1 = cones.g[i]
+            a0, a1 = a[i]
+            gg = g0 * g0 + g1 * g1
+            ga = g0 * a0 + g1 * a1
+            aa = a0 * a0 + a1 * a1 - cones.w[i] * cones.w[i]
+            disc = ga * ga - gg * aa
+            sq = ops.sqrt(ops.maximum(disc, 0.0))
+            # roots of gg s^2 + 2 ga s + aa (gg > 0); numerically stable forms
+            if ops.batch:
+                pos = gg > 0
+                qq = -(ga + np.where(ga >= 0, sq, -sq))
+                r1 = np.where(qq != 0, aa / qq, 0.0)
+                r2 = np.where(pos, qq / np.where(pos, gg, 1.0), 0.0)
+                s1 = np.where(pos, np.minimum(r1, r2), -np.inf)
+                s2 = np.where(pos, np.maximum(r1, r2), np.inf)
+                ok_i = np.where(pos, disc >= 0, aa <= 0)
+                zero_ok = zero_ok & ~pos
+            else:
+                if gg > 0.0:
+                    qq = -(ga + (sq if ga >= 0.0 else -sq))
+                    r1 = aa / qq if qq != 0.0 else 0.0
+                    r2 = qq / gg
+                    s1, s2 = min(r1, r2), max(r1, r2)
+                    ok_i = disc >= 0.0
+                    zero_ok = False
+                else:
+                    s1, s2 = -math.inf, math.inf
+                    ok_i = aa <= 0.0
+            feas = feas & ok_i if ops.batch else (feas and ok_i)
+            s_lo = ops.maximum(s_lo, s1)
+            s_hi = ops.minimum(s_hi, s2)
+        if ops.batch:
+            feas = feas & (s_lo <= s_hi) & (s_hi > 0)
+            t = np.where(feas, np.where(np.isfinite(s_hi), 1.0 / s_hi, 0.0), np.nan)
+            t = np.where(feas & np.isinf(s_hi) & ~zero_ok, np.nan, t)
+            feas = feas & np.isfinite(t)
+            t = np.where(feas, np.maximum(t, L), np.nan)
+            return t, feas
+        feas = feas and s_lo <= s_hi and s_hi > 0.0
+        if not feas:
+            return math.nan, False
+        if s_hi == math.inf:
+            if not zero_ok:
+                return math.nan, False
+            return max(0.0, L), True
+        return max(1.0 / s_hi, L), True
+
+
+def min_max_ratio_1d(cones, ops):
+    """``min over t in [max lo, min hi] of max_i |g_i + t a_i| / (w_i t)``, exactly.
+
+    In ``s = 1/t`` the ratios ``|g_i s + a_i| / w_i`` are convex, so the minimum of
+    their maximum is at an end of the interval, at the minimiser of one of them, or
+    where two of them cross (roots of a quadratic); all candidates are evaluated.
+
+    Returns
+    -------
+    rho : component
+    t : component
+        The minimiser (``inf`` where the infimum is only approached as ``t -> inf``).
+    """
+    a, L, U = _equal_data(cones, ops)
+    batch = ops.batch
+    with np.errstate(all='ignore'):
+        if batch:
+            s_min = np.where(np.isfinite(U), 1.0 / U, 0.0)
+            s_max = np.where(L > 0, 1.0 / L, np.inf)
+        else:
+            s_min = 1.0 / U if U < math.inf else 0.0
+            s_max = 1.0 / L if L > 0.0 else math.inf
+        # phi_i(s)^2 = A_i s^2 + 2 B_i s + C_i
+        A, Bq, C = [], [], []
+        for i in range(3):
+            g0, g1 = cones.g[i]
+            a0, a1 = a[i]
+            w2 = cones.w[i] * cones.w[i]
+            A.append((g0 * g0 + g1 * g1) / w2)
+            Bq.append((g0 * a0 + g1 * a1) / w2)
+            C.append((a0 * a0 + a1 * a1) / w2)
+        cands = [s_min, s_max]
+        for i in range(3):
+            cands.append(ops.where(A[i] > 0, -Bq[i] / A[i], s_min) if batch else (
+                -Bq[i] / A[i] if A[i] > 0.0 else s_min))
+        for i in range(3):
+            for j in range(i + 1, 3):
+                qa, qb, qc = A[i] - A[j], Bq[i] - Bq[j], C[i] - C[j]
+                disc = qb * qb - qa * qc
+                sq = ops.sqrt(ops.maximum(disc, 0.0))
+                if batch:
+                    lin = np.abs(qa) <= 1e-14 * (np.abs(A[i]) + np.abs(A[j]) + 1e-300)
+                    r_lin = np.where(qb != 0, -qc / (2.0 * qb), s_min)
+                    r1 = np.where(lin, r_lin, (-qb + sq) / np.where(lin, 1.0, qa))
+                    r2 = np.where(lin, r_lin, (-qb - sq) / np.where(lin, 1.0, qa))
+                    r1 = np.where(disc >= 0, r1, s_min)
+                    r2 = np.where(disc >= 0, r2, s_min)
+                else:
+                    if disc < 0.0:
+                        continue
+                    if abs(qa) <= 1e-14 * (abs(A[i]) + abs(A[j]) + 1e-300):
+                        if qb == 0.0:
+                            continue
+                        r1 = r2 = -qc / (2.0 * qb)
+                    else:
+                        r1, r2 = (-qb + sq) / qa, (-qb - sq) / qa
+                cands += [r1, r2]
+        best = None
+        best_s = None
+        for s in cands:
+            s = ops.minimum(ops.maximum(s, s_min), s_max)
+            worst = None
+            for i in range(3):
+                if batch:
+                    v = np.where(np.isinf(s), np.where(A[i] > 0, np.inf,
+                                                       np.sqrt(np.maximum(C[i], 0.0))),
+                                 np.sqrt(np.maximum(A[i] * s * s + 2 * Bq[i] * s + C[i], 0.0)))
+                else:
+                    if s == math.inf:
+                        v = math.inf if A[i] > 0.0 else math.sqrt(max(C[i], 0.0))
+                    else:
+                        v = math.sqrt(max(A[i] * s * s + 2.0 * Bq[i] * s + C[i], 0.0))
+                worst = v if worst is None else ops.maximum(worst, v)
+            if best is None:
+                best, best_s = worst, s
+            elif batch:
+                take = worst < best
+                best = np.where(take, worst, best)
+                best_s = np.where(take, s, best_s)
+            elif worst < best:
+                best, best_s = worst, s
+        if batch:
+            t = np.where(best_s > 0, 1.0 / best_s, np.inf)
+        else:
+            t = 1.0 / best_s if best_s > 0.0 else math.inf
+        return best, t
+
+
+# ------------------------------------------------------------------------------------
+# Batches
+# ------------------------------------------------------------------------------------
+def _take(c, idx):
+    """Components ``c`` (nested lists of arrays/floats) restricted to members ``idx``."""
+    if isinstance(c, list):
+        return [_take(v, idx) for v in c]
+    if isinstance(c, np.ndarray):
+        return c[idx]
+    return c
+
+
+def cones_subset(cones, idx):
+    """Return the :class:`Cones` of the members ``idx``."""
+    return Cones(_take(cones.g, idx), _take(cones.G, idx), _take(cones.w, idx),
+                 _take(cones.lo, idx), _take(cones.hi, idx))
+
+
+def polish_batch(cones, kind, codes, x, *, max_iter=20):
+    """Newton on each member's active set (grouped by pattern) and certify.
+
+    Parameters
+    ----------
+    cones : Cones
+        Array components, ``B`` members.
+    kind : {'sum', 'max', 'ratio'}
+    codes : int array (B,)
+        Pattern codes (:func:`encode`).
+    x : list of n arrays (B,)
+        Starting points.
+
+    Returns
+    -------
+    x : list of n arrays
+        Polished points (the input where not certified).
+    ok : bool array (B,)
+        Certified.
+    iterations : int array (B,)
+    """
+    n = len(_C[kind])
+    x = [np.array(v, dtype=float) for v in x]
+    ok = np.zeros(codes.shape, bool)
+    its = np.zeros(codes.shape, int)
+    with np.errstate(all='ignore'):
+        for code in np.unique(codes):
+            pattern = decode(int(code))
+            if pattern_rows(pattern) not in (n, n - 1):
+                continue
+            idx = np.nonzero(codes == code)[0]
+            sub = cones_subset(cones, idx)
+            xs = [v[idx] for v in x]
+            xn, lam, it = newton(sub, kind, pattern, xs, BATCH, max_iter=max_iter)
+            good = certify(sub, kind, pattern, xn, lam, BATCH)[0]
+            sel = idx[good]
+            for j in range(n):
+                x[j][sel] = xn[j][good]
+            ok[sel] = True
+            its[idx] += it
+    return x, ok, its
+
+
+def guess_codes_batch(cones, kind, prob, x, Z, Zl, Sl):
+    """Pattern codes from an interior-point solution, trimmed to ``n`` rows."""
+    n = len(_C[kind])
+    codes = guess_pattern(cones, kind, prob, x, Z, Zl, Sl, BATCH)
+    out = np.empty_like(codes)
+    cache = {}
+    for code in np.unique(codes):
+        c = int(code)
+        if c not in cache:
+            cache[c] = encode(_trim(decode(c), n))
+        out[codes == code] = cache[c]
+    return out
+
+
+def solve_batch(cones, kind, *, warm=None):
+    """Solve a batch: warm Newton where given, else interior point and polish.
+
+    Parameters
+    ----------
+    cones : Cones
+        Array components.
+    kind : {'sum', 'max'}
+    warm : (codes, x) or None
+        Pattern codes (``-1``: none) and points of previous solutions.
+
+    Returns
+    -------
+    x : list of n arrays
+    solved : bool array
+        A solution was found (certified, or interior point with small error).
+    codes : int array
+        Certified pattern codes (``-1`` where not certified).
+    iterations : int array
+    """
+    n = 3 if kind == SUM else 4
+    B = np.shape(cones.w[0] + 0.0 * cones.g[0][0])[0]
+    x = [np.full(B, np.nan) for _ in range(n)]
+    solved = np.zeros(B, bool)
+    codes = np.full(B, -1, np.int64)
+    its = np.zeros(B, int)
+    if warm is not None:
+        wcodes, wx = warm
+        have = wcodes >= 0
+        if np.any(have):
+            idx = np.nonzero(have)[0]
+            sub = cones_subset(cones, idx)
+            xs, ok, it = polish_batch(sub, kind, wcodes[idx], [v[idx] for v in wx],
+                                      max_iter=8)
+            its[idx] += it
+            sel = idx[ok]
+            for j in range(n):
+                x[j][sel] = xs[j][ok]
+            solved[sel] = True
+            codes[sel] = wcodes[sel]
+    rest = np.nonzero(~solved)[0]
+    if rest.size:
+        sub = cones_subset(cones, rest)
+        prob = grip_problem(sub, kind, np.zeros(rest.size))
+        x0 = start_point(sub, kind, BATCH)
+        xi, Z, Zl, Sl, err, it = ipm(prob, x0, BATCH)
+        its[rest] += it
+        near = err <= 1e-4
+        gc = guess_codes_batch(sub, kind, prob, xi, Z, Zl, Sl)
+        gc = np.where(near, gc, -1)
+        xp, ok, it = polish_batch(sub, kind, np.where(near, gc, 0), xi)
+        ok &= near
+        its[rest] += it
+        for j in range(n):
+            x[j][rest] = np.where(ok, xp[j], xi[j])
+        acc = ok | (err <= 1e-6)
+        solved[rest] = acc
+        codes[rest] = np.where(ok, gc, -1)
+        for j in range(n):
+            x[j][rest[~acc]] = np.nan
+    return x, solved, codes, its

@@ -1,0 +1,564 @@
+"""Minimum normal forces: the grip-force problem with exact friction cones.
+
+With the decomposition of :class:`~grasp_friction_node.Grasp` (eq. 11), the friction
+finger ``i`` must supply is affine in the normal forces,
+``F_i(N) = -P_i(Phi) - sum_j N_j P_i(nu_j)``; in the tangent frame of finger ``i`` its
+force is ``f_i(N) = g_i + G_i N`` (:meth:`Grasp.friction_affine`). The squeeze changes the
+equilibrium, so ``N_i = |P_i(Phi)| / mu`` is not the answer in general. This module solves,
+exactly (second-order cones, no linearised pyramid),
+
+    minimise   objective(N)
+    subject to |F_i(N)| <= (mu_i / s) N_i,   N_min <= N_i <= N_max,   i = 1, 2, 3,
+
+with ``objective`` one of
+
+- ``'sum'`` (default): least total squeeze ``N_1 + N_2 + N_3``;
+- ``'max'``: least largest force ``max_i N_i``; the minimiser is not unique in general
+  (only the largest force is fixed), so among the minimisers the one with the least total
+  is returned (lexicographic ``(max, sum)``);
+- ``'equal'``: one actuator, ``N_1 = N_2 = N_3``.
+
+Definitions (see ``docs/grip.md`` for the reasoning):
+
+- ``friction_use_i = |F_i| / (mu_i N_i)``: the fraction of the friction available at
+  finger ``i`` (physical coefficient, no safety factor) that the grip uses; ``0`` for an
+  idle finger (``N_i = 0`` and ``F_i = 0``).
+- ``slip_margin_i = 1 - friction_use_i``: how far finger ``i`` is from slipping, as the
+  fraction of its friction still unused. ``1``: no friction needed; ``0``: on the verge of
+  slipping; negative: slipping. An optimal grip has ``slip_margin_i >= 1 - 1/s``, with
+  equality at every finger whose cone constraint is active. Dimensionless, so it compares
+  fingers and loads of any size, and it is exactly the quantity the safety factor bounds.
+- ``required_mu``: the smallest common friction coefficient ``mu`` with which the load can
+  be held within the force limits (safety factor 1): the minimum over the allowed forces
+  of ``max_i |F_i| / N_i``. ``0`` where any ``mu > 0`` will do with enough squeeze (the
+  infimum, approached as the forces grow). With the safety factor, the problem is
+  feasible for a common ``mu`` iff ``mu / s >= required_mu``. For ``'equal'`` the forces
+  are restricted to equal ones.
+- Best effort: when no forces satisfy every cone (``status == 'infeasible'``), the forces
+  returned are those within the limits that minimise the worst ratio
+  ``|F_i| / (mu_i N_i)``; ``best_effort`` is ``True``. With ``max_force = inf`` that
+  minimum may only be approached as the forces grow without bound; then there is no finite
+  least-bad command and the forces are NaN (set ``max_force``).
+- Feasibility tolerance: let ``rho*`` be the minimum over the allowed forces of
+  ``max_i |F_i| / ((mu_i / s) N_i)``; the problem is feasible iff ``rho* <= 1``. Members
+  with ``|rho* - 1| <= FEASIBILITY_TOLERANCE`` are on the boundary and may be reported
+  either way; elsewhere the status is exact.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from . import _socp
+from .errors import GraspError
+
+#: The objectives :func:`min_normal_forces` offers.
+OBJECTIVES = ('sum', 'max', 'equal')
+
+#: Relative width of the feasibility boundary: see the module docstring.
+FEASIBILITY_TOLERANCE = 1e-7
+
+#: Status strings.
+OPTIMAL, INFEASIBLE, INVALID = 'optimal', 'infeasible', 'invalid'
+
+# Cone constraints of a returned optimal solution hold to this relative tolerance.
+_CONE_TOL = 1e-10
+
+
+@dataclass(frozen=True)
+class GripResult:
+    """Minimum normal forces for one grasp or a batch (leading axes ``...``).
+
+    Attributes
+    ----------
+    normal_forces : ndarray, shape (..., 3)
+        ``N_i`` [N]; best-effort forces where infeasible (see ``best_effort``).
+    friction_wrenches : ndarray, shape (..., 3, 6)
+        ``F_i`` at those forces [N, N·m], moment about the frame origin, so that
+        ``load + sum_i N_i nu_i + sum_i F_i = 0`` (eq. 2).
+    status : str or ndarray of str, shape (...)
+        ``'optimal'``, ``'infeasible'`` (best-effort forces), or ``'invalid'`` (a batch
+        member whose grasp is not OK; its numbers are NaN).
+    slip_margin : ndarray, shape (..., 3)
+        ``1 - |F_i| / (mu_i N_i)``: fraction of finger ``i``'s friction left unused
+        (0: about to slip; negative: slipping).
+    friction_use : ndarray, shape (..., 3)
+        ``|F_i| / (mu_i N_i)`` (0 for an idle finger).
+    required_mu : float or ndarray, shape (...)
+        Smallest common friction coefficient that holds the load within the force limits
+        (safety factor 1; 0 if any ``mu > 0`` does with enough squeeze).
+    best_effort : bool or ndarray of bool, shape (...)
+        The forces are the least-bad command of an infeasible problem.
+    iterations : int or ndarray of int, shape (...)
+        Solver iterations (interior-point plus Newton steps).
+    objective : str
+        The objective solved.
+    warm_start : object
+        Pass as ``warm_start`` to the next call (same grasp, nearby load) to start from
+        this solution.
+    """
+
+    normal_forces: np.ndarray
+    friction_wrenches: np.ndarray
+    status: object
+    slip_margin: np.ndarray
+    friction_use: np.ndarray
+    required_mu: object
+    best_effort: object
+    iterations: object
+    objective: str
+    warm_start: object = None
+
+
+class _Warm:
+    """Warm-start token: the previous solution's active sets and points."""
+
+    __slots__ = ('shape', 'objective', 'main', 'ratio')
+
+    def __init__(self, shape, objective, main, ratio):
+        self.shape = shape
+        self.objective = objective
+        self.main = main        # single: (pattern, x scaled to N) or None; batch: (codes, x)
+        self.ratio = ratio      # single: (pattern, x = (N, rho)) or None
+
+    def __repr__(self):
+        """Short description."""
+        return f'<grip warm start, shape={self.shape}, objective={self.objective!r}>'
+
+
+# ------------------------------------------------------------------------------------
+# Argument checks
+# ------------------------------------------------------------------------------------
+def _per_finger(value, name, shape):
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise GraspError(f'Expected `{name}` to be a number or an array of numbers, '
+                         f'got {value!r}.') from None
+    try:
+        return np.broadcast_to(arr if arr.ndim else arr[()], shape + (3,)) if arr.ndim \
+            else np.broadcast_to(arr, shape + (3,))
+    except ValueError:
+        raise GraspError(f'Expected `{name}` to be a scalar or to broadcast to '
+                         f'{shape + (3,)}, got shape {arr.shape}.') from None
+
+
+def _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start):
+    if not isinstance(objective, str) or objective not in OBJECTIVES:
+        raise GraspError(f'Unknown `objective` {objective!r}; expected one of '
+                         f'{", ".join(map(repr, OBJECTIVES))}.')
+    shape = grasp.shape
+    mu = _per_finger(mu, 'mu', shape)
+    if not (np.isfinite(mu).all() and (mu > 0).all()):
+        bad = mu[~(np.isfinite(mu) & (mu > 0))].ravel()[0]
+        raise GraspError(f'`mu` must be finite and > 0, got {bad!r}.')
+    try:
+        s = float(safety_factor)
+    except (TypeError, ValueError):
+        raise GraspError(f'Expected `safety_factor` to be a number, got '
+                         f'{safety_factor!r}.') from None
+    if not (math.isfinite(s) and s >= 1.0):
+        raise GraspError(f'`safety_factor` must be finite and >= 1, got {s!r}.')
+    lo = _per_finger(min_force, 'min_force', shape)
+    hi = _per_finger(max_force, 'max_force', shape)
+    if not (np.isfinite(lo).all() and (lo >= 0).all()):
+        bad = lo[~(np.isfinite(lo) & (lo >= 0))].ravel()[0]
+        raise GraspError(f'`min_force` must be finite and >= 0, got {bad!r}.')
+    if np.isnan(hi).any() or not (hi > 0).all():
+        bad = hi[~(hi > 0)].ravel()[0]
+        raise GraspError(f'`max_force` must be > 0 (inf allowed), got {bad!r}.')
+    if (lo > hi).any():
+        raise GraspError(f'`min_force` must not exceed `max_force`, got '
+                         f'{lo[lo > hi].ravel()[0]!r} > {hi[lo > hi].ravel()[0]!r}.')
+    if warm_start is not None and not isinstance(warm_start, _Warm):
+        raise GraspError('`warm_start` must be None or the `warm_start` of a previous '
+                         f'GripResult, got {type(warm_start).__name__}.')
+    return mu, s, lo, hi
+
+
+# ------------------------------------------------------------------------------------
+# Public entry point
+# ------------------------------------------------------------------------------------
+def min_normal_forces(grasp, load, mu, *, safety_factor=1.0, min_force=0.0,
+                      max_force=math.inf, objective='sum', warm_start=None):
+    """Smallest normal forces that hold ``load`` without slipping, exact friction cones.
+
+    Parameters
+    ----------
+    grasp : Grasp
+        One grasp or a batch (shape ``(...)``).
+    load : array-like, shape (6,) or (..., 6)
+        External wrench ``Phi`` on the object [N, N·m], moment about the frame origin;
+        broadcast over the batch.
+    mu : float or array-like, shape (3,) or (..., 3)
+        Friction coefficient, one for all fingers or one each; finite and > 0.
+    safety_factor : float
+        ``s >= 1``: the cones are ``|F_i| <= (mu_i / s) N_i``.
+    min_force, max_force : float or array-like, shape (3,) or (..., 3)
+        Limits on each ``N_i`` [N]; ``0 <= min_force <= max_force``, ``max_force`` may be
+        ``inf``.
+    objective : {'sum', 'max', 'equal'}
+        What to minimise (see the module docstring).
+    warm_start : object, optional
+        ``GripResult.warm_start`` of a previous call on the same grasp (any load): the
+        solver starts from that solution's active set, which is much faster when the
+        load has changed little. The answer does not depend on it.
+
+    Returns
+    -------
+    GripResult
+
+    Raises
+    ------
+    GraspError
+        A bad argument (the message names it), including a bad ``load``; or, for a single
+        grasp, a grasp whose status is not OK.
+
+    Examples
+    --------
+    The paper's Example 2: a unit cylinder held at 120 degrees, its weight 10 N along -z.
+    Each finger carries a third of the weight by friction, so ``N_i = (10/3) / mu``:
+
+    >>> import numpy as np
+    >>> from grasp_friction_node import Grasp
+    >>> a = np.radians([0, 120, 240])
+    >>> p = np.stack([np.cos(a), np.sin(a), 0 * a], axis=1)
+    >>> r = min_normal_forces(Grasp(p, -p), [0, 0, -10, 0, 0, 0], 0.5)
+    >>> r.status, r.normal_forces.round(6)
+    ('optimal', array([6.666667, 6.666667, 6.666667]))
+    """
+    mu, s, lo, hi = _check(grasp, mu, safety_factor, min_force, max_force, objective,
+                           warm_start)
+    if warm_start is not None and (warm_start.shape != grasp.shape
+                                   or warm_start.objective != objective):
+        warm_start = None
+    if not grasp.shape:
+        return _single(grasp, load, mu, s, lo, hi, objective, warm_start)
+    return _batch(grasp, load, mu, s, lo, hi, objective, warm_start)
+
+
+# ------------------------------------------------------------------------------------
+# One grasp (Python floats)
+# ------------------------------------------------------------------------------------
+def _single(grasp, load, mu, s, lo, hi, objective, warm):
+    g, G = grasp.friction_affine(load)
+    g = g.tolist()
+    G = G.tolist()
+    mu = mu.tolist()
+    lo = lo.tolist()
+    hi = hi.tolist()
+    k = [m / s for m in mu]
+    F0 = max(max(math.hypot(*gi) for gi in g), max(lo))
+    its = 0
+    if F0 == 0.0:
+        # no load and no minimum force: nothing to hold
+        N = [0.0, 0.0, 0.0]
+        status, best = OPTIMAL, False
+        required = 0.0
+        main_w, ratio_w = None, None
+    else:
+        sc = 1.0 / F0
+        gs = [[v * sc for v in gi] for gi in g]
+        los = [v * sc for v in lo]
+        his = [v * sc for v in hi]
+        cones = _socp.Cones(gs, G, k, los, his)
+        ratio_warm = None
+        if warm is not None and warm.ratio is not None:
+            pat, xr = warm.ratio
+            ratio_warm = (pat, [xr[0] * sc, xr[1] * sc, xr[2] * sc, xr[3]])
+        main_w = None
+        if objective == 'equal':
+            t, feas = _socp.equal_forces(cones, _socp.SCALAR)
+            N = [t, t, t] if feas else None
+            if N is not None and not _cones_hold(cones, N):
+                N = None
+        else:
+            mw = None
+            if warm is not None and warm.main is not None:
+                pat, xw = warm.main
+                mw = (pat, [v * sc for v in xw])
+            N, pat, its = _solve_main(cones, objective, mw)
+            if N is not None:
+                main_w = (pat, [v * F0 for v in N]) if pat is not None else None
+                N = N[:3]
+        if N is not None:
+            status, best = OPTIMAL, False
+        # feasibility (and best effort) from the min-max ratio with weights mu/s
+        if N is None:
+            rho, Nr, finite, rpat, it = _ratio(cones, k, objective, None)
+            its += it
+            if rho <= 1.0 + FEASIBILITY_TOLERANCE and finite:
+                N = Nr
+                status, best = OPTIMAL, False
+            else:
+                status, best = INFEASIBLE, True
+                # best effort: weights mu_i (physical friction); same minimiser if common
+                if max(mu) == min(mu):
+                    N = Nr if finite else [math.nan] * 3
+                else:
+                    rho_b, Nb, fin_b, _, it = _ratio(cones, mu, objective, None)
+                    its += it
+                    N = Nb if fin_b else [math.nan] * 3
+        # required friction: common coefficient, safety factor 1
+        rho1, N1, _, rpat, it = _ratio(cones, [1.0, 1.0, 1.0], objective, ratio_warm)
+        its += it
+        required = rho1
+        ratio_w = None
+        if rpat is not None:
+            ratio_w = (rpat, [N1[0] * F0, N1[1] * F0, N1[2] * F0, rho1])
+        N = [v * F0 for v in N]
+    return _finish_single(grasp, load, g, G, N, mu, status, best, required, its,
+                          objective, _Warm((), objective, main_w, ratio_w))
+
+
+def _ratio(cones, w, objective, warm):
+    """Min-max ratio with weights ``w`` on the scaled cones (see :func:`_socp.min_max_ratio`)."""
+    c = _socp.Cones(cones.g, cones.G, list(w), cones.lo, cones.hi)
+    if objective == 'equal':
+        rho, t = _socp.min_max_ratio_1d(c, _socp.SCALAR)
+        finite = t < math.inf
+        return rho, [t, t, t], finite, None, 0
+    return _socp.min_max_ratio(c, _socp.SCALAR, warm=warm)
+
+
+def _cones_hold(cones, N, tol=_CONE_TOL):
+    """Every cone holds at ``N`` to ``tol`` relative."""
+    f = cones.friction(N)
+    scale = max(1.0, max(abs(v) for v in N))
+    for i in range(3):
+        if math.hypot(*f[i]) - cones.w[i] * N[i] > tol * scale:
+            return False
+        if N[i] < cones.lo[i] - tol * scale or N[i] > cones.hi[i] + tol * scale:
+            return False
+    return True
+
+
+def _solve_main(cones, objective, warm):
+    """``sum`` or lexicographic ``(max, sum)``; returns (x, pattern, iterations)."""
+    if objective == 'sum':
+        x, pat, its = _socp.solve_scalar(cones, _socp.SUM, warm=warm)
+        if x is not None and pat is None and not _cones_hold(cones, x):
+            x = None
+        return x, pat, its
+    # stage 1: least largest force
+    w1 = None
+    if warm is not None and len(warm[1]) == 4:
+        w1 = warm
+    x, pat, its = _socp.solve_scalar(cones, _socp.MAX, warm=w1)
+    if x is None:
+        return None, None, its
+    t = max(x[:3])
+    # stage 2: least total among the least-largest: 'sum' with N <= t
+    hi2 = [min(h, t) for h in cones.hi]
+    c2 = _socp.Cones(cones.g, cones.G, cones.w, cones.lo, hi2)
+    w2 = None
+    if pat is not None:
+        p2 = []
+        for el in pat:
+            if el[0] == _socp.TOP:
+                if (_socp.UPPER, el[1]) not in p2:
+                    p2.append((_socp.UPPER, el[1]))
+            else:
+                p2.append(el)
+        p2 = _socp._trim(tuple(p2), 3)
+        if _socp.pattern_rows(p2) in (2, 3):
+            w2 = (p2, x[:3])
+    x2, pat2, it2 = _socp.solve_scalar(c2, _socp.SUM, warm=w2)
+    its += it2
+    if x2 is not None and pat2 is not None:
+        return list(x2) + [t], pat, its
+    if pat is None and not _cones_hold(cones, x[:3]):
+        return None, None, its
+    return x, pat, its
+
+
+def _finish_single(grasp, load, g, G, N, mu, status, best, required, its, objective,
+                   warm):
+    T = grasp.tangent_frames
+    P = grasp.points
+    Narr = np.array(N, dtype=float)
+    f = np.asarray(g) + np.einsum('iaj,j->ia', np.asarray(G), Narr)
+    force = np.einsum('ia,iad->id', f, T)
+    W = np.concatenate([force, np.cross(P, force)], axis=-1)
+    use = _use(np.linalg.norm(f, axis=-1), np.asarray(mu) * Narr)
+    return GripResult(normal_forces=Narr, friction_wrenches=W, status=status,
+                      slip_margin=1.0 - use, friction_use=use, required_mu=float(required),
+                      best_effort=bool(best), iterations=int(its), objective=objective,
+                      warm_start=warm)
+
+
+def _use(fnorm, cap):
+    with np.errstate(all='ignore'):
+        use = np.where(fnorm > 0, fnorm / cap, 0.0)
+    return np.where((fnorm > 0) & ~(cap > 0), np.inf, use)
+
+
+# ------------------------------------------------------------------------------------
+# Batches (numpy arrays)
+# ------------------------------------------------------------------------------------
+def _batch(grasp, load, mu, s, lo, hi, objective, warm):
+    shape = grasp.shape
+    g, G = grasp.friction_affine(load)
+    B = int(np.prod(shape))
+    g = g.reshape(B, 3, 2)
+    G = G.reshape(B, 3, 2, 3)
+    mu = np.ascontiguousarray(mu.reshape(B, 3))
+    lo = np.ascontiguousarray(lo.reshape(B, 3))
+    hi = np.ascontiguousarray(hi.reshape(B, 3))
+    ok = (np.asarray(grasp.status).reshape(B) == 0) & np.isfinite(g).all(axis=(1, 2)) \
+        & np.isfinite(G).all(axis=(1, 2, 3))
+    N = np.full((B, 3), np.nan)
+    status = np.full(B, INVALID, dtype=object)
+    best = np.zeros(B, bool)
+    required = np.full(B, np.nan)
+    its = np.zeros(B, int)
+    codes = np.full(B, -1, np.int64)
+    xwarm = np.full((B, 4), np.nan)
+    gn = np.linalg.norm(g, axis=-1)
+    F0 = np.maximum(gn.max(axis=-1), lo.max(axis=-1))
+    idle = ok & (F0 == 0)
+    N[idle] = 0.0
+    status[idle] = OPTIMAL
+    required[idle] = 0.0
+    work = np.nonzero(ok & (F0 > 0))[0]
+    if work.size:
+        sc = 1.0 / F0[work]
+        gs = g[work] * sc[:, None, None]
+        k = mu[work] / s
+
+        def comps(gw, Gw, w, lw, h):
+            return _socp.Cones([[gw[:, i, a] for a in range(2)] for i in range(3)],
+                               [[[Gw[:, i, a, j] for j in range(3)] for a in range(2)]
+                                for i in range(3)],
+                               [w[:, i] for i in range(3)], [lw[:, i] for i in range(3)],
+                               [h[:, i] for i in range(3)])
+        los = lo[work] * sc[:, None]
+        his = hi[work] * sc[:, None]
+        cones = comps(gs, G[work], k, los, his)
+        Nw = np.full((work.size, 3), np.nan)
+        solved = np.zeros(work.size, bool)
+        with np.errstate(all='ignore'):
+            if objective == 'equal':
+                t, feas = _socp.equal_forces(cones, _socp.BATCH)
+                Nw[feas] = t[feas, None]
+                solved = feas
+            else:
+                wm = None
+                if warm is not None and warm.main is not None:
+                    wc, wx = warm.main
+                    wx = wx[work] * np.where(np.arange(wx.shape[1]) < 4, 1.0, 1.0)
+                    wm = (wc[work], [wx[:, j] * sc for j in range(wx.shape[1])])
+                x, solved, cw, it = _batch_main(cones, objective, wm)
+                its[work] += it
+                Nw = np.stack(x[:3], axis=-1)
+                codes[work] = cw
+                xwarm[work, :len(x)] = np.stack(x, axis=-1) * F0[work, None]
+            st = np.where(solved, OPTIMAL, INFEASIBLE).astype(object)
+            bw = np.zeros(work.size, bool)
+            rest = np.nonzero(~solved)[0]
+            if rest.size:
+                sub = _socp.cones_subset(cones, rest)
+                rho, Nr, fin, it = _batch_ratio(sub, [v[rest] for v in cones.w], objective)
+                its[work[rest]] += it
+                feas = (rho <= 1.0 + FEASIBILITY_TOLERANCE) & fin
+                Nw[rest[feas]] = Nr[feas]
+                st[rest[feas]] = OPTIMAL
+                inf = ~feas
+                common = (mu[work[rest]].max(axis=-1) == mu[work[rest]].min(axis=-1))
+                use_same = inf & common
+                Nw[rest[use_same]] = np.where(fin[use_same, None], Nr[use_same], np.nan)
+                other = np.nonzero(inf & ~common)[0]
+                if other.size:
+                    sub2 = _socp.cones_subset(sub, other)
+                    mw = mu[work[rest[other]]]
+                    rb, Nb, fb, it = _batch_ratio(sub2, [mw[:, i] for i in range(3)],
+                                                  objective)
+                    its[work[rest[other]]] += it
+                    Nw[rest[other]] = np.where(fb[:, None], Nb, np.nan)
+                bw[rest[inf]] = True
+            ones = np.ones(work.size)
+            rho1, _, _, it = _batch_ratio(cones, [ones, ones, ones], objective)
+            its[work] += it
+        N[work] = Nw * F0[work, None]
+        status[work] = st
+        best[work] = bw
+        required[work] = rho1
+    Tf = grasp.tangent_frames.reshape(B, 3, 2, 3)
+    P = grasp.points.reshape(B, 3, 3)
+    with np.errstate(all='ignore'):
+        f = g + np.einsum('biaj,bj->bia', G, N)
+        force = np.einsum('bia,biad->bid', f, Tf)
+        W = np.concatenate([force, np.cross(P, force)], axis=-1)
+        use = _use(np.linalg.norm(f, axis=-1), mu * N)
+    bad = status == INVALID
+    W[bad] = np.nan
+    use[bad] = np.nan
+    warm_out = _Warm(shape, objective, (codes, xwarm), None)
+    return GripResult(normal_forces=N.reshape(shape + (3,)),
+                      friction_wrenches=W.reshape(shape + (3, 6)),
+                      status=status.astype(str).reshape(shape),
+                      slip_margin=(1.0 - use).reshape(shape + (3,)),
+                      friction_use=use.reshape(shape + (3,)),
+                      required_mu=required.reshape(shape), best_effort=best.reshape(shape),
+                      iterations=its.reshape(shape), objective=objective,
+                      warm_start=warm_out)
+
+
+def _batch_main(cones, objective, warm):
+    """Batch ``sum`` or lexicographic ``(max, sum)``: (x list, solved, codes, its)."""
+    if objective == 'sum':
+        x, solved, codes, its = _socp.solve_batch(cones, _socp.SUM, warm=warm)
+        solved &= _cones_hold_batch(cones, x) | (codes >= 0)
+        return x, solved, codes, its
+    if warm is not None:
+        wc, wx = warm
+        warm = (wc, wx[:4]) if len(wx) >= 4 else None
+    x, solved, codes, its = _socp.solve_batch(cones, _socp.MAX, warm=warm)
+    t = np.maximum(np.maximum(x[0], x[1]), x[2])
+    hi2 = [np.minimum(h, np.where(solved, t, np.inf)) for h in cones.hi]
+    c2 = _socp.Cones(cones.g, cones.G, cones.w, cones.lo, hi2)
+    # stage 2 from the stage-1 active sets (top rows become upper limits)
+    c2codes = np.full(codes.shape, -1, np.int64)
+    for code in np.unique(codes[codes >= 0]):
+        p2 = []
+        for el in _socp.decode(int(code)):
+            if el[0] == _socp.TOP:
+                if (_socp.UPPER, el[1]) not in p2:
+                    p2.append((_socp.UPPER, el[1]))
+            else:
+                p2.append(el)
+        p2 = _socp._trim(tuple(p2), 3)
+        if _socp.pattern_rows(p2) in (2, 3):
+            c2codes[codes == code] = _socp.encode(p2)
+    have = solved & (c2codes >= 0)
+    if np.any(have):
+        idx = np.nonzero(have)[0]
+        sub = _socp.cones_subset(c2, idx)
+        xs, ok, it = _socp.polish_batch(sub, _socp.SUM, c2codes[idx], [v[idx] for v in x[:3]])
+        its[idx] += it
+        sel = idx[ok]
+        for j in range(3):
+            x[j][sel] = xs[j][ok]
+    solved &= _cones_hold_batch(cones, x[:3]) | (codes >= 0)
+    return x, solved, codes, its
+
+
+def _cones_hold_batch(cones, x, tol=_CONE_TOL):
+    f = cones.friction(x)
+    scale = np.maximum(1.0, np.max(np.abs(np.stack(x[:3])), axis=0))
+    ok = np.ones(np.shape(scale), bool)
+    for i in range(3):
+        ok &= np.hypot(*f[i]) - cones.w[i] * x[i] <= tol * scale
+        ok &= (x[i] >= cones.lo[i] - tol * scale) & (x[i] <= cones.hi[i] + tol * scale)
+    return ok
+
+
+def _batch_ratio(cones, w, objective):
+    c = _socp.Cones(cones.g, cones.G, list(w), cones.lo, cones.hi)
+    if objective == 'equal':
+        rho, t = _socp.min_max_ratio_1d(c, _socp.BATCH)
+        fin = np.isfinite(t)
+        return rho, np.stack([t, t, t], axis=-1), fin, np.zeros(np.shape(rho), int)
+    rho, N, fin, _, its = _socp.min_max_ratio(c, _socp.BATCH)
+    return rho, np.stack(N, axis=-1), fin, its
