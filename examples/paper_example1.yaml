@@ -8,8 +8,9 @@
 #   10 * (-1/sqrt(2), 0, -1/sqrt(2); 0, 3/sqrt(2), 0),
 # written below as the nearest doubles (5 sqrt(2) and 15 sqrt(2), correctly rounded).
 #
-# mu and the force limits are not in the paper: they are our choice, picked so that
-# the grasp holds with room to spare (see `grasp-friction solve` on this file).
+# mu and the force limits are not in the paper: they are our choice. This grasp needs
+# mu >= sqrt(5)/2 = 1.118 even with unlimited squeeze (1.200 within 100 N), so we take
+# mu = 1.5 (rubber-like fingertips); it then holds with N = (22.8, 24.0, 3.05) N.
 #
 #   grasp-friction solve examples/paper_example1.yaml [--json]
 
@@ -32,7 +33,7 @@ normals:
 load: [-7.0710678118654755, 0.0, -7.0710678118654755, 0.0, 21.213203435596427, 0.0]
 
 # Coulomb friction coefficient: one value, or one per finger.
-mu: 0.8
+mu: 1.5
 # Solver limits (the node's parameters of the same names).
 safety_factor: 1.0   # friction must satisfy |F_i| <= mu_i N_i / safety_factor
 min_force: 0.0       # lower bound on each normal force [N]

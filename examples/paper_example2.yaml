@@ -8,8 +8,8 @@
 # The tangent planes are parallel to the axis, so they meet at a point at infinity
 # (the paper's special case); the decomposition handles it in homogeneous form.
 #
-# mu and the force limits are not in the paper: they are our choice, picked so that
-# the grasp holds with room to spare (see `grasp-friction solve` on this file).
+# mu and the force limits are not in the paper: they are our choice. With mu = 0.5 each
+# finger carries a third of the weight by friction: N_i = (10/3) / 0.5 = 6.67 N.
 #
 #   grasp-friction solve examples/paper_example2.yaml [--json]
 

@@ -144,10 +144,11 @@ def build_parser():
                     'grasp. Flags override the file. Units SI: m, N, N m.')
     s.add_argument('grasp', metavar='GRASP.yaml', type=Path, nargs='?',
                    help='points, normals, load, mu and limits (see examples/*.yaml)')
-    s.add_argument('--points', nargs=3, metavar='X,Y,Z', type=_vector(3),
-                   help='contact points [m], one per finger')
-    s.add_argument('--normals', nargs=3, metavar='X,Y,Z', type=_vector(3),
-                   help='inward contact normals, one per finger')
+    s.add_argument('--points', metavar="'X,Y,Z;X,Y,Z;X,Y,Z'", type=_matrix,
+                   help="contact points [m], finger by finger (write --points='...' when "
+                        'the value starts with a minus)')
+    s.add_argument('--normals', metavar="'X,Y,Z;X,Y,Z;X,Y,Z'", type=_matrix,
+                   help='inward contact normals, finger by finger')
     s.add_argument('--load', metavar='FX,FY,FZ,MX,MY,MZ', type=_vector(6),
                    help='external wrench (f; m) [N, N m], moment about the frame origin')
     s.add_argument('--mu', nargs='+', type=float, metavar='MU',
@@ -176,10 +177,16 @@ def build_parser():
     return parser
 
 
+def _matrix(text):
+    """Parse three points ``'x,y,z;x,y,z;x,y,z'`` (or nine numbers) into rows."""
+    values = _vector(9)(text.replace(';', ','))
+    return [values[0:3], values[3:6], values[6:9]]
+
+
 def _vector(n):
     def parse(text):
         try:
-            values = [float(v) for v in text.replace(' ', '').split(',')]
+            values = [float(v) for v in text.replace(' ', ',').split(',') if v]
         except ValueError:
             raise argparse.ArgumentTypeError(f'expected {n} comma-separated numbers, '
                                              f'got {text!r}') from None

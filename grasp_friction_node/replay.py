@@ -45,7 +45,7 @@ import time
 
 import numpy as np
 
-from .decomposition import Grasp
+from .decomposition import Grasp, GraspStatus
 from .messages import build_header, build_normal_forces, build_wrench_stamped
 from .messages import contacts_from_point_cloud2, contacts_from_pose_array
 from .messages import MessageTypes, normal_forces_layout
@@ -468,14 +468,31 @@ class _BatchAnswers:
                     candidate[k] = len(geo)
                     geo.append(c)
                     loads.append(w)
+        n = len(geo)
+        loads = np.frombuffer(b''.join(loads), '<f8').reshape(n, 6).astype(float)
+        grasp = None
+        if n:
+            grasp = Grasp(np.array([c[1] for c in geo]), np.array([c[2] for c in geo]))
+            # The pipeline refuses non-finite wrenches and grasps that are not OK: keep
+            # them out of the batch (the batched solver also rejects a non-finite load).
+            keep = np.isfinite(loads).all(axis=1) & (grasp.status == GraspStatus.OK)
+            if not keep.all():
+                keep = np.flatnonzero(keep)
+                renumber = np.full(n, -1)
+                renumber[keep] = np.arange(len(keep))
+                candidate = [int(renumber[j]) if j >= 0 else -1 for j in candidate]
+                geo = [geo[j] for j in keep]
+                loads = loads[keep]
+                n = len(keep)
+                grasp = Grasp(np.array([c[1] for c in geo]),
+                              np.array([c[2] for c in geo])) if n else None
         self._candidate = candidate
-        n = self._batch = len(geo)
+        self._batch = n
         if n == 0:
             return
-        self._loads = np.frombuffer(b''.join(loads), '<f8').reshape(n, 6).astype(float)
+        self._loads = loads
         self._load_bytes = [row.tobytes() for row in self._loads]
         self._geo_id = [c[0] for c in geo]
-        grasp = Grasp(np.array([c[1] for c in geo]), np.array([c[2] for c in geo]))
         self._points = grasp.points
         self._normals = grasp.normals
         with np.errstate(all='ignore'):
@@ -896,8 +913,16 @@ def _run(reader, summary, outputs, settings, topics, storage, csv, plot, progres
         header_type = ts.types['std_msgs/msg/Header']
         time_type = ts.types['builtin_interfaces/msg/Time']
         previous = {}   # connection id -> (payload after the stamp, message)
+        messages = reader.messages(conns)
         try:
-            for conn, t_ns, raw in reader.messages(conns):
+            while True:
+                try:
+                    conn, t_ns, raw = next(messages)
+                except StopIteration:
+                    break
+                except Exception as exc:  # storage-level corruption found while reading
+                    raise ReplayError(f'input bag {summary.in_bag} cannot be read (corrupt?): '
+                                      f'{_why(exc)}') from None
                 if t0_ns is None:
                     t0_ns = t_ns
                 try:
@@ -927,11 +952,6 @@ def _run(reader, summary, outputs, settings, topics, storage, csv, plot, progres
                     flush()
             if buf_kind:
                 flush()
-        except ReplayError:
-            raise
-        except Exception as exc:  # storage-level corruption found while reading
-            raise ReplayError(f'input bag {summary.in_bag} cannot be read (corrupt?): '
-                              f'{_why(exc)}') from None
         finally:
             bar.close(done)
         if done == 0:

@@ -103,8 +103,8 @@ def test_solve_json_matches_the_library(name, capsys):
 
 
 def test_flags_alone_and_flags_over_the_file(capsys):
-    rc, out, _ = run(['solve', '--json', '--points', '1,0,0', f'-0.5,{R3 / 2!r},0',
-                      f'-0.5,{-R3 / 2!r},0', '--normals', '-1,0,0', f'0.5,{-R3 / 2!r},0',
+    rc, out, _ = run(['solve', '--json', f'--points=1,0,0; -0.5,{R3 / 2!r},0; '
+                      f'-0.5,{-R3 / 2!r},0', f'--normals=-1,0,0;0.5,{-R3 / 2!r},0;'
                       f'0.5,{R3 / 2!r},0', '--load', '0,0,-10,0,0,0', '--mu', '0.5',
                       '--max-force', '100'], capsys)
     assert rc == 0

@@ -155,7 +155,7 @@ def context():
     rclpy.try_shutdown(context=ctx)
 
 
-def run_live(context, bag, contacts_type=PoseArray, **params):
+def run_live(context, bag, msg_class=PoseArray, **params):
     """Feed every message of ``bag`` to the in-process node, one at a time; return outputs."""
     namespace = f'/replay_{uuid.uuid4().hex[:10]}'
     overrides = [Parameter(k, value=v) for k, v in params.items()]
@@ -164,7 +164,7 @@ def run_live(context, bag, contacts_type=PoseArray, **params):
     client = rclpy.create_node(f'feeder_{uuid.uuid4().hex[:8]}', namespace=namespace,
                                context=context)
     qos = QoSProfile(depth=1000)
-    pubs = {'/contacts': client.create_publisher(contacts_type, 'contacts', qos),
+    pubs = {'/contacts': client.create_publisher(msg_class, 'contacts', qos),
             '/external_wrench': client.create_publisher(WrenchStamped, 'external_wrench', qos)}
     forces, friction = [], [[], [], []]
     subs = [client.create_subscription(Float64MultiArray, 'normal_forces', forces.append, qos)]
