@@ -28,6 +28,7 @@ import os
 from pathlib import Path
 import random
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -182,8 +183,12 @@ def measure(sut, seconds, env):
             while time.monotonic() < end:
                 ex.spin_once(timeout_sec=0.05)
         finally:
-            sut_proc.terminate()
-            sut_proc.wait(timeout=20)
+            sut_proc.send_signal(signal.SIGINT)
+            try:
+                sut_proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                sut_proc.kill()
+                sut_proc.wait()
             ex.shutdown()
             node.destroy_node()
             rclpy.try_shutdown(context=context)

@@ -680,10 +680,10 @@ class Pipeline:
             policy = 'max_force'
             normal_forces = np.full(3, settings.max_normal_force)
             friction_wrenches = np.asarray(grasp.friction_wrenches(wrench.wrench, normal_forces))
-            friction_use = (np.linalg.norm(friction_wrenches[:, :3], axis=1)
-                            / (mu / settings.safety_factor * normal_forces))
+            # as GripResult: the physical mu, no safety factor
+            friction_use = np.linalg.norm(friction_wrenches[:, :3], axis=1) / (mu * normal_forces)
             slip_margin = 1.0 - friction_use
-            best_effort = bool((friction_use > 1.0).any())
+            best_effort = True  # infeasible: no forces within the limits hold every cone
         result = PairResult(
             stamp_ns=stamp_ns, frame_id=contacts.frame_id, normal_forces=normal_forces,
             friction_wrenches=friction_wrenches, slip_margin=slip_margin,
