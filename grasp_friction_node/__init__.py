@@ -8,6 +8,7 @@ the Friction Forces Associated with Three-Fingered Grasp".
 
 from .decomposition import Grasp, GraspStatus, SINGULARITY_TOLERANCE
 from .errors import GraspError, SingularGraspError
+from .grip import GripResult, min_normal_forces
 
-__all__ = ['Grasp', 'GraspError', 'GraspStatus', 'SINGULARITY_TOLERANCE',
-           'SingularGraspError']
+__all__ = ['Grasp', 'GraspError', 'GraspStatus', 'GripResult', 'min_normal_forces',
+           'SINGULARITY_TOLERANCE', 'SingularGraspError']
