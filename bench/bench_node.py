@@ -179,6 +179,7 @@ def measure(sut, seconds, env):
         try:
             while pub_proc.poll() is None:
                 ex.spin_once(timeout_sec=0.05)
+            cpu = _cpu_seconds(sut_proc.pid)
             end = time.monotonic() + 0.5
             while time.monotonic() < end:
                 ex.spin_once(timeout_sec=0.05)
@@ -195,7 +196,14 @@ def measure(sut, seconds, env):
         if pub_proc.returncode != 0:
             raise SystemExit(f'publisher failed with {pub_proc.returncode}')
         sent = np.load(out)
-    return sent, got
+    return sent, got, cpu
+
+
+def _cpu_seconds(pid):
+    """Return the CPU time (user + system) process ``pid`` has used so far [s]."""
+    with open(f'/proc/{pid}/stat') as f:
+        fields = f.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def match(sut, sent, got):
@@ -253,7 +261,7 @@ def main(argv=None):
     rows = []
     for _ in range(args.rounds):
         for sut in ('echo', 'node'):
-            sent, got = measure(sut, args.seconds, env)
+            sent, got, cpu = measure(sut, args.seconds, env)
             recv, rel_err = match(sut, sent, got)
             answered = recv >= 0
             lat = (recv[answered] - sent[answered, 1]) * 1e-6
@@ -264,17 +272,21 @@ def main(argv=None):
                 'p90_ms': float(np.percentile(lat, 90)) if lat.size else float('nan'),
                 'p99_ms': float(np.percentile(lat, 99)) if lat.size else float('nan'),
                 'max_ms': float(lat.max()) if lat.size else float('nan'),
-                'match_error': rel_err})
+                'match_error': rel_err,
+                # CPU of the node under test over its whole life, per measured message
+                'cpu_ms_per_msg': 1e3 * cpu / len(sent)})
     echo_median = np.median([r['median_ms'] for r in rows if r['sut'] == 'echo'])
     print(f'{args.seconds:g} s at {RATE:g} Hz per run, ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}, '
           f'{os.cpu_count()} CPUs')
-    print('| node | sent | answered | median ms | p90 ms | p99 ms | max ms | median above echo |')
-    print('|---|---|---|---|---|---|---|---|')
+    print('| node | sent | answered | median ms | p90 ms | p99 ms | max ms | median above echo '
+          '| CPU ms/msg |')
+    print('|---|---|---|---|---|---|---|---|---|')
     for r in rows:
         above = r['median_ms'] - echo_median
         print(f"| {r['sut']} | {r['sent']} | {r['answered_pct']:.2f} % | {r['median_ms']:.3f} | "
               f"{r['p90_ms']:.3f} | {r['p99_ms']:.3f} | {r['max_ms']:.3f} | "
-              f"{'' if r['sut'] == 'echo' else f'{above:+.3f} ms'} |")
+              f"{'' if r['sut'] == 'echo' else f'{above:+.3f} ms'} | "
+              f"{r['cpu_ms_per_msg']:.3f} |")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2))
     return 0

@@ -39,12 +39,14 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import ColorRGBA, Float64MultiArray
+from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
 NODE_NAME = 'grasp_friction_node'
 #: Seconds between two log lines about the same kind of problem.
 LOG_THROTTLE = 2.0
+#: Facets of a drawn friction cone.
+CONE_FACETS = 8
 
 _ROS_TYPES = {
     'double': ParameterType.PARAMETER_DOUBLE,
@@ -126,6 +128,7 @@ class GraspFrictionNode(Node):
         self._loggers = {}
         self.node_errors = 0
         self._last_markers = -float('inf')
+        self._markers_msg = None
         self._forces_msg = Float64MultiArray(
             layout=normal_forces_layout(self._types, settings.joint_names))
 
@@ -249,47 +252,42 @@ class GraspFrictionNode(Node):
         Return the ``MarkerArray`` drawing one answer.
 
         ``DELETEALL`` first, then per finger ``i`` (marker id ``i``): namespace
-        ``cone`` a friction cone (``TRIANGLE_LIST``) of half-angle ``atan(mu_i)``
-        and height ``marker_force_scale * N_i``; ``normal`` an arrow of the
-        normal force, ending at the contact; ``friction`` an arrow of the
-        friction force, from the contact. All three are coloured by the slip
-        margin (:func:`~grasp_friction_node.messages.slip_colour`).
+        ``cone`` a friction cone (``TRIANGLE_LIST``, :data:`CONE_FACETS`
+        facets) of half-angle ``atan(mu_i)`` and height
+        ``marker_force_scale * N_i``; ``normal`` an arrow of the normal force,
+        ending at the contact; ``friction`` an arrow of the friction force,
+        from the contact. All three are coloured by the slip margin
+        (:func:`~grasp_friction_node.messages.slip_colour`).
+
+        The array is built once and refilled in place on every call (building
+        rclpy messages is what costs time here), so a caller keeping it must
+        copy it before the next call.
         """
-        settings = self._pipeline.settings
-        scale = settings.marker_force_scale
+        if self._markers_msg is None:
+            self._markers_msg = _empty_markers()
+        markers = self._markers_msg.markers
+        scale = self._pipeline.settings.marker_force_scale
         points = result.points
-        size = float(max(1e-3, abs(points - points.mean(axis=0)).max()))
-        shaft = 0.03 * size
-        lifetime = Duration(sec=1, nanosec=0)
-        out = [Marker(header=header, action=Marker.DELETEALL)]
+        shaft = 0.03 * float(max(1e-3, abs(points - points.mean(axis=0)).max()))
+        for m in markers:
+            m.header = header
         for i in range(3):
+            cone, normal, friction = markers[1 + 3 * i:4 + 3 * i]
             p, n = points[i], result.normals[i]
             t1, t2 = result.tangent_frames[i]
-            force = result.normal_forces[i]
-            rgba = slip_colour(float(result.slip_margin[i]))
-            colour = ColorRGBA(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
-            tri = friction_cone_triangles(p, n, t1, t2, float(result.mu[i]), scale * force)
-            cone = Marker(header=header, ns='cone', id=i, type=Marker.TRIANGLE_LIST,
-                          action=Marker.ADD, lifetime=lifetime,
-                          color=ColorRGBA(r=rgba[0], g=rgba[1], b=rgba[2], a=0.4),
-                          points=[_point(v) for v in tri])
-            cone.pose.orientation.w = 1.0
-            cone.scale.x = cone.scale.y = cone.scale.z = 1.0
-            normal = self._arrow(header, 'normal', i, p - scale * force * n, p, shaft, colour,
-                                 lifetime)
-            friction = self._arrow(header, 'friction', i, p,
-                                   p + scale * result.friction_wrenches[i, :3], shaft, colour,
-                                   lifetime)
-            out += [cone, normal, friction]
-        return MarkerArray(markers=out)
-
-    @staticmethod
-    def _arrow(header, ns, i, tail, tip, shaft, colour, lifetime):
-        m = Marker(header=header, ns=ns, id=i, type=Marker.ARROW, action=Marker.ADD,
-                   lifetime=lifetime, color=colour, points=[_point(tail), _point(tip)])
-        m.pose.orientation.w = 1.0
-        m.scale.x, m.scale.y, m.scale.z = shaft, 2.0 * shaft, 3.0 * shaft
-        return m
+            force = float(result.normal_forces[i])
+            r, g, b, a = slip_colour(float(result.slip_margin[i]))
+            tri = friction_cone_triangles(p, n, t1, t2, float(result.mu[i]), scale * force,
+                                          CONE_FACETS)
+            _fill(cone.points, tri.tolist())
+            _fill(normal.points, [(p - scale * force * n).tolist(), p.tolist()])
+            _fill(friction.points,
+                  [p.tolist(), (p + scale * result.friction_wrenches[i, :3]).tolist()])
+            for m, alpha in ((cone, 0.4), (normal, a), (friction, a)):
+                m.color.r, m.color.g, m.color.b, m.color.a = r, g, b, alpha
+            for m in (normal, friction):
+                m.scale.x, m.scale.y, m.scale.z = shaft, 2.0 * shaft, 3.0 * shaft
+        return self._markers_msg
 
     def _on_diag(self):
         try:
@@ -311,8 +309,25 @@ class GraspFrictionNode(Node):
             self._node_error(exc)
 
 
-def _point(v):
-    return Point(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+def _empty_markers():
+    """Return the marker array :meth:`GraspFrictionNode.markers` fills in."""
+    lifetime = Duration(sec=1, nanosec=0)
+    out = [Marker(action=Marker.DELETEALL)]
+    for i in range(3):
+        for ns, kind, n in (('cone', Marker.TRIANGLE_LIST, 3 * CONE_FACETS),
+                            ('normal', Marker.ARROW, 2), ('friction', Marker.ARROW, 2)):
+            m = Marker(ns=ns, id=i, type=kind, action=Marker.ADD, lifetime=lifetime,
+                       points=[Point() for _ in range(n)])
+            m.pose.orientation.w = 1.0
+            m.scale.x = m.scale.y = m.scale.z = 1.0
+            out.append(m)
+    return MarkerArray(markers=out)
+
+
+def _fill(points, values):
+    """Set ``geometry_msgs/Point`` objects in place from ``[[x, y, z], ...]``."""
+    for pt, (x, y, z) in zip(points, values):
+        pt.x, pt.y, pt.z = x, y, z
 
 
 def main(args=None):
