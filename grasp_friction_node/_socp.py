@@ -1098,43 +1098,47 @@ def solve_scalar(cones, kind, *, warm=None, polish=True):
 # ------------------------------------------------------------------------------------
 # The min-max friction ratio (best effort, required friction)
 # ------------------------------------------------------------------------------------
-def _ratio_problem(cones, rho, d, zero):
-    """Phase-one problem of the ratio iteration, in homogeneous coordinates.
+#: Forces with no upper limit are capped at this (scaled units, the load's friction is of
+#: order one) in the min-max ratio problem, which makes its domain compact; a minimiser
+#: on the cap means the infimum is approached only as the squeeze grows without bound.
+CAP = 1e6
 
-    Variables ``x = (y_1, y_2, y_3, t)`` with ``N = y / tau`` and ``tau = 1 - sum(y)``, so
-    that the domain is compact and ``N`` at infinity (``tau = 0``) is included:
 
-        min t   s.t.  |tau g_i + G_i y| <= rho w_i y_i + t d_i,
-                      lo_i tau <= y_i <= hi_i tau,  tau >= 0.
+def _ratio_problem(cones, rho, d, zero, eps, box):
+    """Phase-one problem of the ratio iteration, ``x = (N, u)`` with ``u = t + eps sum(N)``.
+
+        min t + eps sum(N)   s.t.  |g_i + G_i N| <= rho w_i N_i + t d_i,
+                                   lo_i <= N_i <= min(hi_i, CAP).
+
+    The small ``eps`` (a component: it may differ per member) keeps the solution near the
+    least squeeze instead of wherever the slack is largest (often the cap, where the ratio
+    hardly changes); ``t < 0`` still means a better point.
     """
-    batch = not isinstance(zero, float)
     a, al, B, be = [], [], [], []
     for i in range(3):
-        row = [zero, zero, zero, zero + d[i]]
-        row[i] = zero + rho * cones.w[i]
+        row = [zero - eps * d[i], zero - eps * d[i], zero - eps * d[i], zero + d[i]]
+        row[i] = row[i] + rho * cones.w[i]
         a.append(row)
         al.append(zero)
-        B.append([[zero + cones.G[i][r][j] - cones.g[i][r] for j in range(3)] + [zero]
-                  for r in range(2)])
+        B.append([[zero + cones.G[i][r][j] for j in range(3)] + [zero] for r in range(2)])
         be.append([zero + cones.g[i][r] for r in range(2)])
     D, de = [], []
+    lo, hi = box
     for i in range(3):
-        lo, hi = cones.lo[i], cones.hi[i]
-        row = [zero + lo, zero + lo, zero + lo, zero]
-        row[i] = row[i] + 1.0
+        row = [zero, zero, zero, zero]
+        row[i] = zero + 1.0
         D.append(row)
-        de.append(zero - lo)
-        fin = np.isfinite(hi) if batch else hi < math.inf
-        if (np.any(fin) if batch else fin):
-            h = np.where(fin, hi, 0.0) if batch else hi
-            on = np.where(fin, 1.0, 0.0) if batch else 1.0
-            row = [zero - h, zero - h, zero - h, zero]
-            row[i] = row[i] - on
-            D.append(row)
-            de.append(np.where(fin, hi, 1.0) if batch else hi)
-    D.append([zero - 1.0, zero - 1.0, zero - 1.0, zero])
-    de.append(zero + 1.0)
+        de.append(zero - lo[i])
+        row = [zero, zero, zero, zero]
+        row[i] = zero - 1.0
+        D.append(row)
+        de.append(zero + hi[i])
     return ConicProblem([0.0, 0.0, 0.0, 1.0], a, al, B, be, D, de)
+
+
+def ops_min(a, b):
+    """``min(a, b)`` for a float or an array ``a``."""
+    return np.minimum(a, b) if isinstance(a, np.ndarray) else min(a, b)
 
 
 def ratios(cones, N, ops):
@@ -1154,27 +1158,7 @@ def ratios(cones, N, ops):
     return out
 
 
-def _hom_ratio(cones, y, ops):
-    """Ratios at the homogeneous point ``y`` (``tau = 1 - sum y``)."""
-    tau = 1.0 - y[0] - y[1] - y[2]
-    out = []
-    for i in range(3):
-        G = cones.G[i]
-        f0 = tau * cones.g[i][0] + G[0][0] * y[0] + G[0][1] * y[1] + G[0][2] * y[2]
-        f1 = tau * cones.g[i][1] + G[1][0] * y[0] + G[1][1] * y[1] + G[1][2] * y[2]
-        r = ops.sqrt(f0 * f0 + f1 * f1)
-        den = cones.w[i] * y[i]
-        if ops.batch:
-            with np.errstate(all='ignore'):
-                q = np.where(r > 1e-14, r / den, 0.0)
-            q = np.where((r > 1e-14) & ~(den > 0), np.inf, q)
-        else:
-            q = (r / den if den > 0.0 else math.inf) if r > 1e-14 else 0.0
-        out.append(q)
-    return out, tau
-
-
-def min_max_ratio(cones, ops, *, warm=None, max_outer=12):
+def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
     """``rho* = min over N in [lo, hi] of max_i |f_i(N)| / (w_i N_i)``.
 
     Parameters
@@ -1190,12 +1174,11 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=12):
     Returns
     -------
     rho : component
-        The minimum (an infimum approached as ``N -> inf`` when ``finite`` is false).
     N : list of 3 components
-        A minimiser (``inf`` where ``finite`` is false).
+        A minimiser.
     finite : bool or bool array
-        ``False`` when the infimum is only approached as the forces grow without bound
-        (possible with ``hi = inf``).
+        ``False`` where the minimiser lies on :data:`CAP` (the infimum is approached as the
+        squeeze grows without bound; ``rho`` is then within about ``1 / CAP`` of it).
     pattern : tuple or None
         (Scalar mode) certified active set of ``x = (N, rho)``, for a warm start.
     iterations : int or int array
@@ -1203,18 +1186,21 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=12):
     Notes
     -----
     The problem is quasi-convex. Generalised Dinkelbach iteration (Crouzeix, Ferland and
-    Schaible, 1985): with ``rho_k`` the worst ratio at the current point, solve the convex
-    phase-one problem of :func:`_ratio_problem` (scaled by the current denominators,
-    ``d_i = w_i y_i``); its optimum is negative iff a better point exists, and the worst
-    ratio at its solution is ``rho_{k+1} < rho_k``. It converges superlinearly. The
-    result is then polished by :func:`newton` on the KKT system in ``x = (N, rho)``; a
-    KKT point is the global minimum: with multipliers ``lam >= 0`` (not all zero by
-    ``sum lam_i w_i N_i = 1``), ``N*`` minimises the convex ``sum lam_i (|f_i| - rho* w_i
-    N_i)`` over the box, which is zero at ``N*`` and would be negative at any point with
-    all ratios below ``rho*``.
+    Schaible, 1985): with ``rho_k`` the worst ratio at the current point, the convex
+    phase-one problem :func:`_ratio_problem` has a negative optimum iff a better point
+    exists, and the worst ratio at its solution is ``rho_{k+1} < rho_k``. The slack terms
+    are scaled by the current denominators (superlinear convergence) and given only to
+    the fingers near the worst ratio, so that an idle finger does not hold the others
+    back; after a step without gain, one plain (uniformly scaled) step is tried. The
+    result is polished by :func:`newton` on the KKT system in ``x = (N, rho)``; a KKT
+    point is the global minimum: with multipliers ``lam >= 0`` (not all zero since
+    ``sum lam_i w_i N_i = 1``), ``N*`` minimises the convex
+    ``sum lam_i (|f_i| - rho* w_i N_i)`` over the box, which is zero at ``N*`` and would be
+    negative at any point with all ratios below ``rho*``.
     """
-    its = 0 if not ops.batch else np.zeros(np.shape(cones.w[0] + 0.0 * cones.g[0][0]), int)
-    if warm is not None and not ops.batch:
+    batch = ops.batch
+    its = 0 if not batch else np.zeros(np.shape(cones.w[0] + 0.0 * cones.g[0][0]), int)
+    if warm is not None and not batch:
         pattern, x = warm
         try:
             x1, lam, it = newton(cones, RATIO, pattern, x, ops, max_iter=8)
@@ -1225,58 +1211,97 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=12):
         if ok:
             return x1[3], x1[:3], True, pattern, its
     zero = 0.0 * (cones.g[0][0] + cones.w[0])
-    N0 = start_point(cones, SUM, ops)
-    N0 = [ops.maximum(v, 1e-3) for v in N0]
-    tot = 1.0 + N0[0] + N0[1] + N0[2]
-    y = [v / tot for v in N0]
-    q, tau = _hom_ratio(cones, y, ops)
+    top = [ops_min(h, CAP) for h in cones.hi]
+    N = start_point(cones, SUM, ops)
+    N = [ops.minimum(ops.maximum(v, ops.minimum(1e-3 + zero, top[i])), top[i])
+         for i, v in enumerate(N)]
+    q = ratios(cones, N, ops)
     rho = ops.maximum(ops.maximum(q[0], q[1]), q[2])
     rho = ops.where(rho < 1e30, rho, 1e30)
-    best_y = y
     last = None
+    epsk = 1e-3 * rho          # regularisation, shrinks as the iteration converges
+    full = (zero > 1.0) if batch else False       # plain Dinkelbach step after a stall
+    finished = (zero > 1.0) if batch else False
     for _ in range(max_outer):
-        dmax = ops.maximum(ops.maximum(cones.w[0] * y[0], cones.w[1] * y[1]),
-                           cones.w[2] * y[2])
-        d = [ops.maximum(cones.w[i] * y[i], 1e-3 * dmax) + 1e-12 for i in range(3)]
-        prob = _ratio_problem(cones, rho, d, zero)
-        x, Z, Zl, Sl, err, it = ipm(prob, y + [zero], ops, tol=1e-11)
-        its = its + it
-        ynew = x[:3]
-        q, tau = _hom_ratio(cones, ynew, ops)
-        rnew = ops.maximum(ops.maximum(q[0], q[1]), q[2])
-        better = (rnew < rho) & np.isfinite(rnew) if ops.batch else (
-            rnew < rho and math.isfinite(rnew))
-        if ops.batch:
-            gain = np.where(better, rho - rnew, 0.0)
-            y = [np.where(better, a, b) for a, b in zip(ynew, y)]
-            rho = np.where(better, rnew, rho)
-            last = (prob, x, Z, Zl, Sl, better)
-            if not np.any(gain > 1e-12 * np.maximum(rho, 1e-12)):
-                break
+        q = ratios(cones, N, ops)
+        dmax = ops.maximum(ops.maximum(cones.w[0] * N[0], cones.w[1] * N[1]),
+                           cones.w[2] * N[2])
+        if batch:
+            d = [np.where(full, dmax,
+                          np.where(q[i] >= 0.5 * rho,
+                                   np.maximum(cones.w[i] * N[i], 1e-6 * dmax), 0.0))
+                 for i in range(3)]
         else:
-            if better:
+            d = [dmax if full else (
+                max(cones.w[i] * N[i], 1e-6 * dmax) if q[i] >= 0.5 * rho else 0.0)
+                for i in range(3)]
+        tot = N[0] + N[1] + N[2]
+        epsk = ops.minimum(epsk, 1e-3 * rho)      # relative to the current ratio
+        eps = epsk / ops.maximum(tot, 1e-300)
+        # trust region: each step may change a force by a factor of 4 at most, so the
+        # phase-one solution cannot run off to the cap when squeezing helps a little
+        nmax = ops.maximum(ops.maximum(N[0], N[1]), N[2])
+        box = ([ops.maximum(cones.lo[i], 0.25 * N[i]) for i in range(3)],
+               [ops.minimum(top[i], 4.0 * N[i] + 0.1 * nmax) for i in range(3)])
+        # solved in units of the current total force, so that the data stay of order one
+        sig = ops.maximum(tot, 1e-300)
+        isig = 1.0 / sig
+        cs = Cones([[v * isig for v in gi] for gi in cones.g], cones.G, cones.w, cones.lo,
+                   cones.hi)
+        box = ([v * isig for v in box[0]], [v * isig for v in box[1]])
+        prob = _ratio_problem(cs, rho, [v * isig for v in d], zero, eps * sig, box)
+        x, Z, Zl, Sl, err, it = ipm(prob, [v * isig for v in N] + [zero], ops, tol=1e-11)
+        its = its + it
+        Nn = [v * sig for v in x[:3]]
+        # t = u - eps sum(N) < 0 iff the new point is better
+        qn = ratios(cones, Nn, ops)
+        rnew = ops.maximum(ops.maximum(qn[0], qn[1]), qn[2])
+        for i in range(3):      # the new point must lie in the box
+            inside = (Nn[i] >= cones.lo[i] - 1e-12 * (1.0 + ops.abs(cones.lo[i]))) & (
+                Nn[i] <= top[i] * (1.0 + 1e-12)) if batch else (
+                Nn[i] >= cones.lo[i] - 1e-12 * (1.0 + abs(cones.lo[i]))
+                and Nn[i] <= top[i] * (1.0 + 1e-12))
+            rnew = ops.where(inside, rnew, math.inf)
+        if batch:
+            better = (rnew < rho) & np.isfinite(rnew) & ~finished
+            gain = np.where(better, rho - rnew, 0.0)
+            N = [np.where(better, np.clip(a, lo, t), b)
+                 for a, b, lo, t in zip(Nn, N, cones.lo, top)]
+            rho = np.where(better, rnew, rho)
+            stall = ~(gain > 1e-12 * np.maximum(rho, 1e-12))
+            # small gains: shrink the regularisation (it limits the attainable accuracy)
+            epsk = np.where(gain < 10.0 * epsk, 0.1 * epsk, epsk)
+            stall = stall & (epsk < 1e-13 * np.maximum(rho, 1e-12))
+            finished = finished | (stall & full)
+            if finished.all():
+                break
+            full = stall & ~finished
+        else:
+            if rnew < rho and math.isfinite(rnew):
                 gain = rho - rnew
-                y, rho = ynew, rnew
+                N = [min(max(a, lo), t) for a, lo, t in zip(Nn, cones.lo, top)]
+                rho = rnew
                 last = (prob, x, Z, Zl, Sl)
             else:
                 gain = 0.0
-            if not gain > 1e-12 * max(rho, 1e-12):
-                break
-    best_y = y
-    tau = 1.0 - best_y[0] - best_y[1] - best_y[2]
-    finite = tau > 1e-9 * ops.maximum(ops.maximum(best_y[0], best_y[1]), best_y[2])
-    # at infinity the value is that of the homogeneous part alone (tau = 0)
-    tot = best_y[0] + best_y[1] + best_y[2]
-    q, _ = _hom_ratio(cones, [v / tot for v in best_y], ops)
-    if ops.batch:
-        rho = np.where(finite, rho, np.maximum(np.maximum(q[0], q[1]), q[2]))
-    elif not finite:
-        rho = max(q)
-    if ops.batch:
-        with np.errstate(all='ignore'):
-            N = [np.where(finite, v / tau, np.inf) for v in best_y]
+            if gain < 10.0 * epsk:
+                epsk = 0.1 * epsk
+            if not gain > 1e-12 * max(rho, 1e-12) and epsk < 1e-13 * max(rho, 1e-12):
+                if full:
+                    break
+                full = True
+            else:
+                full = False
+    # the box clip above can raise the ratio by round-off: recompute
+    q = ratios(cones, N, ops)
+    rho = ops.maximum(ops.maximum(q[0], q[1]), q[2])
+    finite = True if not batch else np.ones(np.shape(zero), bool)
+    for i in range(3):
+        capped = (cones.hi[i] > CAP) & (N[i] >= CAP * (1.0 - 1e-6)) if batch else (
+            cones.hi[i] > CAP and N[i] >= CAP * (1.0 - 1e-6))
+        finite = (finite & ~capped) if batch else (finite and not capped)
+    if batch:
         return rho, N, finite, None, its
-    N = [v / tau for v in best_y] if finite else [math.inf] * 3
     pattern = None
     if finite and last is not None:
         pattern, xr = _polish_ratio(cones, N, rho, last)
@@ -1299,8 +1324,7 @@ def _polish_ratio(cones, N, rho, last):
     rows = []
     for i in range(3):
         rows.append((LOWER, i))
-        if cones.hi[i] < math.inf:
-            rows.append((UPPER, i))
+        rows.append((UPPER, i))
     for el, r_ in zip(rows, range(len(Zl))):
         if Zl[r_] > Sl[r_] and not (el[0] == LOWER and (APEX, el[1]) in pat):
             if el[0] == LOWER and cones.lo[el[1]] <= 0.0:

@@ -35,10 +35,11 @@ Definitions (see ``docs/grip.md`` for the reasoning):
   feasible for a common ``mu`` iff ``mu / s >= required_mu``. For ``'equal'`` the forces
   are restricted to equal ones.
 - Best effort: when no forces satisfy every cone (``status == 'infeasible'``), the forces
-  returned are those within the limits that minimise the worst ratio
-  ``|F_i| / (mu_i N_i)``; ``best_effort`` is ``True``. With ``max_force = inf`` that
-  minimum may only be approached as the forces grow without bound; then there is no finite
-  least-bad command and the forces are NaN (set ``max_force``).
+  returned minimise the worst ratio ``|F_i| / (mu_i N_i)`` within the limits (for
+  ``'equal'``, among equal forces); ``best_effort`` is ``True``. The minimum is unique but
+  the minimiser need not be (only the worst fingers are pinned). With ``max_force = inf``
+  the minimum may only be approached as the forces grow without bound; then there is no
+  finite least-bad command and the forces are NaN (set ``max_force``).
 - Feasibility tolerance: let ``rho*`` be the minimum over the allowed forces of
   ``max_i |F_i| / ((mu_i / s) N_i)``; the problem is feasible iff ``rho* <= 1``. Members
   with ``|rho* - 1| <= FEASIBILITY_TOLERANCE`` are on the boundary and may be reported
@@ -64,6 +65,17 @@ OPTIMAL, INFEASIBLE, INVALID = 'optimal', 'infeasible', 'invalid'
 
 # Cone constraints of a returned optimal solution hold to this relative tolerance.
 _CONE_TOL = 1e-10
+
+#: A finger whose friction and ``mu_i N_i`` are both below this fraction of the largest
+#: in the grip is idle: its ``friction_use`` is 0 (not the ratio of two round-off errors).
+IDLE = 1e-9
+
+#: Resolution of ``required_mu``: smaller values are reported as 0 ("any mu > 0 will do
+#: with enough squeeze"). Forces without an upper limit are capped at ``1e6`` times the
+#: load's friction scale when it is computed (:data:`_socp.CAP`), so an infimum that is
+#: only approached as the squeeze grows is found to about ``1e-6``.
+ZERO_MU = 1e-5
+_ZERO_MU = ZERO_MU
 
 
 @dataclass(frozen=True)
@@ -177,6 +189,43 @@ def _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start
     return mu, s, lo, hi
 
 
+def _check_load(grasp, load):
+    try:
+        w = np.asarray(load, dtype=float)
+    except (TypeError, ValueError):
+        raise GraspError(f'Expected `load` to be an array of numbers, got {load!r}.') from None
+    shape = grasp.shape
+    if w.ndim == 0 or w.shape[-1] != 6 or (not shape and w.ndim != 1):
+        want = '(6,)' if not shape else f'(6,) or {shape + (6,)}'
+        raise GraspError(f'Expected `load` to have shape {want}, got {w.shape}.')
+    try:
+        w = np.broadcast_to(w, shape + (6,))
+    except ValueError:
+        raise GraspError(f'Expected `load` to have shape (6,) or {shape + (6,)}, '
+                         f'got {w.shape}.') from None
+    if not np.isfinite(w).all():
+        raise GraspError('`load` must be finite.')
+    return w
+
+
+def _affine(grasp, load):
+    """Return ``(g, G)`` of ``friction_affine``; for a batch with bad members, computed here.
+
+    (``friction_affine`` decomposes the normal lines, which are NaN for an invalid member,
+    and raises; the same formula is applied with those members' lines zeroed, their rows
+    coming out NaN from the decomposition.)
+    """
+    if not grasp.shape or np.all(np.asarray(grasp.status) == 0):
+        return grasp.friction_affine(load)
+    T = grasp.tangent_frames
+    nu = np.nan_to_num(grasp.nu)
+    cols = np.stack([grasp.decompose(nu[..., j, :])[..., :3] for j in range(3)], axis=-1)
+    with np.errstate(all='ignore'):
+        G = -np.einsum('...iad,...idj->...iaj', T, cols)
+        g = -np.einsum('...iad,...id->...ia', T, grasp.decompose(load)[..., :3])
+    return g, G
+
+
 # ------------------------------------------------------------------------------------
 # Public entry point
 # ------------------------------------------------------------------------------------
@@ -230,6 +279,7 @@ def min_normal_forces(grasp, load, mu, *, safety_factor=1.0, min_force=0.0,
     """
     mu, s, lo, hi = _check(grasp, mu, safety_factor, min_force, max_force, objective,
                            warm_start)
+    load = _check_load(grasp, load)
     if warm_start is not None and (warm_start.shape != grasp.shape
                                    or warm_start.objective != objective):
         warm_start = None
@@ -242,7 +292,7 @@ def min_normal_forces(grasp, load, mu, *, safety_factor=1.0, min_force=0.0,
 # One grasp (Python floats)
 # ------------------------------------------------------------------------------------
 def _single(grasp, load, mu, s, lo, hi, objective, warm):
-    g, G = grasp.friction_affine(load)
+    g, G = _affine(grasp, load)
     g = g.tolist()
     G = G.tolist()
     mu = mu.tolist()
@@ -295,15 +345,15 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm):
                 status, best = INFEASIBLE, True
                 # best effort: weights mu_i (physical friction); same minimiser if common
                 if max(mu) == min(mu):
-                    N = Nr if finite else [math.nan] * 3
+                    Nb, fin_b = Nr, finite
                 else:
-                    rho_b, Nb, fin_b, _, it = _ratio(cones, mu, objective, None)
+                    _, Nb, fin_b, _, it = _ratio(cones, mu, objective, None)
                     its += it
-                    N = Nb if fin_b else [math.nan] * 3
+                N = Nb if fin_b else [math.nan] * 3
         # required friction: common coefficient, safety factor 1
         rho1, N1, _, rpat, it = _ratio(cones, [1.0, 1.0, 1.0], objective, ratio_warm)
         its += it
-        required = rho1
+        required = rho1 if rho1 > _ZERO_MU else 0.0
         ratio_w = None
         if rpat is not None:
             ratio_w = (rpat, [N1[0] * F0, N1[1] * F0, N1[2] * F0, rho1])
@@ -366,8 +416,17 @@ def _solve_main(cones, objective, warm):
             w2 = (p2, x[:3])
     x2, pat2, it2 = _socp.solve_scalar(c2, _socp.SUM, warm=w2)
     its += it2
-    if x2 is not None and pat2 is not None:
-        return list(x2) + [t], pat, its
+    if x2 is not None and pat2 is None and w2 is not None:
+        # the warm guess failed: solve stage 2 from scratch (its feasible set is thin but
+        # has an interior once the limit is relaxed by a few ulps of t)
+        c2 = _socp.Cones(cones.g, cones.G, cones.w, cones.lo,
+                         [min(h, t * (1.0 + 1e-12)) for h in cones.hi])
+        x3, pat3, it3 = _socp.solve_scalar(c2, _socp.SUM)
+        its += it3
+        if x3 is not None:
+            x2, pat2 = x3, pat3
+    if x2 is not None and (pat2 is not None or _cones_hold(cones, x2)):
+        return list(x2) + [max(x2)], pat, its
     if pat is None and not _cones_hold(cones, x[:3]):
         return None, None, its
     return x, pat, its
@@ -389,9 +448,14 @@ def _finish_single(grasp, load, g, G, N, mu, status, best, required, its, object
 
 
 def _use(fnorm, cap):
+    """``|F_i| / (mu_i N_i)``, 0 for an idle finger (both below ``IDLE`` of the largest)."""
     with np.errstate(all='ignore'):
+        big = np.maximum(np.max(fnorm, axis=-1, keepdims=True),
+                         np.max(cap, axis=-1, keepdims=True))
+        idle = (fnorm <= IDLE * big) & (cap <= IDLE * big)
         use = np.where(fnorm > 0, fnorm / cap, 0.0)
-    return np.where((fnorm > 0) & ~(cap > 0), np.inf, use)
+        use = np.where((fnorm > 0) & ~(cap > 0), np.inf, use)
+    return np.where(idle, 0.0, use)
 
 
 # ------------------------------------------------------------------------------------
@@ -399,7 +463,7 @@ def _use(fnorm, cap):
 # ------------------------------------------------------------------------------------
 def _batch(grasp, load, mu, s, lo, hi, objective, warm):
     shape = grasp.shape
-    g, G = grasp.friction_affine(load)
+    g, G = _affine(grasp, load)
     B = int(np.prod(shape))
     g = g.reshape(B, 3, 2)
     G = G.reshape(B, 3, 2, 3)
@@ -465,17 +529,18 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm):
                 Nw[rest[feas]] = Nr[feas]
                 st[rest[feas]] = OPTIMAL
                 inf = ~feas
-                common = (mu[work[rest]].max(axis=-1) == mu[work[rest]].min(axis=-1))
-                use_same = inf & common
-                Nw[rest[use_same]] = np.where(fin[use_same, None], Nr[use_same], np.nan)
+                mr = mu[work[rest]]
+                common = mr.max(axis=-1) == mr.min(axis=-1)
+                Nb = Nr.copy()
+                fb = fin.copy()
                 other = np.nonzero(inf & ~common)[0]
                 if other.size:
                     sub2 = _socp.cones_subset(sub, other)
-                    mw = mu[work[rest[other]]]
-                    rb, Nb, fb, it = _batch_ratio(sub2, [mw[:, i] for i in range(3)],
-                                                  objective)
+                    rb, Nb2, fb2, it = _batch_ratio(sub2, [mr[other, i] for i in range(3)],
+                                                    objective)
                     its[work[rest[other]]] += it
-                    Nw[rest[other]] = np.where(fb[:, None], Nb, np.nan)
+                    Nb[other], fb[other] = Nb2, fb2
+                Nw[rest[inf]] = np.where(fb[inf, None], Nb[inf], np.nan)
                 bw[rest[inf]] = True
             ones = np.ones(work.size)
             rho1, _, _, it = _batch_ratio(cones, [ones, ones, ones], objective)
@@ -483,7 +548,7 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm):
         N[work] = Nw * F0[work, None]
         status[work] = st
         best[work] = bw
-        required[work] = rho1
+        required[work] = np.where(rho1 > _ZERO_MU, rho1, 0.0)
     Tf = grasp.tangent_frames.reshape(B, 3, 2, 3)
     P = grasp.points.reshape(B, 3, 3)
     with np.errstate(all='ignore'):
@@ -532,6 +597,7 @@ def _batch_main(cones, objective, warm):
         if _socp.pattern_rows(p2) in (2, 3):
             c2codes[codes == code] = _socp.encode(p2)
     have = solved & (c2codes >= 0)
+    done2 = np.zeros(solved.shape, bool)
     if np.any(have):
         idx = np.nonzero(have)[0]
         sub = _socp.cones_subset(c2, idx)
@@ -540,6 +606,19 @@ def _batch_main(cones, objective, warm):
         sel = idx[ok]
         for j in range(3):
             x[j][sel] = xs[j][ok]
+        done2[sel] = True
+    again = np.nonzero(solved & ~done2)[0]
+    if again.size:
+        # as for one grasp: stage 2 from scratch, the limit relaxed by a few ulps of t
+        sub = _socp.cones_subset(cones, again)
+        hi3 = [np.minimum(h, t[again] * (1.0 + 1e-12)) for h in sub.hi]
+        c3 = _socp.Cones(sub.g, sub.G, sub.w, sub.lo, hi3)
+        x3, ok3, cc3, it = _socp.solve_batch(c3, _socp.SUM)
+        its[again] += it
+        ok3 &= (cc3 >= 0) | _cones_hold_batch(sub, x3)
+        for j in range(3):
+            x[j][again[ok3]] = x3[j][ok3]
+    x[3] = np.maximum(np.maximum(x[0], x[1]), x[2])
     solved &= _cones_hold_batch(cones, x[:3]) | (codes >= 0)
     return x, solved, codes, its
 

@@ -1,0 +1,435 @@
+"""Minimum normal forces: worked examples, failure modes, properties (grip.py, _socp.py).
+
+Tier 1: answers argued by hand (the paper's Example 2, an antipodal-plus-one grasp).
+Tier 2: properties checked two ways (batch vs. loop, warm vs. cold, the contract with the
+decomposition, rigid motions, scaling). Tier 3: every bad argument raises ``GraspError``
+naming it. The comparison with an independent solver is in ``test_grip_oracle.py``.
+"""
+
+import math
+
+from grasp_friction_node import Grasp, GraspError
+from grasp_friction_node.grip import FEASIBILITY_TOLERANCE, min_normal_forces, OBJECTIVES
+from grasps import random_grasp, rotation
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+
+WEIGHT = [0.0, 0.0, -10.0, 0.0, 0.0, 0.0]
+
+
+def cylinder():
+    """Build the paper's Example 2: unit cylinder, contacts at 0, 120, 240 deg in z = 0."""
+    a = np.radians([0.0, 120.0, 240.0])
+    p = np.stack([np.cos(a), np.sin(a), 0.0 * a], axis=1)
+    return Grasp(p, -p)
+
+
+def antipodal_plus_one(r=0.05):
+    """Fingers 1, 2 pinch along x; finger 3 pushes along -y; contacts in z = 0."""
+    p = np.array([[r, 0.0, 0.0], [-r, 0.0, 0.0], [0.0, r, 0.0]])
+    n = np.array([[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    return Grasp(p, n)
+
+
+def check_solution(grasp, load, res, mu, s=1.0, lo=0.0, hi=math.inf, tol=1e-9, member=None):
+    """Equilibrium, friction wrenches in their subspaces, cones and limits, to ``tol``."""
+    N = res.normal_forces
+    F = res.friction_wrenches
+    if member is not None:
+        N, F = N[member], F[member]
+    scale = max(np.abs(load).max(), np.abs(N).max(), 1e-300)
+    nu = grasp.nu
+    resid = np.asarray(load) + N @ nu + F.sum(axis=0)          # eq. (2)
+    assert np.abs(resid).max() <= tol * scale * 10
+    n, p = grasp.normals, grasp.points
+    assert np.abs(np.einsum('id,id->i', F[:, :3], n)).max() <= tol * scale     # in Pi_i
+    assert np.abs(F[:, 3:] - np.cross(p, F[:, :3])).max() <= tol * scale * 10  # through p_i
+    k = np.broadcast_to(mu, (3,)) / s
+    assert (np.linalg.norm(F[:, :3], axis=1) <= k * N + tol * scale).all()
+    assert (N >= np.broadcast_to(lo, (3,)) - tol * scale).all()
+    assert (N <= np.broadcast_to(hi, (3,)) + tol * scale).all()
+
+
+# ---------------------------------------------------------------- tier 1: worked
+@pytest.mark.parametrize('objective', OBJECTIVES)
+@pytest.mark.parametrize('mu, s', [(0.5, 1.0), (0.3, 2.0), (1.2, 1.5)])
+def test_cylinder_example_2(objective, mu, s):
+    """Each finger carries a third of the weight by friction: ``N_i = (10/3) s / mu``.
+
+    The normals lie in the plane of the contacts and sum to zero, so an equal squeeze
+    ``N (nu_1 + nu_2 + nu_3) = 0`` leaves the equilibrium unchanged; the vertical
+    friction ``10/3`` at each finger (the paper's ``x_i = -5 / 1.5``) cannot be reduced
+    by any squeeze (only the in-plane friction depends on ``N``), so the cone of every
+    finger is tight at the smallest equal ``N``, and unequal forces only add in-plane
+    friction: the answer is the same for every objective.
+    """
+    g = cylinder()
+    assert np.abs(g.nu.sum(axis=0)).max() < 1e-12        # the squeeze is internal
+    res = min_normal_forces(g, WEIGHT, mu, safety_factor=s, objective=objective)
+    want = 10.0 / 3.0 * s / mu
+    assert res.status == 'optimal' and not res.best_effort
+    np.testing.assert_allclose(res.normal_forces, want, rtol=1e-9)
+    # the paper's friction forces (printed for the decomposition of X): F_i = -P_i(X),
+    # i.e. +10/3 upwards at each finger, moment p_i x F_i
+    F = res.friction_wrenches
+    np.testing.assert_allclose(F[:, :3], [[0, 0, 10 / 3]] * 3, atol=1e-9)
+    np.testing.assert_allclose(F[:, 3:], np.cross(g.points, F[:, :3]), atol=1e-9)
+    np.testing.assert_allclose(res.friction_use, 1.0 / s, rtol=1e-9)
+    np.testing.assert_allclose(res.slip_margin, 1.0 - 1.0 / s, atol=1e-9)
+    # any mu > 0 does with enough squeeze
+    assert res.required_mu == 0.0
+    check_solution(g, WEIGHT, res, mu, s)
+
+
+@pytest.mark.parametrize('objective', OBJECTIVES)
+def test_cylinder_force_limit(objective):
+    """With ``N_i <= M``, the least friction is ``(10/3) / M``; below it, best effort."""
+    g = cylinder()
+    res = min_normal_forces(g, WEIGHT, 0.5, max_force=20.0, objective=objective)
+    assert res.status == 'optimal'
+    assert res.required_mu == pytest.approx(10.0 / 3.0 / 20.0, rel=1e-9)
+    # (10/3)/0.5 = 6.67 N needed; allow only 5 N
+    res = min_normal_forces(g, WEIGHT, 0.5, max_force=5.0, objective=objective)
+    assert res.status == 'infeasible' and res.best_effort
+    np.testing.assert_allclose(res.normal_forces, 5.0, rtol=1e-8)
+    np.testing.assert_allclose(res.friction_use, (10 / 3) / (0.5 * 5.0), rtol=1e-8)
+    assert (res.slip_margin < 0).all()
+    assert res.required_mu == pytest.approx(10.0 / 3.0 / 5.0, rel=1e-9)
+
+
+@pytest.mark.parametrize('mu, s', [(0.8, 1.5), (1.0, 1.0)])
+def test_antipodal_plus_one(mu, s):
+    """Weight on the pinch axis: the pinch holds it, finger 3 is idle.
+
+    Finger 3's friction along z would make a moment about the x axis that nothing else
+    can balance (fingers 1, 2 act at points of that axis), and its normal force must be
+    balanced by friction at 1 and 2: so the least squeeze leaves it idle, ``N_3 = 0`` and
+    ``F_3 = 0``, and by the mirror symmetry ``x -> -x`` fingers 1 and 2 share the weight:
+    ``N_1 = N_2 = (W / 2) / k`` with ``k = mu / s``. The same for ``max`` (finger 3 does
+    not set the maximum; the least total breaks the tie).
+    """
+    g = antipodal_plus_one()
+    k = mu / s
+    for objective in ('sum', 'max'):
+        res = min_normal_forces(g, WEIGHT, mu, safety_factor=s, objective=objective)
+        assert res.status == 'optimal'
+        np.testing.assert_allclose(res.normal_forces, [5 / k, 5 / k, 0.0], atol=1e-8)
+        np.testing.assert_allclose(res.friction_wrenches[2], 0.0, atol=1e-8)
+        np.testing.assert_allclose(res.friction_use, [1 / s, 1 / s, 0.0], atol=1e-8)
+        check_solution(g, WEIGHT, res, mu, s)
+        assert res.required_mu == 0.0
+
+
+def test_antipodal_plus_one_min_force():
+    """``N_3 = m``: fingers 1, 2 add ``m/2`` of friction along +y each.
+
+    Then ``|F_1| = |F_2| = sqrt(W^2 + m^2) / 2`` and ``N_1 = N_2 = sqrt(W^2 + m^2)/(2k)``.
+    """
+    g = antipodal_plus_one()
+    mu, s, m = 0.8, 1.5, 2.0
+    k = mu / s
+    res = min_normal_forces(g, WEIGHT, mu, safety_factor=s, min_force=m)
+    n12 = math.hypot(10.0, m) / (2 * k)
+    np.testing.assert_allclose(res.normal_forces, [n12, n12, m], rtol=1e-9)
+    np.testing.assert_allclose(res.friction_wrenches[0, :3], [0, m / 2, 5.0], atol=1e-9)
+    check_solution(g, WEIGHT, res, mu, s, lo=m)
+
+
+@pytest.mark.parametrize('mu', [0.8, 1.3])
+def test_antipodal_plus_one_equal(mu):
+    """One actuator: finger 3 pushes with ``t`` too, so ``sqrt(W^2/4 + t^2/4) = k t``.
+
+    ``t = W / sqrt(4 k^2 - 1)`` for ``k > 1/2``; with unlimited force the required
+    friction is the limit ``t -> inf`` of ``sqrt(W^2 + t^2) / (2 t)``, i.e. 1/2.
+    """
+    g = antipodal_plus_one()
+    res = min_normal_forces(g, WEIGHT, mu, objective='equal')
+    t = 10.0 / math.sqrt(4 * mu * mu - 1)
+    np.testing.assert_allclose(res.normal_forces, t, rtol=1e-9)
+    assert res.required_mu == pytest.approx(0.5, rel=1e-9)
+    check_solution(g, WEIGHT, res, mu)
+    res = min_normal_forces(g, WEIGHT, mu, objective='equal', max_force=30.0)
+    assert res.required_mu == pytest.approx(math.hypot(10.0, 30.0) / 60.0, rel=1e-9)
+
+
+def test_antipodal_plus_one_equal_infeasible():
+    """``mu = 1/2`` is never enough for equal forces; with a limit, the best is the limit."""
+    g = antipodal_plus_one()
+    res = min_normal_forces(g, WEIGHT, 0.5, objective='equal', max_force=30.0)
+    assert res.status == 'infeasible' and res.best_effort
+    np.testing.assert_allclose(res.normal_forces, 30.0, rtol=1e-9)
+    use = math.hypot(10.0, 30.0) / 2 / (0.5 * 30.0)
+    np.testing.assert_allclose(res.friction_use, [use, use, 0.0], rtol=1e-9, atol=1e-12)
+    # no limit: the ratio only approaches its infimum as t -> inf, no finite command
+    res = min_normal_forces(g, WEIGHT, 0.5, objective='equal')
+    assert res.status == 'infeasible' and res.best_effort
+    assert np.isnan(res.normal_forces).all()
+
+
+def test_no_load():
+    """Nothing to hold: zero forces (or the minimum force), all fingers idle."""
+    g = cylinder()
+    res = min_normal_forces(g, np.zeros(6), 0.5)
+    assert res.status == 'optimal'
+    np.testing.assert_array_equal(res.normal_forces, 0.0)
+    np.testing.assert_array_equal(res.slip_margin, 1.0)
+    assert res.required_mu == 0.0
+    res = min_normal_forces(g, np.zeros(6), 0.5, min_force=1.5)
+    np.testing.assert_allclose(res.normal_forces, 1.5, rtol=1e-12)
+
+
+# ---------------------------------------------------------------- tier 2: properties
+def random_case(rng, kind):
+    P, n = random_grasp(rng, kind, scale=rng.uniform(0.02, 0.2))
+    g = Grasp(P, n)
+    P, n = g.points, g.normals
+    # a load the grasp can hold well: friction-free contact forces plus a small load
+    c = rng.uniform(0.5, 2.0, size=3)
+    load = -(c @ g.nu) + rng.normal(size=6) * np.r_[1.0, 1.0, 1.0, 0.05, 0.05, 0.05]
+    return P, n, load
+
+
+@pytest.mark.parametrize('objective', OBJECTIVES)
+def test_batch_equals_loop(objective):
+    rng = np.random.default_rng(3)
+    cases = [random_case(rng, kind) for kind in ('generic', 'parallel', 'infinity') * 10]
+    P = np.stack([c[0] for c in cases])
+    n = np.stack([c[1] for c in cases])
+    load = np.stack([c[2] for c in cases])
+    mu = rng.uniform(0.3, 1.5, size=(len(cases), 3))
+    hi = np.where(rng.uniform(size=(len(cases), 1)) < 0.3, 4.0, np.inf)
+    gb = Grasp(P, n)
+    rb = min_normal_forces(gb, load, mu, safety_factor=1.2, min_force=0.05, max_force=hi,
+                           objective=objective)
+    assert {'optimal', 'infeasible'} >= set(rb.status.tolist())
+    assert (rb.status == 'optimal').sum() >= (3 if objective == 'equal' else 10)
+    for b in range(len(cases)):
+        r1 = min_normal_forces(Grasp(P[b], n[b]), load[b], mu[b], safety_factor=1.2,
+                               min_force=0.05, max_force=hi[b], objective=objective)
+        assert r1.status == rb.status[b]
+        assert r1.best_effort == rb.best_effort[b]
+        scale = max(1.0, np.abs(r1.normal_forces).max())
+        if r1.status == 'optimal' and objective != 'max':
+            np.testing.assert_allclose(rb.normal_forces[b], r1.normal_forces,
+                                       atol=1e-7 * scale, rtol=1e-7)
+        elif r1.status == 'optimal':    # unique: the largest force (the tie-break may vary)
+            np.testing.assert_allclose(rb.normal_forces[b].max(), r1.normal_forces.max(),
+                                       rtol=1e-7)
+            check_solution(Grasp(P[b], n[b]), load[b], rb, mu[b], 1.2, 0.05, hi[b],
+                           member=b)
+        else:       # the least-bad forces need not be unique, their worst ratio is
+            np.testing.assert_allclose(rb.friction_use[b].max(), r1.friction_use.max(),
+                                       rtol=1e-6)
+        np.testing.assert_allclose(rb.required_mu[b], r1.required_mu, rtol=1e-6, atol=1e-9)
+        if r1.status == 'optimal':
+            check_solution(Grasp(P[b], n[b]), load[b], r1, mu[b], 1.2, 0.05, hi[b])
+
+
+@pytest.mark.parametrize('objective', OBJECTIVES)
+def test_warm_equals_cold(objective):
+    """A slowly varying load: every warm-started answer equals the cold one."""
+    rng = np.random.default_rng(5)
+    P, n, load = random_case(rng, 'generic')
+    g = Grasp(P, n)
+    warm = None
+    drift = rng.normal(size=6) * np.r_[1.0, 1.0, 1.0, 0.05, 0.05, 0.05] * 0.02
+    seen = 0
+    for step in range(40):
+        ld = load + step * drift
+        cold = min_normal_forces(g, ld, MU_WARM, min_force=0.1, objective=objective)
+        hot = min_normal_forces(g, ld, MU_WARM, min_force=0.1, objective=objective,
+                                warm_start=warm)
+        warm = hot.warm_start
+        assert hot.status == cold.status
+        seen += cold.status == 'optimal'
+        scale = max(1.0, np.abs(cold.normal_forces).max())
+        if objective == 'max' or cold.status != 'optimal':
+            # 'max' pins the largest force; a best effort pins the worst ratio
+            np.testing.assert_allclose(hot.normal_forces.max(), cold.normal_forces.max(),
+                                       atol=1e-8 * scale)
+            np.testing.assert_allclose(hot.friction_use.max(), cold.friction_use.max(),
+                                       rtol=1e-7)
+        else:
+            np.testing.assert_allclose(hot.normal_forces, cold.normal_forces,
+                                       atol=1e-8 * scale)
+        np.testing.assert_allclose(hot.required_mu, cold.required_mu, rtol=1e-7, atol=1e-10)
+    assert seen >= 10
+
+
+MU_WARM = 1.5
+
+
+def test_warm_start_batch():
+    rng = np.random.default_rng(8)
+    cases = [random_case(rng, 'generic') for _ in range(20)]
+    g = Grasp(np.stack([c[0] for c in cases]), np.stack([c[1] for c in cases]))
+    load = np.stack([c[2] for c in cases])
+    r0 = min_normal_forces(g, load, 0.9)
+    r1 = min_normal_forces(g, load * 1.01, 0.9, warm_start=r0.warm_start)
+    r2 = min_normal_forces(g, load * 1.01, 0.9)
+    np.testing.assert_array_equal(r1.status, r2.status)
+    np.testing.assert_allclose(r1.normal_forces, r2.normal_forces, rtol=1e-8, atol=1e-9)
+    # a token from another grasp shape or objective is ignored, not an error
+    r3 = min_normal_forces(cylinder(), WEIGHT, 0.5, warm_start=r0.warm_start)
+    assert r3.status == 'optimal'
+
+
+def test_friction_wrenches_match_decomposition():
+    """The result's wrenches are the decomposition's ``friction_wrenches`` at ``N``."""
+    rng = np.random.default_rng(9)
+    for kind in ('generic', 'parallel', 'infinity'):
+        P, n, load = random_case(rng, kind)
+        g = Grasp(P, n)
+        res = min_normal_forces(g, load, 1.0, max_force=50.0)
+        np.testing.assert_allclose(res.friction_wrenches,
+                                   g.friction_wrenches(load, res.normal_forces),
+                                   atol=1e-10 * max(1.0, np.abs(load).max()))
+
+
+@settings(deadline=None, max_examples=30)
+@given(seed=st.integers(0, 2**31), kind=st.sampled_from(['generic', 'parallel', 'infinity']),
+       objective=st.sampled_from(OBJECTIVES))
+def test_rigid_motion_invariance(seed, kind, objective):
+    """Moving the grasp and the load rigidly leaves every force magnitude unchanged."""
+    rng = np.random.default_rng(seed)
+    P, n, load = random_case(rng, kind)
+    R = rotation(rng)
+    d = rng.normal(size=3) * 0.1
+    P2, n2 = P @ R.T + d, n @ R.T
+    f2 = R @ load[:3]
+    load2 = np.r_[f2, R @ load[3:] + np.cross(d, f2)]
+    r1 = min_normal_forces(Grasp(P, n), load, 0.7, max_force=60.0, objective=objective)
+    r2 = min_normal_forces(Grasp(P2, n2), load2, 0.7, max_force=60.0, objective=objective)
+    assert r1.status == r2.status
+    if np.isfinite(r1.normal_forces).all():
+        scale = max(1.0, np.abs(r1.normal_forces).max())
+        np.testing.assert_allclose(r2.normal_forces, r1.normal_forces, atol=1e-7 * scale)
+    assert r2.required_mu == pytest.approx(r1.required_mu, rel=1e-6, abs=1e-9)
+
+
+@settings(deadline=None, max_examples=30)
+@given(seed=st.integers(0, 2**31), factor=st.floats(1e-3, 1e3),
+       objective=st.sampled_from(OBJECTIVES))
+def test_load_scaling(seed, factor, objective):
+    """Without force limits the problem is homogeneous: ``N(a load) = a N(load)``."""
+    rng = np.random.default_rng(seed)
+    P, n, load = random_case(rng, 'generic')
+    g = Grasp(P, n)
+    r1 = min_normal_forces(g, load, 0.9, objective=objective)
+    r2 = min_normal_forces(g, factor * load, 0.9, objective=objective)
+    assert r1.status == r2.status
+    if r1.status == 'optimal':
+        scale = np.abs(r1.normal_forces).max()
+        np.testing.assert_allclose(r2.normal_forces / factor, r1.normal_forces,
+                                   atol=1e-8 * scale)
+    assert r2.required_mu == pytest.approx(r1.required_mu, rel=1e-6, abs=1e-9)
+
+
+def test_safety_factor_is_mu_over_s():
+    """Only ``mu / s`` matters for the forces; ``friction_use`` is w.r.t. ``mu``."""
+    rng = np.random.default_rng(12)
+    P, n, load = random_case(rng, 'generic')
+    g = Grasp(P, n)
+    a = min_normal_forces(g, load, 1.2, safety_factor=2.0)
+    b = min_normal_forces(g, load, 0.6)
+    np.testing.assert_allclose(a.normal_forces, b.normal_forces, rtol=1e-9)
+    np.testing.assert_allclose(a.friction_use, b.friction_use / 2.0, rtol=1e-9)
+    assert a.required_mu == pytest.approx(b.required_mu, rel=1e-9)
+
+
+def test_required_mu_is_the_feasibility_threshold():
+    """Feasible just above ``required_mu * s``, infeasible just below (common mu)."""
+    rng = np.random.default_rng(13)
+    checked = 0
+    for _ in range(12):
+        P, n, load = random_case(rng, 'generic')
+        g = Grasp(P, n)
+        r = min_normal_forces(g, load, 1.0, max_force=10.0)
+        mu_c = r.required_mu
+        if not 1e-3 < mu_c < 50:
+            continue
+        checked += 1
+        tol = 1e-5
+        assert min_normal_forces(g, load, mu_c * 1.3 * (1 + tol), safety_factor=1.3,
+                                 max_force=10.0).status == 'optimal'
+        low = min_normal_forces(g, load, mu_c * (1 - tol), max_force=10.0)
+        assert low.status == 'infeasible'
+        # at the threshold the best effort uses all the friction at the worst finger
+        assert low.friction_use.max() == pytest.approx(1 / (1 - tol), rel=1e-6)
+    assert checked >= 5
+
+
+def test_batch_status_per_member_and_invalid():
+    """A bad member gets 'invalid' and NaN; the others are solved."""
+    g0 = cylinder()
+    P = np.stack([g0.points] * 3)
+    n = np.stack([g0.normals] * 3)
+    n[1] = 0.0                                                # a zero normal
+    res = min_normal_forces(Grasp(P, n), WEIGHT, [[0.5] * 3, [0.5] * 3, [0.05] * 3],
+                            max_force=50.0)
+    assert res.status.tolist() == ['optimal', 'invalid', 'infeasible']
+    assert np.isnan(res.normal_forces[1]).all()
+    assert res.best_effort.tolist() == [False, False, True]
+    np.testing.assert_allclose(res.normal_forces[2], 50.0, rtol=1e-9)
+    assert res.normal_forces.shape == (3, 3)
+    assert res.friction_wrenches.shape == (3, 3, 6)
+    assert res.required_mu.shape == (3,)
+
+
+def test_batch_shapes_broadcast():
+    g0 = cylinder()
+    P = np.broadcast_to(g0.points, (2, 2, 3, 3))
+    res = min_normal_forces(Grasp(P, -P), WEIGHT, [0.5, 0.6, 0.7], min_force=[[1.0], [0.0]])
+    assert res.normal_forces.shape == (2, 2, 3)
+    assert res.status.shape == (2, 2)
+    assert (res.status == 'optimal').all()
+
+
+def test_feasibility_tolerance_is_small():
+    assert 0 < FEASIBILITY_TOLERANCE <= 1e-6
+
+
+# ---------------------------------------------------------------- tier 3: failures
+@pytest.mark.parametrize('kwargs, match', [
+    ({'mu': 0.0}, '`mu`'),
+    ({'mu': -0.5}, '`mu`'),
+    ({'mu': math.nan}, '`mu`'),
+    ({'mu': math.inf}, '`mu`'),
+    ({'mu': [0.5, 0.5]}, '`mu`'),
+    ({'mu': 'abc'}, '`mu`'),
+    ({'safety_factor': 0.9}, '`safety_factor`'),
+    ({'safety_factor': math.nan}, '`safety_factor`'),
+    ({'safety_factor': math.inf}, '`safety_factor`'),
+    ({'safety_factor': 'x'}, '`safety_factor`'),
+    ({'min_force': -1.0}, '`min_force`'),
+    ({'min_force': math.nan}, '`min_force`'),
+    ({'min_force': math.inf}, '`min_force`'),
+    ({'max_force': 0.0}, '`max_force`'),
+    ({'max_force': math.nan}, '`max_force`'),
+    ({'max_force': [1.0, 2.0]}, '`max_force`'),
+    ({'min_force': 2.0, 'max_force': 1.0}, '`min_force` must not exceed `max_force`'),
+    ({'objective': 'least'}, '`objective`'),
+    ({'objective': None}, '`objective`'),
+    ({'warm_start': object()}, '`warm_start`'),
+])
+def test_bad_arguments(kwargs, match):
+    args = {'mu': 0.5}
+    args.update(kwargs)
+    with pytest.raises(GraspError, match=match):
+        min_normal_forces(cylinder(), WEIGHT, **args)
+
+
+@pytest.mark.parametrize('load', [[0, 0, -10], [0, 0, math.nan, 0, 0, 0], 'heavy'])
+def test_bad_load(load):
+    with pytest.raises(GraspError, match='`load`'):
+        min_normal_forces(cylinder(), load, 0.5)
+
+
+def test_grasp_method_delegates():
+    g = cylinder()
+    a = g.min_normal_forces(WEIGHT, 0.5, objective='max')
+    b = min_normal_forces(g, WEIGHT, 0.5, objective='max')
+    np.testing.assert_array_equal(a.normal_forces, b.normal_forces)
+    with pytest.raises(GraspError, match='`mu`'):
+        g.min_normal_forces(WEIGHT, -1.0)
