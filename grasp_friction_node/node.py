@@ -19,6 +19,7 @@ No callback raises and nothing non-finite is published: bad input is logged
 ``/diagnostics``.
 """
 
+from pathlib import Path
 import sys
 import threading
 import time
@@ -150,6 +151,7 @@ class GraspFrictionNode(Node):
         self.create_subscription(WrenchStamped, 'external_wrench', self._on_wrench, qos_in)
         self._diag_timer = self.create_timer(1.0 / settings.diagnostics_rate, self._on_diag)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.get_logger().debug(f'grasp_friction_node package at {Path(__file__).parent}')
         self.get_logger().info(
             f"listening on '{self.resolve_topic_name('contacts')}' ({contacts_type.__name__}) "
             f"and '{self.resolve_topic_name('external_wrench')}', QoS {settings.qos}")

@@ -417,23 +417,72 @@ def test_bad_startup_parameters_raise_with_a_reason(context):
 
 # -- the installed executable ------------------------------------------------------------------
 
-def executables():
-    """Return the installed executables to test: the venv's console script."""
+NOT_SOURCES = {'.git', '.venv', 'build', 'install', 'log', '.hypothesis', '.pytest_cache', 'out'}
+
+
+def venv_executable():
+    """Return the console script installed in the venv (editable install)."""
     exe = Path(sys.executable).parent / 'grasp_friction_node'
     found = str(exe) if exe.exists() else shutil.which('grasp_friction_node')
     assert found, 'grasp_friction_node is not installed: run scripts/setup_venv.sh'
     return found
 
 
-@pytest.fixture
-def node_process(tmp_path, namespace):
-    """Start the installed executable with the params file in ``namespace``; stop it after."""
+@pytest.fixture(scope='module')
+def colcon_install(tmp_path_factory):
+    """Build a copy of the sources with colcon (about 3 s); return its install prefix."""
+    ws = tmp_path_factory.mktemp('ws')
+
+    def ignore(directory, names):
+        top = Path(directory) == ROOT
+        return [n for n in names if (top and n in NOT_SOURCES) or n == '__pycache__'
+                or n.endswith('.egg-info')]
+
+    shutil.copytree(ROOT, ws / 'src' / 'grasp_friction_node', ignore=ignore)
+    proc = subprocess.run(
+        [str(Path(sys.executable).parent / 'colcon'), '--log-base', str(ws / 'log'), 'build',
+         '--base-paths', str(ws / 'src'), '--build-base', str(ws / 'build'),
+         '--install-base', str(ws / 'install')],
+        cwd=ws, env=dict(os.environ, COLCON_HOME=str(ws / 'colcon_home')),
+        stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return ws / 'install' / 'grasp_friction_node'
+
+
+def launch(kind, request):
+    """
+    Return ``(command, params file, environment, package dir)`` of an installed executable.
+
+    ``venv``: the console script on the venv's PATH with ``config/params.yaml``;
+    ``colcon``: ``lib/grasp_friction_node/grasp_friction_node`` of a colcon
+    install with the installed ``share/.../config/params.yaml``, importing the
+    installed copy of the package (as ``. install/setup.bash`` arranges).
+    """
+    env = ros_env()
+    if kind == 'venv':
+        return venv_executable(), PARAMS, env, ROOT / 'grasp_friction_node'
+    prefix = request.getfixturevalue('colcon_install')
+    site = sorted((prefix / 'lib').glob('python3*/site-packages'))[0]
+    env['PYTHONPATH'] = os.pathsep.join([str(site)] + [p for p in [
+        os.environ.get('PYTHONPATH')] if p])
+    env['AMENT_PREFIX_PATH'] = os.pathsep.join([str(prefix)] + [p for p in [
+        os.environ.get('AMENT_PREFIX_PATH')] if p])
+    exe = prefix / 'lib' / 'grasp_friction_node' / 'grasp_friction_node'
+    params = prefix / 'share' / 'grasp_friction_node' / 'config' / 'params.yaml'
+    return str(exe), params, env, site / 'grasp_friction_node'
+
+
+@pytest.fixture(params=['venv', 'colcon'])
+def node_process(request, tmp_path, namespace):
+    """Start an installed executable with its params file in ``namespace``; stop it after."""
+    exe, params, env, package = launch(request.param, request)
     log = open(tmp_path / 'node.log', 'w+')
     proc = subprocess.Popen(
-        [executables(), '--ros-args', '--params-file', str(PARAMS), '-r', f'__ns:={namespace}',
-         '-p', 'diagnostics_rate:=20.0'],
-        env=ros_env(), stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
-    yield proc, log
+        [exe, '--ros-args', '--params-file', str(params), '-r', f'__ns:={namespace}',
+         '-p', 'diagnostics_rate:=20.0',
+         '--log-level', f"{namespace.strip('/').replace('/', '.')}.grasp_friction_node:=debug"],
+        env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    yield proc, log, package
     if proc.poll() is None:
         proc.send_signal(signal.SIGINT)
         try:
@@ -445,7 +494,7 @@ def node_process(tmp_path, namespace):
 
 
 def test_installed_executable_with_params_file(context, namespace, node_process):
-    proc, log = node_process
+    proc, log, package = node_process
     client = Client(context, namespace)
     params = yaml.safe_load(PARAMS.read_text())['grasp_friction_node']['ros__parameters']
     s = Settings.from_mapping(params)
@@ -502,6 +551,7 @@ def test_installed_executable_with_params_file(context, namespace, node_process)
     log.seek(0)
     text = log.read()
     assert 'differs from contacts frame' in text      # logged, throttled
+    assert f'grasp_friction_node package at {package}' in text   # the installed copy
     assert 'Traceback' not in text
 
 
@@ -509,7 +559,7 @@ def test_installed_executable_rejects_bad_params_file(tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('grasp_friction_node:\n  ros__parameters:\n'
                    '    min_normal_force: 50.0\n    max_normal_force: 10.0\n')
-    proc = subprocess.run([executables(), '--ros-args', '--params-file', str(bad)],
+    proc = subprocess.run([venv_executable(), '--ros-args', '--params-file', str(bad)],
                           env=ros_env(), capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1
     assert 'max_normal_force (10 N) must exceed min_normal_force (50 N)' in proc.stderr
