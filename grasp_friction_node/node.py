@@ -179,9 +179,7 @@ class GraspFrictionNode(Node):
                 self._forces_msg = Float64MultiArray(
                     layout=normal_forces_layout(self._types, settings.joint_names))
             if 'diagnostics_rate' in changes:
-                self.destroy_timer(self._diag_timer)
-                self._diag_timer = self.create_timer(1.0 / settings.diagnostics_rate,
-                                                     self._on_diag)
+                self._diag_timer.timer_period_ns = round(1e9 / settings.diagnostics_rate)
             return SetParametersResult(successful=True)
         except Exception as exc:  # a malformed value must not escape into rclpy
             return SetParametersResult(successful=False, reason=f'rejected: {exc!r}')

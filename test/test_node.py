@@ -386,6 +386,9 @@ def test_parameter_changes_take_effect_on_the_next_solve(context, namespace):
         assert all(r.successful for r in ok)
         client.answer(wrench=wrench_msg(load))
         assert client.forces[-1].layout.dim[0].label == 'a,b,c'
+        assert node._diag_timer.timer_period_ns == 20_000_000
+        n = len(client.diagnostics)
+        assert client.spin_until(lambda: len(client.diagnostics) > n)   # still reporting
     finally:
         client.destroy()
         node.destroy_node()
