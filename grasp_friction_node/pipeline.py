@@ -694,11 +694,11 @@ class Pipeline:
             tangent_frames=grasp.tangent_frames, mu=mu, load=wrench.wrench)
         self._basis_reused = True  # the next solve on these contacts reuses this basis
         self._window_max_solve = max(self._window_max_solve, solve_time)
-        self.last_result = result
         if not (np.isfinite(normal_forces).all() and np.isfinite(friction_wrenches).all()):
             self._warm = None
             return self._finish(ERROR, trigger,
                                 f'solver returned non-finite forces {normal_forces.tolist()}')
+        self.last_result = result
         if infeasible:
             self.counters.infeasible_solves += 1
             if settings.on_infeasible == 'none':
