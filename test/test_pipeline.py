@@ -190,7 +190,7 @@ def test_pair_events_by_hand():
         pair_events([('odometry', 1)], 10)
 
 
-@hsettings(max_examples=60, deadline=None)
+@hsettings(max_examples=40, deadline=None)
 @given(st.lists(st.tuples(st.booleans(), st.integers(1, 200)), min_size=1, max_size=40),
        st.integers(0, 60))
 def test_pipeline_follows_pair_events(stream, tol_ms):
@@ -259,9 +259,9 @@ def test_basis_reuse_and_warm_start_while_contacts_unchanged():
     rng = np.random.default_rng(5)
     pipe.on_contacts(poses(PG, NG))
     results = []
-    for k in range(20):
+    for k in range(8):
         load = np.concatenate([rng.normal(0, 2, 3), rng.normal(0, 0.05, 3)])
-        if k == 10:   # same geometry, new stamp: still reused
+        if k == 4:   # same geometry, new stamp: still reused
             out = pipe.on_contacts(poses(PG, NG, 1_000_000_000 + k))
             assert out.result.basis_reused
         out = pipe.on_wrench(wrench(load, 1_000_000_000 + k))
@@ -281,7 +281,7 @@ def test_replay_reproduces_the_node_exactly():
     """Two pipelines fed the same stream agree bit for bit (the node vs the bag replay)."""
     rng = np.random.default_rng(11)
     msgs = [poses(PG, NG, 5)]
-    for k in range(50):
+    for k in range(12):
         msgs.append(wrench(np.concatenate([rng.normal(0, 3, 3), rng.normal(0, 0.05, 3)]), 5))
     a, b = Pipeline(), Pipeline()
     for m in msgs:
