@@ -30,8 +30,8 @@ from geometry_msgs.msg import Point, PoseArray, WrenchStamped
 from grasp_friction_node.messages import build_header
 from grasp_friction_node.messages import build_wrench_stamped, friction_cone_triangles
 from grasp_friction_node.messages import MessageTypes, normal_forces_layout, slip_colour
-from grasp_friction_node.pipeline import PARAMETER_SPECS, PARAMETERS, Pipeline, Settings
-from grasp_friction_node.pipeline import WAITING
+from grasp_friction_node.pipeline import CONTACTS, EXTERNAL_WRENCH, OK, PARAMETER_SPECS
+from grasp_friction_node.pipeline import PARAMETERS, Pipeline, Settings, WAITING, WARN
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import ParameterType, SetParametersResult
 import rclpy
@@ -147,8 +147,15 @@ class GraspFrictionNode(Node):
         self._pub_markers = self.create_publisher(MarkerArray, 'markers', qos_out)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         contacts_type = PointCloud2 if settings.contacts_type == 'point_cloud2' else PoseArray
-        self.create_subscription(contacts_type, 'contacts', self._on_contacts, qos_in)
-        self.create_subscription(WrenchStamped, 'external_wrench', self._on_wrench, qos_in)
+        self._subs = {
+            CONTACTS: self.create_subscription(contacts_type, 'contacts', self._on_contacts,
+                                               qos_in),
+            EXTERNAL_WRENCH: self.create_subscription(WrenchStamped, 'external_wrench',
+                                                      self._on_wrench, qos_in)}
+        self._last_seq = {CONTACTS: None, EXTERNAL_WRENCH: None}
+        #: Messages lost before the node read them (queue overflow), per input.
+        self.dropped = {CONTACTS: 0, EXTERNAL_WRENCH: 0}
+        self._dropped_reported = 0
         self._diag_timer = self.create_timer(1.0 / settings.diagnostics_rate, self._on_diag)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().debug(f'grasp_friction_node package at {Path(__file__).parent}')
@@ -186,21 +193,41 @@ class GraspFrictionNode(Node):
 
     # Inputs -----------------------------------------------------------------
 
-    def _on_contacts(self, msg):
+    def _on_contacts(self, msg, info):
         try:
+            self._count_lost(CONTACTS, info)
             with self._lock:
                 outcome = self._pipeline.on_contacts(msg)
             self._handle(outcome)
         except Exception as exc:  # never raise out of a callback
             self._node_error(exc)
 
-    def _on_wrench(self, msg):
+    def _on_wrench(self, msg, info):
         try:
+            self._count_lost(EXTERNAL_WRENCH, info)
             with self._lock:
                 outcome = self._pipeline.on_wrench(msg)
             self._handle(outcome)
         except Exception as exc:  # never raise out of a callback
             self._node_error(exc)
+
+    def _count_lost(self, kind, info):
+        """
+        Count messages the middleware dropped before this node read them.
+
+        A gap in the publisher's sequence numbers means the input queue
+        overflowed (the node was slower than the sender). Counted only while
+        one publisher is matched: several publishers number independently.
+        """
+        seq = info.get('publication_sequence_number') if isinstance(info, dict) else None
+        last = self._last_seq[kind]
+        self._last_seq[kind] = seq
+        if seq is None or last is None or seq <= last + 1:
+            return
+        if self._subs[kind].get_publisher_count() == 1:
+            self.dropped[kind] += seq - last - 1
+            self._log('dropped', f'{kind}: {seq - last - 1} messages dropped before the node '
+                      'read them (input queue full: the node is slower than the sender)')
 
     def _node_error(self, exc):
         self.node_errors += 1
@@ -294,13 +321,22 @@ class GraspFrictionNode(Node):
             with self._lock:
                 report = self._pipeline.diagnostics()
                 settings = self._pipeline.settings
+            level, message = report.level, report.message
+            dropped = sum(self.dropped.values())
+            if dropped > self._dropped_reported and level == OK:
+                level = WARN
+                message = (f'{dropped - self._dropped_reported} input messages dropped before '
+                           'the node read them; ' + message)
+            self._dropped_reported = dropped
             values = [KeyValue(key=k, value=v) for k, v in report.values]
-            values += [KeyValue(key='node_errors', value=str(self.node_errors)),
+            values += [KeyValue(key='dropped_contacts', value=str(self.dropped[CONTACTS])),
+                       KeyValue(key='dropped_wrench', value=str(self.dropped[EXTERNAL_WRENCH])),
+                       KeyValue(key='node_errors', value=str(self.node_errors)),
                        KeyValue(key='contacts_type', value=settings.contacts_type),
                        KeyValue(key='qos', value=settings.qos)]
             status = DiagnosticStatus(
-                level=_LEVELS[report.level], name=f'{self.get_name()}: grasp friction',
-                message=report.message, hardware_id=self.get_fully_qualified_name(),
+                level=_LEVELS[level], name=f'{self.get_name()}: grasp friction',
+                message=message, hardware_id=self.get_fully_qualified_name(),
                 values=values)
             array = DiagnosticArray(status=[status])
             array.header.stamp = self.get_clock().now().to_msg()

@@ -566,3 +566,26 @@ def test_installed_executable_rejects_bad_params_file(tmp_path):
                           env=ros_env(), capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1
     assert 'max_normal_force (10 N) must exceed min_normal_force (50 N)' in proc.stderr
+
+
+def test_messages_dropped_in_the_queue_are_counted(context, namespace):
+    """A burst into a depth-1 queue: every message is either processed or counted dropped."""
+    node, client = start(context, namespace, qos_depth=1, publish_markers=False)
+    c = node.pipeline.counters
+    try:
+        client.pub_contacts.publish(pose_array(PG, NG, 0))
+        client.pub_wrench.publish(wrench_msg([0.0, 0.0, -1.0, 0, 0, 0]))
+        assert client.spin_until(lambda: c.received_wrench == 1)   # the sequence starts
+        burst = 41
+        for k in range(1, burst):
+            client.pub_wrench.publish(wrench_msg([0.0, 0.0, -1.0 - 0.01 * k, 0, 0, 0]))
+        assert client.spin_until(
+            lambda: c.received_wrench + node.dropped['external_wrench'] == burst)
+        client.spin_for(0.5)
+        assert c.received_wrench + node.dropped['external_wrench'] == burst
+        assert node.dropped['external_wrench'] > 0 and node.dropped['contacts'] == 0
+        status = client.last_status(lambda s: values(s)['dropped_wrench'] != '0')
+        assert values(status)['dropped_wrench'] == str(node.dropped['external_wrench'])
+    finally:
+        client.destroy()
+        node.destroy_node()
