@@ -222,10 +222,12 @@ def match(sut, sent, got):
         from grasp_friction_node.pipeline import Settings
         s = Settings()
         grasp = Grasp(P2, N2)
-        expect = np.array([grasp.min_normal_forces(
-            load(k), s.mu, safety_factor=s.safety_factor, min_force=s.min_normal_force,
-            max_force=s.max_normal_force, objective=s.objective).normal_forces.sum()
-            for k in ks])
+        expect, warm = np.empty(len(ks)), None
+        for i, k in enumerate(ks):   # warm-started along the sequence, as in the node
+            r = grasp.min_normal_forces(
+                load(k), s.mu, safety_factor=s.safety_factor, min_force=s.min_normal_force,
+                max_force=s.max_normal_force, objective=s.objective, warm_start=warm)
+            expect[i], warm = r.normal_forces.sum(), r.warm_start
         value = data.sum(axis=1)
     order = np.argsort(expect)
     idx = np.clip(np.searchsorted(expect[order], value), 1, len(ks) - 1)
