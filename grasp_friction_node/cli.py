@@ -170,6 +170,10 @@ def build_parser():
                         'outputs there are replaced)')
     d.add_argument('--duration', type=float, default=8.0, metavar='S',
                    help='length of the recording [s] (default 8)')
+    d.add_argument('--rate', type=float, default=100.0, metavar='HZ',
+                   help='rate of the recorded external wrench (default 100)')
+    d.add_argument('--contacts-rate', type=float, default=25.0, metavar='HZ',
+                   help='rate of the recorded contacts (default 25)')
     d.add_argument('--params-file', type=Path, metavar='YAML',
                    help='node parameters (default: the installed config/params.yaml)')
     d.add_argument('--timeout', type=float, default=30.0, metavar='S',
@@ -424,7 +428,8 @@ def _cmd_solve(args):
 def _cmd_demo(args):
     from .demo import DemoError, run_demo
     try:
-        return run_demo(args.output, duration=args.duration, params_file=args.params_file,
+        return run_demo(args.output, duration=args.duration, rate=args.rate,
+                        contacts_rate=args.contacts_rate, params_file=args.params_file,
                         timeout=args.timeout)
     except DemoError as exc:
         raise UserError(str(exc)) from None

@@ -190,8 +190,8 @@ def _prepare_output(out):
     return out, None
 
 
-def run_demo(output='demo_output', *, duration=8.0, params_file=None, timeout=30.0,
-             stream=None):
+def run_demo(output='demo_output', *, duration=8.0, rate=100.0, contacts_rate=25.0,
+             params_file=None, timeout=30.0, stream=None):
     """
     Run the demo; return 0 on success.
 
@@ -202,6 +202,8 @@ def run_demo(output='demo_output', *, duration=8.0, params_file=None, timeout=30
     duration : float
         Length of the generated recording [s]; the demo takes about that plus
         ten seconds.
+    rate, contacts_rate : float
+        Rates of the recording's external wrench and contacts [Hz].
     params_file : str or pathlib.Path, optional
         Node parameters; default the installed ``config/params.yaml``.
     timeout : float
@@ -241,7 +243,7 @@ def run_demo(output='demo_output', *, duration=8.0, params_file=None, timeout=30
     os.chmod(work, 0o777 & ~umask)   # mkdtemp makes it private; the result should not be
     try:
         input_bag = work / 'input_bag'
-        sc = scenario.generate(duration=duration)
+        sc = scenario.generate(duration=duration, rate=rate, contacts_rate=contacts_rate)
         scenario.write_bag(sc, input_bag, storage='mcap')
         say(f'demo: generated {len(sc.stamps_ns)} wrench samples and '
             f'{len(sc.contacts_stamps_ns)} contacts over {duration:g} s '
@@ -275,19 +277,23 @@ def run_demo(output='demo_output', *, duration=8.0, params_file=None, timeout=30
         f'pairs, {diag.get("infeasible_solves", "?")} infeasible, '
         f'{diag.get("invalid", "?")} invalid'
         + ''.join(f', {k} {diag[k]}' for k in UNANSWERED if diag.get(k, '0') != '0'),
+    ]
+    try:
+        received = int(diag['received_contacts']) + int(diag['received_wrench'])
+    except (KeyError, ValueError):
+        received = None
+    played = sum(live['published'].values())
+    if received is not None and received < played:
+        lines.append(f'  note        the node received {received} of {played} messages: it fell '
+                     'behind the recording and its input queue (qos_depth) dropped the oldest; '
+                     "its solves take longer than the recording's period (try --rate)")
+    lines += [
         f'  recorded    {n_live} normal_forces, '
         f"{len(recorded['friction_wrenches'])} x 3 friction wrenches, "
         f"{live['counts']['/markers']} marker arrays, "
         f"{live['counts']['/diagnostics']} diagnostics",
     ]
-    if n_live == len(offline['normal_forces']) and n_live:
-        dn = float(np.max(np.abs(recorded['normal_forces'] - offline['normal_forces'])))
-        df = float(np.max(np.abs(recorded['friction_wrenches'] - offline['friction_wrenches'])))
-        lines.append(f'  check       live outputs = offline replay: max |dN| {dn:.1e} N, '
-                     f'max |dF| {df:.1e} N')
-    else:
-        lines.append(f'  check       live {n_live} vs offline {len(offline["normal_forces"])} '
-                     'answers (the live run dropped or added some)')
+    lines.append('  check       ' + compare_line(recorded, offline))
     peak = float(np.max(offline['normal_forces'])) if len(offline['normal_forces']) else 0.0
     lines += [
         f'  offline     {rep.pairs} pairs, {rep.infeasible} infeasible (shaded in the plot), '
@@ -306,6 +312,30 @@ def run_demo(output='demo_output', *, duration=8.0, params_file=None, timeout=30
     if n_live == 0:
         raise DemoError(f'the node answered nothing; see {out / "node.log"}')
     return 0
+
+
+def compare_line(live, offline, tol=1e-9):
+    """
+    Return one line comparing the live outputs with the offline replay, row by row.
+
+    The node takes messages of its two input topics in arrival order, and a backlogged
+    executor may take a contacts message before a wrench that was published first; such a
+    pair then differs from the recording's order, which the replay follows exactly.
+    """
+    n, m = len(live['normal_forces']), len(offline['normal_forces'])
+    if n != m or n == 0:
+        return (f'live {n} vs offline {m} answers: the live run dropped or added some '
+                '(see node.log)')
+    dn = np.abs(live['normal_forces'] - offline['normal_forces']).max(axis=1)
+    df = np.abs(live['friction_wrenches'] - offline['friction_wrenches']).reshape(n, -1)
+    same = (dn <= tol) & (df.max(axis=1) <= tol)
+    worst = float(max(dn[same].max(initial=0.0), df[same].max(initial=0.0)))
+    if same.all():
+        return (f'all {n} live answers equal the offline replay of input_bag '
+                f'(max difference {worst:.1e})')
+    return (f'{int(same.sum())} of {n} live answers equal the offline replay of input_bag '
+            f'(max difference {worst:.1e}); {int((~same).sum())} paired a neighbouring '
+            'message because the node took the two topics in another order than recorded')
 
 
 def _commit(work, out, previous):

@@ -17,9 +17,11 @@ rule (:func:`~grasp_friction_node.pipeline.pair_events`) and solved in one
 batched call of ``Grasp.min_normal_forces``. When the pipeline then asks for a
 solve, the answer is taken from the batch **only if** the grasp and the load
 it asks about match the predicted ones (bit-equal load and settings, geometry
-equal to 1e-12); otherwise the pipeline's own single-grasp solve runs. A wrong
-prediction therefore costs speed, never correctness; :class:`ReplaySummary`
-counts both paths.
+equal to 1e-12) and the batched solve found it feasible; otherwise the
+pipeline's own single-grasp solve runs (an infeasible pair's best effort is not
+unique, and the batched solver may pick another one). A wrong prediction
+therefore costs speed, never correctness; :class:`ReplaySummary` counts both
+paths.
 
 Outputs are the node's: ``normal_forces`` (``std_msgs/Float64MultiArray``,
 labelled with ``joint_names``) and ``friction_wrench/finger_{1,2,3}``
@@ -500,6 +502,10 @@ class _BatchAnswers:
                 self._loads, self._mu, safety_factor=self._kw[0], min_force=self._kw[1],
                 max_force=self._kw[2], objective=self._kw[3])
         self._names, self._seqs = _rows(result, n)
+        # Only optimal answers are used: the batched solver's best effort for an
+        # infeasible pair may differ from the single-grasp one (the minimiser of the worst
+        # ratio is not unique), so the pipeline solves those pairs itself, as the node.
+        self._usable = (np.atleast_1d(result.status) == 'optimal').tolist()
         self._checked = (None, None)
 
     def answer(self, grasp, load, mu, kwargs):
@@ -507,7 +513,7 @@ class _BatchAnswers:
         if not 0 <= self.current < len(self._candidate):
             return None
         j = self._candidate[self.current]
-        if j < 0:
+        if j < 0 or not self._usable[j]:
             return None
         if (kwargs.get('safety_factor'), kwargs.get('min_force'), kwargs.get('max_force'),
                 kwargs.get('objective')) != self._kw:

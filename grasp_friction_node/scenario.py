@@ -1,11 +1,13 @@
 """
 A generated recording of a three-finger grasp: an object lifted, shaken and tilted.
 
-The grasp is fixed: three fingertips on a cylinder (radius 35 mm), a thumb on
-one side and two fingers opposite it, slightly above and below the thumb. The
-external wrench on the object (everything but the fingers) is expressed in the
-object frame ``object`` whose origin is on the cylinder axis between the
-fingertips:
+The grasp is fixed: three fingertips on a tapered object (a cup narrowing
+downwards, radius 35 mm at the grasp), a thumb on one side and two fingers
+opposite it, slightly above and below the thumb. The surface leans 20 degrees,
+so the inward normals point 20 degrees upwards and the squeeze helps carry the
+weight. The external wrench on the object (everything but the fingers) is
+expressed in the object frame ``object`` whose origin is on the cup's axis
+between the fingertips:
 
 - gravity ``m g`` rotated into the tilting object frame, and
 - the inertial (d'Alembert) force ``-m a`` of the commanded motion,
@@ -13,8 +15,15 @@ fingertips:
 both acting at the centre of mass ``c``, so the moment about the frame origin is
 ``c x f``. The motion has five phases: hold, lift (a smooth up-and-stop
 acceleration), shake (a 3 Hz side-to-side oscillation under a Hann envelope),
-tilt (about the object's x axis to 60 degrees and back) and hold. A small
-seeded Gaussian noise stands for the force/torque sensor.
+tilt (about the object's y axis, the top towards the two fingers, to 50 degrees
+and back, as when pouring) and hold. A small seeded Gaussian noise stands for
+the force/torque sensor.
+
+With the node's default parameters (mu 0.5, at most 100 N per finger) the grasp
+needs mu 0.19 held upright. The strongest swings of the shake, and tipping
+towards the fingers beyond about 43 degrees (about 0.65 s around the deepest
+tilt), need more than mu 0.5: there no grip holds, the solver reports the pair
+infeasible and the node publishes its best effort.
 
 The arrays come from :func:`generate`; :func:`write_bag` writes them as a
 rosbag2 bag (sqlite3 or mcap) on the node's input topics. This module imports
@@ -49,7 +58,7 @@ class Scenario:
         External wrench ``(f; m)`` on the object [N, N m], moment about the
         object frame origin.
     tilt : ndarray, shape (n,)
-        Tilt angle of the object about its x axis [rad] (for plots).
+        Tilt angle of the object about its y axis, towards the fingers [rad].
     phases : tuple of (str, float, float)
         ``(name, start_s, stop_s)`` of each phase of the motion.
     frame_id : str
@@ -78,19 +87,23 @@ class Scenario:
         return (self.stamps_ns - self.stamps_ns[0]) * 1e-9
 
 
-def grasp_geometry(radius=0.035):
+def grasp_geometry(radius=0.035, lean_deg=20.0):
     """
-    Return ``(points, normals)`` of the scenario's three-finger grasp on a cylinder.
+    Return ``(points, normals)`` of the scenario's three-finger grasp.
 
-    The cylinder axis is the object's z axis. The thumb is at azimuth 0 and
-    height 0; the two fingers at azimuths 180 -/+ 50 degrees, heights +/- 10 mm.
-    Normals point into the object (towards the axis, horizontal).
+    The object's axis is its z axis. The thumb is at azimuth 0 and height 0;
+    the two fingers at azimuths 180 -/+ 50 degrees, heights +/- 10 mm, all at
+    ``radius`` from the axis. Normals point into the object, towards the axis
+    and ``lean_deg`` upwards (a surface narrowing downwards); 0 gives a
+    cylinder.
     """
     azimuth = np.deg2rad([0.0, 130.0, 230.0])
     height = np.array([0.0, 0.010, -0.010])
     radial = np.stack([np.cos(azimuth), np.sin(azimuth), np.zeros(3)], axis=1)
     points = radius * radial + height[:, None] * np.array([0.0, 0.0, 1.0])
-    return points, -radial
+    lean = np.deg2rad(lean_deg)
+    normals = -np.cos(lean) * radial + np.sin(lean) * np.array([0.0, 0.0, 1.0])
+    return points, normals
 
 
 def _smooth_bump(t, start, stop):
@@ -106,7 +119,7 @@ def _hann(t, start, stop):
 
 
 def generate(duration=8.0, rate=100.0, *, contacts_rate=25.0, mass=0.5, lift_accel=4.0,
-             shake_accel=14.0, shake_hz=3.0, tilt_deg=60.0, noise=0.02, seed=7,
+             shake_accel=8.0, shake_hz=3.0, tilt_deg=50.0, noise=0.02, seed=7,
              start_ns=1_700_000_000 * 10**9):
     """
     Generate the lift / shake / tilt recording.
@@ -129,7 +142,7 @@ def generate(duration=8.0, rate=100.0, *, contacts_rate=25.0, mass=0.5, lift_acc
     shake_hz : float
         Shake frequency [Hz].
     tilt_deg : float
-        Largest tilt about the object x axis [deg].
+        Largest tilt about the object's y axis, the top towards the fingers [deg].
     noise : float
         Standard deviation of the sensor noise on each force component [N]
         (moments get ``noise`` times 0.01 m).
@@ -164,13 +177,14 @@ def generate(duration=8.0, rate=100.0, *, contacts_rate=25.0, mass=0.5, lift_acc
         2 * np.pi * shake_hz * (t - shake0))
     tilt = np.deg2rad(tilt_deg) * _hann(t, tilt0, tilt1)
 
-    # Object orientation R = Rx(tilt): world = R @ object; so object = R.T @ world.
-    c, s = np.cos(tilt), np.sin(tilt)
+    # Object orientation R = Ry(-tilt) (the top goes to -x, towards the fingers):
+    # world = R @ object, so object = R.T @ world.
+    c, s = np.cos(-tilt), np.sin(-tilt)
     world = mass * (GRAVITY - accel)          # gravity plus d'Alembert force, world frame
     force = np.empty_like(world)
-    force[:, 0] = world[:, 0]
-    force[:, 1] = c * world[:, 1] + s * world[:, 2]
-    force[:, 2] = -s * world[:, 1] + c * world[:, 2]
+    force[:, 0] = c * world[:, 0] - s * world[:, 2]
+    force[:, 1] = world[:, 1]
+    force[:, 2] = s * world[:, 0] + c * world[:, 2]
     com = np.array([0.004, 0.0, -0.025])
     moment = np.cross(com, force)
 
@@ -221,7 +235,7 @@ WRENCH_TOPIC = '/external_wrench'
 
 def write_bag(scenario, path, *, storage='mcap', contacts_type='pose_array',
               contacts_topic=CONTACTS_TOPIC, wrench_topic=WRENCH_TOPIC,
-              contacts_delay_ns=400_000, wrench_delay_ns=200_000):
+              contacts_delay_ns=100_000, wrench_delay_ns=300_000):
     """
     Write a scenario as a rosbag2 bag on the node's input topics.
 
@@ -230,7 +244,7 @@ def write_bag(scenario, path, *, storage='mcap', contacts_type='pose_array',
     ``sensor_msgs/PointCloud2`` in the packed x y z normal_x normal_y normal_z
     layout, FLOAT64 so that the points survive exactly), each with its header
     stamp. The bag's receive time of each message is its stamp plus a small
-    transport delay, so a sample's wrench is logged before its contacts.
+    transport delay: a sample's contacts just before its wrench.
 
     Parameters
     ----------
@@ -293,7 +307,7 @@ def write_bag(scenario, path, *, storage='mcap', contacts_type='pose_array',
         raise ValueError(
             f"contacts_type must be 'pose_array' or 'point_cloud2', got {contacts_type!r}")
 
-    # Every message with its receive time; a sample's wrench is logged before its contacts.
+    # Every message with its receive time (a sample's contacts just before its wrench).
     log = [(int(stamp) + wrench_delay_ns, 0, k) for k, stamp in enumerate(scenario.stamps_ns)]
     log += [(int(stamp) + contacts_delay_ns, 1, k)
             for k, stamp in enumerate(scenario.contacts_stamps_ns)]

@@ -40,6 +40,9 @@ POSE_ARRAY = 'geometry_msgs/msg/PoseArray'
 CLOUD = 'sensor_msgs/msg/PointCloud2'
 WRENCH = 'geometry_msgs/msg/WrenchStamped'
 RCLPY_TYPES = {POSE_ARRAY: PoseArray, CLOUD: PointCloud2, WRENCH: WrenchStamped}
+#: A short recording in which every pair is feasible (the solver's fast path).
+GENTLE = {'duration': 1.0, 'rate': 50.0, 'contacts_rate': 25.0, 'tilt_deg': 20.0,
+          'shake_accel': 3.0}
 
 
 # -- building bags --------------------------------------------------------------------------
@@ -106,7 +109,8 @@ def eventful_items(contacts_type='pose_array', flip=False):
     Moving contacts (a new basis), a NaN wrench, a wrench in another frame, a stale
     wrench, collinear and singular contacts, and loads far beyond the force limit.
     """
-    sc = generate(duration=1.6, rate=100.0, contacts_rate=25.0, seed=3)
+    sc = generate(duration=0.6, rate=100.0, contacts_rate=25.0, seed=3, tilt_deg=20.0,
+                  shake_accel=3.0)
     make = point_cloud if contacts_type == 'point_cloud2' else pose_array
     msgtype = CLOUD if contacts_type == 'point_cloud2' else POSE_ARRAY
     sign = -1.0 if flip else 1.0
@@ -122,21 +126,21 @@ def eventful_items(contacts_type='pose_array', flip=False):
         load = sc.wrenches[k].copy()
         frame = 'object'
         wstamp = stamp
-        if k == 40:
+        if k == 8:
             load[2] = float('nan')
-        elif k == 80:
+        elif k == 16:
             frame = 'tool0'
-        elif k == 90:
+        elif k == 21:
             wstamp = stamp - 200_000_000     # 0.2 s old: stale
-        elif 120 <= k < 126:
+        elif k in (44, 45):
             load *= 60.0                     # beyond max_normal_force: infeasible
         items.append(('/external_wrench', WRENCH, stamp + 200_000, wrench(load, wstamp, frame)))
         if stamp in contacts_at:
             j = contacts_at[stamp]
-            points, normals = (moved, moved_normals) if j >= 15 else (sc.points, sc.normals)
-            if j == 20:
+            points, normals = (moved, moved_normals) if j >= 3 else (sc.points, sc.normals)
+            if j == 6:
                 points, normals = line_p, sc.normals
-            elif j == 25:
+            elif j == 8:
                 points, normals = sing_p, sing_n
             items.append(('/contacts', msgtype, stamp + 400_000,
                           make(points, sign * normals, stamp)))
@@ -236,13 +240,15 @@ def assert_same(live, summary, out_bag):
 def test_replay_equals_live_node_pose_array_mcap(context, tmp_path):
     bag = write_messages(tmp_path / 'in', eventful_items(), 'mcap')
     live = run_live(context, bag)
-    summary = replay(bag, tmp_path / 'out', chunk=64)   # many chunks: state carried over
+    summary = replay(bag, tmp_path / 'out', chunk=16)   # many chunks: state carried over
     assert_same(live, summary, tmp_path / 'out')
     c = summary.counters
-    # Every kind of event happened, and every solve came from the batch.
+    # Every kind of event happened; every feasible pair was answered from the batch, the
+    # infeasible ones (best effort) by the pipeline's own solve.
     assert c['invalid'] >= 2 and c['singular'] >= 1 and c['frame_mismatch'] >= 1
     assert c['stale'] >= 1 and c['infeasible_solves'] >= 1 and c['waiting'] >= 1
-    assert summary.single == 0 and summary.batched == c['answered'] + c['infeasible']
+    assert summary.single == c['infeasible_solves']
+    assert summary.batched == c['answered'] + c['infeasible'] - c['infeasible_solves']
     assert summary.storage == 'mcap'
 
 
@@ -264,7 +270,8 @@ def test_replay_equals_live_node_point_cloud_sqlite_params_file(context, tmp_pat
     assert np.array_equal(a['normal_forces'], b['normal_forces'])
     assert live['labels'] == ['thumb,index,middle']
     assert summary.counters['infeasible'] >= 1    # computed, not published ('none')
-    assert summary.single == 0 and summary.storage == 'sqlite3'
+    assert summary.single == summary.counters['infeasible_solves']
+    assert summary.storage == 'sqlite3'
     assert list((tmp_path / 'out').glob('*.db3'))
 
 
@@ -278,9 +285,9 @@ def cli_settings(argv):
 
 @pytest.fixture(scope='module')
 def scenario_bags(tmp_path_factory):
-    """Write the demo scenario (2 s) as mcap and sqlite3 bags."""
+    """Write a short, gentle scenario (1 s, all pairs feasible) as mcap and sqlite3 bags."""
     root = tmp_path_factory.mktemp('bags')
-    sc = generate(duration=2.0)
+    sc = generate(**GENTLE)
     for storage in ('mcap', 'sqlite3'):
         write_bag(sc, root / storage, storage=storage)
     return root
@@ -313,13 +320,15 @@ def test_outputs_equal_the_library_on_each_pair(scenario_bags, tmp_path):
                          encoding='utf-8')
     published = rows[rows['published'] == 1]
     assert len(published) == summary.pairs == len(out['normal_forces'])
-    sc = generate(duration=2.0)
+    sc = generate(**GENTLE)
     c = gm.contacts_from_pose_array(pose_array(sc.points, sc.normals, 1))
     grasp = Grasp(c.points, c.normals)
-    loads = {int(s): w for s, w in zip(sc.stamps_ns, sc.wrenches)}
+    # The load of a pair is the latest wrench received before the message completing it.
+    received = sc.stamps_ns + 300_000    # write_bag's default wrench delay
     for k in range(0, len(published), 7):
         stamp = int(published['stamp_ns'][k])
-        want = grasp.min_normal_forces(loads[stamp], 0.5, max_force=100.0)
+        latest = np.searchsorted(received, published['receive_time_ns'][k], side='right') - 1
+        want = grasp.min_normal_forces(sc.wrenches[latest], 0.5, max_force=100.0)
         np.testing.assert_allclose(out['normal_forces'][k], want.normal_forces, atol=1e-9)
         np.testing.assert_allclose(out['friction_wrenches'][k], want.friction_wrenches,
                                    atol=1e-9)
@@ -354,7 +363,7 @@ def test_parameter_flags_override_the_params_file(scenario_bags, tmp_path):
 
 
 def test_topic_names_are_options(scenario_bags, tmp_path):
-    sc = generate(duration=0.5)
+    sc = generate(**GENTLE)
     bag = tmp_path / 'robot'
     write_bag(sc, bag, contacts_topic='/hand/contacts', wrench_topic='/hand/wrench')
     rc = cli.main(['replay', str(bag), '-o', str(tmp_path / 'out'), '-q', '--contacts-topic',
@@ -434,12 +443,14 @@ def test_corrupt_bag(scenario_bags, tmp_path, capsys, damage):
 def test_corrupt_message_after_output_was_written(tmp_path):
     """A message that does not decode, after whole chunks were solved and written."""
     items = eventful_items()
-    topic, msgtype, t_ns, msg = items[150]
+    bad = 2 * len(items) // 3
+    topic, msgtype, t_ns, msg = items[bad]
     raw = bytes(TS.serialize_cdr(msg, msgtype))
-    items[150] = (topic, msgtype, t_ns, raw[:len(raw) // 3])
+    items[bad] = (topic, msgtype, t_ns, raw[:len(raw) // 3])
     bag = write_messages(tmp_path / 'in', items)
-    with pytest.raises(ReplayError, match=r'message 151 on /.* cannot be decoded .*corrupt'):
-        replay(bag, tmp_path / 'out', csv=tmp_path / 'out.csv', chunk=16)
+    with pytest.raises(ReplayError,
+                       match=rf'message {bad + 1} on /.* cannot be decoded .*corrupt'):
+        replay(bag, tmp_path / 'out', csv=tmp_path / 'out.csv', chunk=8)
     assert_nothing_left(tmp_path, 'out', 'out.csv')
 
 
