@@ -36,8 +36,12 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 
 
-def per_message_loop(bag, out, settings):
-    """Replay ``bag`` message by message with the single-grasp API; return pairs written."""
+def per_message_loop(bag, out, settings, limit=0):
+    """
+    Replay ``bag`` message by message with the single-grasp API; return pairs written.
+
+    ``limit``: stop after that many pairs (0: none).
+    """
     ts = get_typestore(Stores.ROS2_JAZZY)
     types = gm.MessageTypes.from_typestore(ts)
     layout = gm.normal_forces_layout(types, settings.joint_names)
@@ -71,6 +75,8 @@ def per_message_loop(bag, out, settings):
                     gm.build_wrench_stamped(types, header, res.friction_wrenches[i]),
                     WRENCH_MSGTYPE))
             pairs += 1
+            if pairs == limit:
+                break
     return pairs
 
 
@@ -122,14 +128,21 @@ def main(argv=None):
     parser.add_argument('--seconds', type=float, default=20.0, help='recording length [s]')
     parser.add_argument('--wrench-rate', type=float, default=1000.0, help='[Hz]')
     parser.add_argument('--contacts-rate', type=float, default=100.0, help='[Hz]')
+    parser.add_argument('--tilt', type=float, default=50.0,
+                        help='scenario tilt [deg] (default 50, the demo)')
+    parser.add_argument('--shake', type=float, default=8.0,
+                        help='scenario shake peak [m/s^2] (default 8, the demo)')
     parser.add_argument('--repeat', type=int, default=3, help='runs per row (best kept)')
+    parser.add_argument('--loop-pairs', type=int, default=0,
+                        help='stop the per-message loop after this many pairs (0: all)')
     args = parser.parse_args(argv)
 
     settings = Settings()
     tmp = Path(tempfile.mkdtemp(prefix='bench_replay_'))
     try:
         sc = generate(duration=args.seconds, rate=args.wrench_rate,
-                      contacts_rate=args.contacts_rate)
+                      contacts_rate=args.contacts_rate, tilt_deg=args.tilt,
+                      shake_accel=args.shake)
         bags = {}
         for storage in ('mcap', 'sqlite3'):
             bags[storage] = tmp / f'in_{storage}'
@@ -144,13 +157,14 @@ def main(argv=None):
         for storage in ('mcap', 'sqlite3'):
             sec, s = best_of(args.repeat, lambda k, st=storage: replay(
                 bags[st], out(f'replay_{st}', k)))
-            assert s.single == 0, 'the batched path was not used'
+            assert s.batched > 0, 'the batched path was not used'
             rows.append((f'replay, batched solves ({storage})', s.messages, s.pairs, sec))
+            singles = s.single
         sec, s = best_of(args.repeat, lambda k: replay(bags['mcap'], out('pipe', k),
                                                        batch=False))
         rows.append(('replay, pipeline solves one by one (mcap)', s.messages, s.pairs, sec))
         sec, pairs = best_of(args.repeat, lambda k: per_message_loop(
-            bags['mcap'], out('loop', k), settings))
+            bags['mcap'], out('loop', k), settings, args.loop_pairs))
         rows.append(('per-message loop, single-grasp API (mcap)', n_messages, pairs, sec))
         sec, n = best_of(args.repeat, lambda k: read_only(bags['mcap']))
         rows.append(('read + deserialise only (mcap)', n, 0, sec))
@@ -160,8 +174,10 @@ def main(argv=None):
         shutil.rmtree(tmp, ignore_errors=True)
 
     print(f'bag: {args.seconds:g} s, wrench {args.wrench_rate:g} Hz, contacts '
-          f'{args.contacts_rate:g} Hz; best of {args.repeat}; Python '
-          f'{sys.version.split()[0]}, numpy {np.__version__}')
+          f'{args.contacts_rate:g} Hz, tilt {args.tilt:g} deg, shake {args.shake:g} m/s^2; '
+          f'best of {args.repeat}; Python {sys.version.split()[0]}, numpy {np.__version__}')
+    print(f'replay: {rows[0][2] - singles} pairs answered from the batch, {singles} infeasible '
+          'ones solved by the pipeline one by one (best effort, as the node)')
     print()
     print(f"| {'path':<44} | {'messages':>8} | {'pairs':>6} | {'time [s]':>8} | "
           f"{'pairs/s':>8} | {'messages/s':>10} |")
