@@ -977,12 +977,18 @@ def guess_pattern(cones, kind, prob, x, Z, Zl, Sl, ops):
     slack. Returns the code (int, or int array).
     """
     code = 0 if not ops.batch else np.zeros(np.shape(x[0]), np.int64)
+    xs = ops.abs(x[0])
+    for j in range(1, len(x)):
+        xs = ops.maximum(xs, ops.abs(x[j]))
+    xs = ops.maximum(xs, 1.0)
     for i in range(3):
         s0 = _cone_val(prob, i, x)[0]
         z0 = Z[i][0]
         q = z0 / (ops.abs(s0) + ops.abs(z0) + 1e-300)
-        apex = (q > 0.999) & (cones.lo[i] <= 0.0) if ops.batch else (
-            q > 0.999 and cones.lo[i] <= 0.0)
+        # the apex needs the whole slack (N_i and f_i) negligible, not just small next to z
+        tiny = ops.abs(s0) <= 1e-5 * xs
+        apex = (q > 0.999) & tiny & (cones.lo[i] <= 0.0) if ops.batch else (
+            q > 0.999 and tiny and cones.lo[i] <= 0.0)
         surf = (q >= 1e-3) & ~apex if ops.batch else (q >= 1e-3 and not apex)
         code = code + ops.where(surf, _BIT[(SURFACE, i)], 0) + ops.where(apex, _BIT[(APEX, i)], 0)
     for (el, r_) in zip(_row_codes(cones, kind), range(len(Zl))):
@@ -1027,7 +1033,7 @@ def _update(pattern, violated, negative, n):
     return tuple(pat)
 
 
-def solve_scalar(cones, kind, *, warm=None, polish=True):
+def solve_scalar(cones, kind, *, warm=None, polish=True, start=None):
     """One grasp: warm Newton if possible, else interior point plus Newton polish.
 
     Parameters
@@ -1038,6 +1044,8 @@ def solve_scalar(cones, kind, *, warm=None, polish=True):
     warm : (pattern, x) or None
         Active set and point of a previous solution.
     polish : bool
+    start : list of floats, optional
+        Starting point of the interior-point method.
 
     Returns
     -------
@@ -1068,8 +1076,8 @@ def solve_scalar(cones, kind, *, warm=None, polish=True):
                 break
             x = x1
     prob = grip_problem(cones, kind, 0.0)
-    x0 = start_point(cones, kind, ops)
-    x, Z, Zl, Sl, err, it = ipm(prob, x0, ops)
+    x0 = start_point(cones, kind, ops) if start is None else list(start)
+    x, Z, Zl, Sl, err, it = ipm(prob, x0, ops, max_iter=40 if start is None else 80)
     its += it
     if not err <= 1e-4:
         return None, None, its
@@ -1177,8 +1185,9 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
     N : list of 3 components
         A minimiser.
     finite : bool or bool array
-        ``False`` where the minimiser lies on :data:`CAP` (the infimum is approached as the
-        squeeze grows without bound; ``rho`` is then within about ``1 / CAP`` of it).
+        ``False`` where the minimiser is near :data:`CAP` (beyond ``CAP / 10``): the
+        infimum is approached as the squeeze grows without bound; ``rho`` is then within
+        about ``1 / CAP`` of it.
     pattern : tuple or None
         (Scalar mode) certified active set of ``x = (N, rho)``, for a warm start.
     iterations : int or int array
@@ -1227,14 +1236,10 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
         dmax = ops.maximum(ops.maximum(cones.w[0] * N[0], cones.w[1] * N[1]),
                            cones.w[2] * N[2])
         if batch:
-            d = [np.where(full, dmax,
-                          np.where(q[i] >= 0.5 * rho,
-                                   np.maximum(cones.w[i] * N[i], 1e-6 * dmax), 0.0))
+            d = [np.where(full, dmax, np.maximum(cones.w[i] * N[i], 1e-6 * dmax))
                  for i in range(3)]
         else:
-            d = [dmax if full else (
-                max(cones.w[i] * N[i], 1e-6 * dmax) if q[i] >= 0.5 * rho else 0.0)
-                for i in range(3)]
+            d = [dmax if full else max(cones.w[i] * N[i], 1e-6 * dmax) for i in range(3)]
         tot = N[0] + N[1] + N[2]
         epsk = ops.minimum(epsk, 1e-3 * rho)      # relative to the current ratio
         eps = epsk / ops.maximum(tot, 1e-300)
@@ -1297,8 +1302,8 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
     rho = ops.maximum(ops.maximum(q[0], q[1]), q[2])
     finite = True if not batch else np.ones(np.shape(zero), bool)
     for i in range(3):
-        capped = (cones.hi[i] > CAP) & (N[i] >= CAP * (1.0 - 1e-6)) if batch else (
-            cones.hi[i] > CAP and N[i] >= CAP * (1.0 - 1e-6))
+        capped = (cones.hi[i] > CAP) & (N[i] >= 0.1 * CAP) if batch else (
+            cones.hi[i] > CAP and N[i] >= 0.1 * CAP)
         finite = (finite & ~capped) if batch else (finite and not capped)
     if batch:
         return rho, N, finite, None, its
@@ -1596,7 +1601,7 @@ def guess_codes_batch(cones, kind, prob, x, Z, Zl, Sl):
     return out
 
 
-def solve_batch(cones, kind, *, warm=None):
+def solve_batch(cones, kind, *, warm=None, start=None, max_iter=40):
     """Solve a batch: warm Newton where given, else interior point and polish.
 
     Parameters
@@ -1606,6 +1611,9 @@ def solve_batch(cones, kind, *, warm=None):
     kind : {'sum', 'max'}
     warm : (codes, x) or None
         Pattern codes (``-1``: none) and points of previous solutions.
+    start : list of n arrays, optional
+        Starting points of the interior-point method.
+    max_iter : int
 
     Returns
     -------
@@ -1640,8 +1648,8 @@ def solve_batch(cones, kind, *, warm=None):
     if rest.size:
         sub = cones_subset(cones, rest)
         prob = grip_problem(sub, kind, np.zeros(rest.size))
-        x0 = start_point(sub, kind, BATCH)
-        xi, Z, Zl, Sl, err, it = ipm(prob, x0, BATCH)
+        x0 = start_point(sub, kind, BATCH) if start is None else [v[rest] for v in start]
+        xi, Z, Zl, Sl, err, it = ipm(prob, x0, BATCH, max_iter=max_iter)
         its[rest] += it
         near = err <= 1e-4
         gc = guess_codes_batch(sub, kind, prob, xi, Z, Zl, Sl)

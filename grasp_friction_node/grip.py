@@ -339,8 +339,15 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm):
             rho, Nr, finite, rpat, it = _ratio(cones, k, objective, None)
             its += it
             if rho <= 1.0 + FEASIBILITY_TOLERANCE and finite:
+                # feasible after all (on the boundary, or the solver needed help): solve
+                # again from the feasible point; on the boundary it is the answer itself
                 N = Nr
                 status, best = OPTIMAL, False
+                if objective != 'equal' and rho < 1.0 - FEASIBILITY_TOLERANCE:
+                    x2, pat2, it2 = _solve_main(cones, objective, None, start=Nr)
+                    its += it2
+                    if x2 is not None:
+                        N = x2[:3]
             else:
                 status, best = INFEASIBLE, True
                 # best effort: weights mu_i (physical friction); same minimiser if common
@@ -384,10 +391,10 @@ def _cones_hold(cones, N, tol=_CONE_TOL):
     return True
 
 
-def _solve_main(cones, objective, warm):
+def _solve_main(cones, objective, warm, start=None):
     """``sum`` or lexicographic ``(max, sum)``; returns (x, pattern, iterations)."""
     if objective == 'sum':
-        x, pat, its = _socp.solve_scalar(cones, _socp.SUM, warm=warm)
+        x, pat, its = _socp.solve_scalar(cones, _socp.SUM, warm=warm, start=start)
         if x is not None and pat is None and not _cones_hold(cones, x):
             x = None
         return x, pat, its
@@ -395,7 +402,8 @@ def _solve_main(cones, objective, warm):
     w1 = None
     if warm is not None and len(warm[1]) == 4:
         w1 = warm
-    x, pat, its = _socp.solve_scalar(cones, _socp.MAX, warm=w1)
+    x, pat, its = _socp.solve_scalar(cones, _socp.MAX, warm=w1,
+                                     start=None if start is None else start + [max(start)])
     if x is None:
         return None, None, its
     t = max(x[:3])
@@ -528,6 +536,17 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm):
                 feas = (rho <= 1.0 + FEASIBILITY_TOLERANCE) & fin
                 Nw[rest[feas]] = Nr[feas]
                 st[rest[feas]] = OPTIMAL
+                # feasible after all: solve again from the feasible point (on the boundary
+                # that point is the answer itself)
+                again = np.nonzero(feas & (rho < 1.0 - FEASIBILITY_TOLERANCE))[0]
+                if again.size and objective != 'equal':
+                    sub4 = _socp.cones_subset(sub, again)
+                    st4 = [Nr[again, i] for i in range(3)]
+                    if objective == 'max':
+                        st4.append(Nr[again].max(axis=-1))
+                    x4, ok4, _, it = _batch_main(sub4, objective, None, start=st4)
+                    its[work[rest[again]]] += it
+                    Nw[rest[again[ok4]]] = np.stack(x4[:3], axis=-1)[ok4]
                 inf = ~feas
                 mr = mu[work[rest]]
                 common = mr.max(axis=-1) == mr.min(axis=-1)
@@ -570,16 +589,19 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm):
                       warm_start=warm_out)
 
 
-def _batch_main(cones, objective, warm):
+def _batch_main(cones, objective, warm, start=None):
     """Batch ``sum`` or lexicographic ``(max, sum)``: (x list, solved, codes, its)."""
+    mi = 40 if start is None else 80
     if objective == 'sum':
-        x, solved, codes, its = _socp.solve_batch(cones, _socp.SUM, warm=warm)
+        x, solved, codes, its = _socp.solve_batch(cones, _socp.SUM, warm=warm, start=start,
+                                                  max_iter=mi)
         solved &= _cones_hold_batch(cones, x) | (codes >= 0)
         return x, solved, codes, its
     if warm is not None:
         wc, wx = warm
         warm = (wc, wx[:4]) if len(wx) >= 4 else None
-    x, solved, codes, its = _socp.solve_batch(cones, _socp.MAX, warm=warm)
+    x, solved, codes, its = _socp.solve_batch(cones, _socp.MAX, warm=warm, start=start,
+                                              max_iter=mi)
     t = np.maximum(np.maximum(x[0], x[1]), x[2])
     hi2 = [np.minimum(h, np.where(solved, t, np.inf)) for h in cones.hi]
     c2 = _socp.Cones(cones.g, cones.G, cones.w, cones.lo, hi2)

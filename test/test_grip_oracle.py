@@ -1,0 +1,286 @@
+"""Minimum normal forces against an independent oracle: CVXPY + Clarabel, full formulation.
+
+The oracle knows nothing of the decomposition: nine unknowns (a contact force
+``c_i in R^3`` per finger), the six equilibrium equations
+``load + sum_i (c_i; p_i x c_i) = 0``, the three exact cones
+``|c_i - (c_i.n_i) n_i| <= (mu_i / s) (c_i.n_i)`` and the limits on ``N_i = c_i.n_i``.
+It is a test extra only (``pip install .[test]``); the library needs numpy alone.
+
+On 1 200 random grasps (400 each: generic, two parallel tangent planes, planes meeting at
+infinity), with random loads, per-finger friction, safety factors and force limits:
+
+- feasibility agrees, except within the boundary band: a disagreement is accepted only if
+  the oracle itself flips between ``mu (1 - 1e-6)`` and ``mu (1 + 1e-6)``;
+- the objective agrees to ``1e-6`` relative (``sum`` on all, ``max`` and ``equal`` on 300);
+- our solutions satisfy equilibrium and the cones to ``1e-9`` relative;
+- best efforts are minimal (the oracle is infeasible with every ``mu_i`` scaled by
+  ``(1 - 1e-4)`` times our worst ratio, feasible with ``(1 + 1e-4)``), and ``required_mu``
+  is the threshold (feasible ``1e-4`` above it, infeasible ``1e-4`` below; closer, Clarabel
+  itself becomes unreliable).
+"""
+
+import math
+
+from grasp_friction_node import Grasp
+from grasp_friction_node.grip import min_normal_forces, ZERO_MU
+from grasps import random_grasp
+import numpy as np
+import pytest
+
+from test_grip import check_solution
+
+cp = pytest.importorskip('cvxpy')
+pytest.importorskip('clarabel')
+
+N_CASES = 1200
+N_OTHER = 300          # cases also solved with 'max' and 'equal'
+BAND = 1e-6            # boundary band for feasibility disagreements (oracle's resolution)
+MARGIN = 1e-4          # relative step in mu for the threshold checks (Clarabel stays robust)
+CLARABEL = {'solver': 'CLARABEL', 'tol_gap_abs': 1e-10, 'tol_gap_rel': 1e-10,
+            'tol_feas': 1e-10, 'max_iter': 200}
+
+
+def cross_matrix(p):
+    return np.array([[0, -p[2], p[1]], [p[2], 0, -p[0]], [-p[1], p[0], 0]])
+
+
+class Oracle:
+    """The full formulation as a parametrised (DPP) CVXPY problem, canonicalised once."""
+
+    def __init__(self, objective, upper):
+        self.load = cp.Parameter(6)
+        self.px = [cp.Parameter((3, 3)) for _ in range(3)]
+        self.n = [cp.Parameter(3) for _ in range(3)]
+        self.kn = [cp.Parameter(3) for _ in range(3)]        # (mu_i / s) n_i
+        self.tang = [cp.Parameter((3, 3)) for _ in range(3)]  # I - n_i n_i^T
+        self.lo = cp.Parameter(3)
+        self.hi = cp.Parameter(3) if upper else None
+        c = [cp.Variable(3) for _ in range(3)]
+        N = [self.n[i] @ c[i] for i in range(3)]
+        cons = [self.load[:3] + c[0] + c[1] + c[2] == 0,
+                self.load[3:] + sum(self.px[i] @ c[i] for i in range(3)) == 0]
+        cons += [cp.norm(self.tang[i] @ c[i]) <= self.kn[i] @ c[i] for i in range(3)]
+        cons += [N[i] >= self.lo[i] for i in range(3)]
+        if upper:
+            cons += [N[i] <= self.hi[i] for i in range(3)]
+        if objective == 'sum':
+            obj = N[0] + N[1] + N[2]
+        elif objective == 'max':
+            obj = cp.max(cp.hstack(N))
+        else:
+            cons += [N[0] == N[1], N[1] == N[2]]
+            obj = N[0]
+        self.N = N
+        self.problem = cp.Problem(cp.Minimize(obj), cons)
+
+    def solve(self, P, n, load, k, lo, hi):
+        """``(status, objective value, N)``: status 'optimal' or 'infeasible'."""
+        self.load.value = np.asarray(load, float)
+        for i in range(3):
+            self.px[i].value = cross_matrix(P[i])
+            self.n[i].value = n[i]
+            self.kn[i].value = k[i] * n[i]
+            self.tang[i].value = np.eye(3) - np.outer(n[i], n[i])
+        self.lo.value = np.asarray(lo, float)
+        if self.hi is not None:
+            self.hi.value = np.asarray(hi, float)
+        try:
+            self.problem.solve(**CLARABEL)
+        except cp.error.SolverError:
+            return 'error', math.nan, None
+        st = self.problem.status
+        if st in ('optimal', 'optimal_inaccurate'):
+            return 'optimal', self.problem.value, np.array([v.value for v in self.N])
+        if st in ('infeasible', 'infeasible_inaccurate'):
+            return 'infeasible', math.nan, None
+        return 'error', math.nan, None
+
+
+_ORACLES = {}
+
+
+def oracle(objective, upper):
+    key = (objective, bool(upper))
+    if key not in _ORACLES:
+        _ORACLES[key] = Oracle(objective, upper)
+    return _ORACLES[key]
+
+
+def oracle_solve(case, objective, mu=None, s=None):
+    mu = case['mu'] if mu is None else mu
+    s = case['s'] if s is None else s
+    upper = np.isfinite(case['hi']).any()
+    k = np.broadcast_to(mu, (3,)) / s
+    return oracle(objective, upper).solve(case['P'], case['n'], case['load'], k,
+                                          case['lo'], case['hi'])
+
+
+def make_cases(seed=2024):
+    rng = np.random.default_rng(seed)
+    cases = []
+    kinds = ('generic', 'parallel', 'infinity')
+    for b in range(N_CASES):
+        kind = kinds[b % 3]
+        scale = rng.uniform(0.02, 0.2)
+        P, n = random_grasp(rng, kind, scale=scale)
+        g = Grasp(P, n)
+        P, n = g.points, g.normals
+        if rng.uniform() < 0.6:     # a load the contacts can resist, plus a disturbance
+            load = -(rng.uniform(0.5, 2.0, size=3) @ g.nu)
+            load = load + rng.normal(size=6) * np.r_[1, 1, 1, scale, scale, scale]
+        else:                       # any load
+            load = rng.normal(size=6) * np.r_[5, 5, 5, 5 * scale, 5 * scale, 5 * scale]
+        F = np.linalg.norm(load[:3]) + np.linalg.norm(load[3:]) / scale
+        mu = rng.uniform(0.3, 1.5) if rng.uniform() < 0.5 else rng.uniform(0.3, 1.5, 3)
+        lo = np.zeros(3) if rng.uniform() < 0.6 else np.full(3, 0.05 * F)
+        hi = np.full(3, np.inf) if rng.uniform() < 0.6 else np.full(3, 2.0 * F)
+        s = 1.0 if b % 2 == 0 else 1.5
+        cases.append({'kind': kind, 'P': P, 'n': n, 'load': load,
+                      'mu': np.broadcast_to(mu, (3,)).copy(), 'lo': lo, 'hi': hi, 's': s})
+    return cases
+
+
+CASES = make_cases()
+
+
+def ours(cases, objective):
+    """Solve ``cases`` as batches (one per safety factor); results indexed like cases."""
+    out = [None] * len(cases)
+    for s in sorted({c['s'] for c in cases}):
+        idx = [b for b, c in enumerate(cases) if c['s'] == s]
+        sub = [cases[b] for b in idx]
+        res = min_normal_forces(Grasp(np.stack([c['P'] for c in sub]),
+                                      np.stack([c['n'] for c in sub])),
+                                np.stack([c['load'] for c in sub]),
+                                np.stack([c['mu'] for c in sub]), safety_factor=s,
+                                min_force=np.stack([c['lo'] for c in sub]),
+                                max_force=np.stack([c['hi'] for c in sub]),
+                                objective=objective)
+        for j, b in enumerate(idx):
+            out[b] = {'status': str(res.status[j]), 'N': res.normal_forces[j],
+                      'F': res.friction_wrenches[j], 'use': res.friction_use[j],
+                      'required_mu': float(res.required_mu[j]),
+                      'best_effort': bool(res.best_effort[j])}
+    return out
+
+
+class _One:
+    """A single result in the layout ``check_solution`` expects."""
+
+    def __init__(self, r):
+        self.normal_forces, self.friction_wrenches = r['N'], r['F']
+
+
+def on_boundary(case, objective):
+    """Solve every objective, ours and the oracle's."""
+    a = oracle_solve(case, objective, mu=case['mu'] * (1 - BAND))[0]
+    b = oracle_solve(case, objective, mu=case['mu'] * (1 + BAND))[0]
+    return a == 'infeasible' and b == 'optimal'
+
+
+@pytest.fixture(scope='module')
+def solved():
+    """Our answers and the oracle's, for every objective."""
+    out = {}
+    for objective, cases in (('sum', CASES), ('max', CASES[:N_OTHER]),
+                             ('equal', CASES[:N_OTHER])):
+        mine = ours(cases, objective)
+        ref = [oracle_solve(c, objective) for c in cases]
+        out[objective] = (cases, mine, ref)
+    return out
+
+
+@pytest.mark.parametrize('objective', ['sum', 'max', 'equal'])
+def test_feasibility_agrees(solved, objective):
+    cases, mine, ref = solved[objective]
+    assert all(r[0] != 'error' for r in ref), 'the oracle failed on a case'
+    kinds = {c['kind'] for c, m in zip(cases, mine) if m['status'] == 'optimal'}
+    assert kinds == {'generic', 'parallel', 'infinity'}
+    n_feas = sum(m['status'] == 'optimal' for m in mine)
+    least = 0.05 if objective == 'equal' else 0.2        # one actuator holds less
+    assert least * len(cases) < n_feas < 0.95 * len(cases)   # both outcomes represented
+    disagree = [b for b, (m, r) in enumerate(zip(mine, ref)) if m['status'] != r[0]]
+    for b in disagree:
+        assert on_boundary(cases[b], objective), (b, mine[b]['status'], ref[b][0])
+    assert len(disagree) <= 0.01 * len(cases)
+
+
+@pytest.mark.parametrize('objective', ['sum', 'max', 'equal'])
+def test_objective_agrees(solved, objective):
+    cases, mine, ref = solved[objective]
+    f = {'sum': np.sum, 'max': np.max, 'equal': np.max}[objective]
+    worst = 0.0
+    compared = 0
+    for c, m, r in zip(cases, mine, ref):
+        if m['status'] == 'optimal' and r[0] == 'optimal':
+            compared += 1
+            err = abs(f(m['N']) - r[1]) / abs(r[1])
+            worst = max(worst, err)
+    assert compared >= 0.05 * len(cases)
+    assert worst <= 1e-6, worst
+
+
+@pytest.mark.parametrize('objective', ['sum', 'max', 'equal'])
+def test_residuals(solved, objective):
+    """Equilibrium, subspaces, cones and limits hold to 1e-9 relative at our answers."""
+    cases, mine, _ = solved[objective]
+    for c, m in zip(cases, mine):
+        if m['status'] != 'optimal':
+            continue
+        check_solution(Grasp(c['P'], c['n']), c['load'], _One(m), c['mu'], c['s'],
+                       c['lo'], c['hi'], tol=1e-9)
+        if objective == 'equal':
+            np.testing.assert_allclose(m['N'], m['N'][0], rtol=1e-12)
+
+
+@pytest.mark.parametrize('objective', ['sum', 'equal'])
+def test_best_effort_is_least_bad(solved, objective):
+    """Infeasible: within the limits, and no forces have a smaller worst ratio."""
+    cases, mine, ref = solved[objective]
+    checked = 0
+    for c, m in zip(cases, mine):
+        if m['status'] != 'infeasible' or not np.isfinite(m['N']).all() or checked >= 80:
+            continue
+        assert m['best_effort']
+        assert (m['N'] >= c['lo'] * (1 - 1e-12)).all()
+        assert (m['N'] <= c['hi'] * (1 + 1e-12)).all()
+        rho = m['use'].max()
+        assert rho > 1.0 / c['s']
+        if not 1e-6 < rho < 1e3:
+            continue
+        checked += 1
+        st = oracle_solve(c, objective, mu=c['mu'] * rho * (1 - MARGIN), s=1.0)[0]
+        assert st == 'infeasible', (rho, c['kind'])
+        st = oracle_solve(c, objective, mu=c['mu'] * rho * (1 + MARGIN), s=1.0)[0]
+        assert st == 'optimal', (rho, c['kind'])
+    assert checked >= 20
+
+
+@pytest.mark.parametrize('objective', ['sum', 'equal'])
+def test_required_mu_is_threshold(solved, objective):
+    """With a force limit: feasible just above ``required_mu``, infeasible just below."""
+    cases, mine, _ = solved[objective]
+    checked = 0
+    for c, m in zip(cases, mine):
+        mu_c = m['required_mu']
+        if not np.isfinite(c['hi']).all() or not ZERO_MU < mu_c < 100 or checked >= 60:
+            continue
+        checked += 1
+        assert oracle_solve(c, objective, mu=np.full(3, mu_c * (1 + MARGIN)), s=1.0)[0] \
+            == 'optimal'
+        assert oracle_solve(c, objective, mu=np.full(3, mu_c * (1 - MARGIN)), s=1.0)[0] \
+            == 'infeasible'
+    assert checked >= 20
+
+
+def test_single_equals_batch_on_oracle_cases():
+    """The one-grasp path (Python floats) gives the batch path's answers."""
+    mine = ours(CASES[:90], 'sum')
+    for c, m in zip(CASES[:90], mine):
+        r = min_normal_forces(Grasp(c['P'], c['n']), c['load'], c['mu'], safety_factor=c['s'],
+                              min_force=c['lo'], max_force=c['hi'])
+        assert r.status == m['status']
+        if r.status == 'optimal':
+            scale = max(1.0, np.abs(r.normal_forces).max())
+            np.testing.assert_allclose(r.normal_forces, m['N'], atol=1e-8 * scale)
+        np.testing.assert_allclose(r.required_mu, m['required_mu'], rtol=1e-5, atol=ZERO_MU)
