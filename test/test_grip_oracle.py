@@ -172,7 +172,7 @@ class _One:
 
 
 def on_boundary(case, objective):
-    """Solve every objective, ours and the oracle's."""
+    """Return whether the oracle flips between ``mu (1 - BAND)`` and ``mu (1 + BAND)``."""
     a = oracle_solve(case, objective, mu=case['mu'] * (1 - BAND))[0]
     b = oracle_solve(case, objective, mu=case['mu'] * (1 + BAND))[0]
     return a == 'infeasible' and b == 'optimal'
