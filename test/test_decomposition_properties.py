@@ -182,3 +182,19 @@ def test_generic_helper_is_not_trivially_symmetric():
     g = Grasp(*random_grasp(rng))
     assert g.p[3] == 1 and 0 < g.margin < 1.5
     assert generic(rng)[0].shape == (3, 3)
+
+
+@pytest.mark.parametrize('kind', list(KINDS))
+def test_agrees_with_holzmann_mccarthy_on_many_grasps(kind):
+    # 5000 grasps of each kind at once through the batched path (hypothesis above
+    # covers the single path); 1e-9 relative wherever the margin exceeds 1e-2
+    rng = np.random.default_rng(sum(map(ord, kind)))
+    cases = [KINDS[kind](rng) for _ in range(5000)]
+    P, N = np.array([c[0] for c in cases]), np.array([c[1] for c in cases])
+    W = rng.normal(size=(5000, 6))
+    g = Grasp(P, N)
+    good = (g.status == GraspStatus.OK) & (g.margin > 1e-2)
+    assert good.sum() > 4500
+    F, H = g.decompose(W)[good], reference.decompose(P[good], N[good], W[good])
+    err = np.abs(F - H).max(axis=(1, 2)) / np.abs(H).max(axis=(1, 2))
+    assert err.max() < 1e-9
