@@ -16,6 +16,8 @@ so 20 s give 22 000 pairs. Rows, each the best of ``--repeat`` runs, wall time:
   deserialise, convert (messages.py), pair with the latest other message,
   ``Grasp(points, normals).min_normal_forces(...)``, build and serialise the four
   outputs with messages.py and rosbags, write;
+- ``batched solve only``: ``Grasp(...).min_normal_forces`` on every wrench of the bag in
+  one batch (the solver's share of the replay);
 - ``read only`` and ``write only``: the floor set by rosbags for the same bag.
 """
 
@@ -112,6 +114,17 @@ def write_only(out, pairs):
     return pairs
 
 
+def solve_only(sc, settings):
+    """Batch-solve every wrench of the scenario with its fixed grasp; return the count."""
+    c = sc.points, sc.normals
+    n = len(sc.wrenches)
+    grasp = Grasp(np.broadcast_to(c[0], (n, 3, 3)), np.broadcast_to(c[1], (n, 3, 3)))
+    grasp.min_normal_forces(sc.wrenches, settings.mu, safety_factor=settings.safety_factor,
+                            min_force=settings.min_normal_force,
+                            max_force=settings.max_normal_force, objective=settings.objective)
+    return n
+
+
 def best_of(repeat, fn):
     """Return ``(best seconds, result)`` over ``repeat`` calls of ``fn(run_index)``."""
     best, result = float('inf'), None
@@ -166,6 +179,8 @@ def main(argv=None):
         sec, pairs = best_of(args.repeat, lambda k: per_message_loop(
             bags['mcap'], out('loop', k), settings, args.loop_pairs))
         rows.append(('per-message loop, single-grasp API (mcap)', n_messages, pairs, sec))
+        sec, n = best_of(args.repeat, lambda k: solve_only(sc, settings))
+        rows.append(('batched solve only, one per wrench (library)', 0, n, sec))
         sec, n = best_of(args.repeat, lambda k: read_only(bags['mcap']))
         rows.append(('read + deserialise only (mcap)', n, 0, sec))
         sec, p = best_of(args.repeat, lambda k: write_only(out('write', k), rows[0][2]))
