@@ -1231,62 +1231,42 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
     epsk = 1e-3 * rho          # regularisation, shrinks as the iteration converges
     full = (zero > 1.0) if batch else False       # plain Dinkelbach step after a stall
     finished = (zero > 1.0) if batch else False
+    if batch:
+        N = [np.array(v, dtype=float) for v in N]
+        rho = np.array(rho, dtype=float)
+        epsk = np.array(epsk, dtype=float)
+        its = np.array(its)
     for _ in range(max_outer):
-        q = ratios(cones, N, ops)
-        dmax = ops.maximum(ops.maximum(cones.w[0] * N[0], cones.w[1] * N[1]),
-                           cones.w[2] * N[2])
         if batch:
-            d = [np.where(full, dmax, np.maximum(cones.w[i] * N[i], 1e-6 * dmax))
-                 for i in range(3)]
-        else:
-            d = [dmax if full else max(cones.w[i] * N[i], 1e-6 * dmax) for i in range(3)]
-        tot = N[0] + N[1] + N[2]
-        epsk = ops.minimum(epsk, 1e-3 * rho)      # relative to the current ratio
-        eps = epsk / ops.maximum(tot, 1e-300)
-        # trust region: each step may change a force by a factor of 4 at most, so the
-        # phase-one solution cannot run off to the cap when squeezing helps a little
-        nmax = ops.maximum(ops.maximum(N[0], N[1]), N[2])
-        box = ([ops.maximum(cones.lo[i], 0.25 * N[i]) for i in range(3)],
-               [ops.minimum(top[i], 4.0 * N[i] + 0.1 * nmax) for i in range(3)])
-        # solved in units of the current total force, so that the data stay of order one
-        sig = ops.maximum(tot, 1e-300)
-        isig = 1.0 / sig
-        cs = Cones([[v * isig for v in gi] for gi in cones.g], cones.G, cones.w, cones.lo,
-                   cones.hi)
-        box = ([v * isig for v in box[0]], [v * isig for v in box[1]])
-        prob = _ratio_problem(cs, rho, [v * isig for v in d], zero, eps * sig, box)
-        x, Z, Zl, Sl, err, it = ipm(prob, [v * isig for v in N] + [zero], ops, tol=1e-11)
-        its = its + it
-        Nn = [v * sig for v in x[:3]]
-        # t = u - eps sum(N) < 0 iff the new point is better
-        qn = ratios(cones, Nn, ops)
-        rnew = ops.maximum(ops.maximum(qn[0], qn[1]), qn[2])
-        for i in range(3):      # the new point must lie in the box
-            inside = (Nn[i] >= cones.lo[i] - 1e-12 * (1.0 + ops.abs(cones.lo[i]))) & (
-                Nn[i] <= top[i] * (1.0 + 1e-12)) if batch else (
-                Nn[i] >= cones.lo[i] - 1e-12 * (1.0 + abs(cones.lo[i]))
-                and Nn[i] <= top[i] * (1.0 + 1e-12))
-            rnew = ops.where(inside, rnew, math.inf)
-        if batch:
-            better = (rnew < rho) & np.isfinite(rnew) & ~finished
-            gain = np.where(better, rho - rnew, 0.0)
-            N = [np.where(better, np.clip(a, lo, t), b)
-                 for a, b, lo, t in zip(Nn, N, cones.lo, top)]
-            rho = np.where(better, rnew, rho)
-            stall = ~(gain > 1e-12 * np.maximum(rho, 1e-12))
+            # only the members still improving are iterated
+            act = np.nonzero(~finished)[0]
+            sub = cones_subset(cones, act)
+            tsub = [v[act] if isinstance(v, np.ndarray) else v for v in top]
+            Nn, rnew, it = _dinkelbach_step(sub, [v[act] for v in N], rho[act], epsk[act],
+                                            full[act], tsub, ops)[:3]
+            its[act] += it
+            better = (rnew < rho[act]) & np.isfinite(rnew)
+            gain = np.where(better, rho[act] - rnew, 0.0)
+            for j in range(3):
+                N[j][act] = np.where(better, np.clip(Nn[j], sub.lo[j], tsub[j]), N[j][act])
+            rho[act] = np.where(better, rnew, rho[act])
             # small gains: shrink the regularisation (it limits the attainable accuracy)
-            epsk = np.where(gain < 10.0 * epsk, 0.1 * epsk, epsk)
-            stall = stall & (epsk < 1e-13 * np.maximum(rho, 1e-12))
-            finished = finished | (stall & full)
+            ek = np.where(gain < 10.0 * epsk[act], 0.1 * epsk[act], epsk[act])
+            epsk[act] = ek
+            stall = ~(gain > 1e-12 * np.maximum(rho[act], 1e-12)) & (
+                ek < 1e-13 * np.maximum(rho[act], 1e-12))
+            finished[act] = stall & full[act]
+            full[act] = stall & ~full[act]
             if finished.all():
                 break
-            full = stall & ~finished
         else:
+            Nn, rnew, it, last_ = _dinkelbach_step(cones, N, rho, epsk, full, top, ops)
+            its += it
             if rnew < rho and math.isfinite(rnew):
                 gain = rho - rnew
                 N = [min(max(a, lo), t) for a, lo, t in zip(Nn, cones.lo, top)]
                 rho = rnew
-                last = (prob, x, Z, Zl, Sl)
+                last = last_
             else:
                 gain = 0.0
             if gain < 10.0 * epsk:
@@ -1313,6 +1293,46 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
         if pattern is not None:
             N, rho = xr[:3], xr[3]
     return rho, N, finite, pattern, its
+
+
+def _dinkelbach_step(cones, N, rho, epsk, full, top, ops):
+    """One regularised, trust-region Dinkelbach step: ``(N_new, worst ratio, its, state)``."""
+    zero = 0.0 * (N[0] + cones.w[0])
+    dmax = ops.maximum(ops.maximum(cones.w[0] * N[0], cones.w[1] * N[1]),
+                       cones.w[2] * N[2])
+    if ops.batch:
+        d = [np.where(full, dmax, np.maximum(cones.w[i] * N[i], 1e-6 * dmax))
+             for i in range(3)]
+    else:
+        d = [dmax if full else max(cones.w[i] * N[i], 1e-6 * dmax) for i in range(3)]
+    tot = N[0] + N[1] + N[2]
+    epsk = ops.minimum(epsk, 1e-3 * rho)      # relative to the current ratio
+    eps = epsk / ops.maximum(tot, 1e-300)
+    # trust region: each step may change a force by a factor of 4 at most, so the
+    # phase-one solution cannot run off to the cap when squeezing helps a little
+    nmax = ops.maximum(ops.maximum(N[0], N[1]), N[2])
+    box = ([ops.maximum(cones.lo[i], 0.25 * N[i]) for i in range(3)],
+           [ops.minimum(top[i], 4.0 * N[i] + 0.1 * nmax) for i in range(3)])
+    # solved in units of the current total force, so that the data stay of order one
+    sig = ops.maximum(tot, 1e-300)
+    isig = 1.0 / sig
+    cs = Cones([[v * isig for v in gi] for gi in cones.g], cones.G, cones.w, cones.lo,
+               cones.hi)
+    box = ([v * isig for v in box[0]], [v * isig for v in box[1]])
+    prob = _ratio_problem(cs, rho, [v * isig for v in d], zero, eps * sig, box)
+    x, Z, Zl, Sl, err, it = ipm(prob, [v * isig for v in N] + [zero], ops, tol=1e-11)
+    Nn = [v * sig for v in x[:3]]
+    qn = ratios(cones, Nn, ops)
+    rnew = ops.maximum(ops.maximum(qn[0], qn[1]), qn[2])
+    for i in range(3):      # the new point must lie in the box
+        if ops.batch:
+            inside = (Nn[i] >= cones.lo[i] - 1e-12 * (1.0 + np.abs(cones.lo[i]))) & (
+                Nn[i] <= top[i] * (1.0 + 1e-12))
+            rnew = np.where(inside, rnew, np.inf)
+        elif not (Nn[i] >= cones.lo[i] - 1e-12 * (1.0 + abs(cones.lo[i]))
+                  and Nn[i] <= top[i] * (1.0 + 1e-12)):
+            rnew = math.inf
+    return Nn, rnew, it, (prob, x, Z, Zl, Sl)
 
 
 def _polish_ratio(cones, N, rho, last):
@@ -1665,3 +1685,201 @@ def solve_batch(cones, kind, *, warm=None, start=None, max_iter=40):
         for j in range(n):
             x[j][rest[~acc]] = np.nan
     return x, solved, codes, its
+
+
+# ------------------------------------------------------------------------------------
+# One grasp, objective 'sum': unrolled warm start (the 1 kHz path)
+# ------------------------------------------------------------------------------------
+def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9):
+    """Warm Newton and certificate for ``min sum N``, Python floats, no lists in the loop.
+
+    Same method as :func:`newton` + :func:`certify` for a pattern of surfaces (``'s'``)
+    and limits (``'l'``, ``'u'``) with 2 or 3 rows, unrolled for speed.
+
+    Parameters
+    ----------
+    g : list of 6 floats
+        ``g_ia`` finger-major (scaled).
+    G : list of 18 floats
+        ``G_iaj``, index ``6 i + 3 a + j``.
+    k, lo, hi : lists of 3 floats
+    pattern : tuple of elements
+    N : list of 3 floats
+        Starting point.
+
+    Returns
+    -------
+    N : list of 3 floats or None
+        The certified optimum, ``None`` if this pattern does not certify.
+    f : list of 6 floats
+        Friction at ``N`` (tangent frames).
+    iterations : int
+    """
+    m = len(pattern)
+    if m not in (2, 3):
+        return None, None, 0
+    for el in pattern:
+        if el[0] not in 'slu':
+            return None, None, 0
+    sqrt = math.sqrt
+    n0, n1, n2 = N
+    lam = None
+    it = 0
+    try:
+        for it in range(1, max_iter + 1):
+            rows, res, hs = _fast_rows(g, G, k, lo, hi, pattern, n0, n1, n2)
+            if m == 3:
+                (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rows
+                ra, rb, rc = res
+                # Cramer: R d = -res
+                m00 = b1 * c2 - b2 * c1
+                m01 = b2 * c0 - b0 * c2
+                m02 = b0 * c1 - b1 * c0
+                det = a0 * m00 + a1 * m01 + a2 * m02
+                idet = 1.0 / det
+                m10 = c1 * a2 - c2 * a1
+                m11 = c2 * a0 - c0 * a2
+                m12 = c0 * a1 - c1 * a0
+                m20 = a1 * b2 - a2 * b1
+                m21 = a2 * b0 - a0 * b2
+                m22 = a0 * b1 - a1 * b0
+                d0 = -(m00 * ra + m10 * rb + m20 * rc) * idet
+                d1 = -(m01 * ra + m11 * rb + m21 * rc) * idet
+                d2 = -(m02 * ra + m12 * rb + m22 * rc) * idet
+            else:
+                (a0, a1, a2), (b0, b1, b2) = rows
+                ra, rb = res
+                gaa = a0 * a0 + a1 * a1 + a2 * a2
+                gab = a0 * b0 + a1 * b1 + a2 * b2
+                gbb = b0 * b0 + b1 * b1 + b2 * b2
+                idet = 1.0 / (gaa * gbb - gab * gab)
+                ya = -(gbb * ra - gab * rb) * idet
+                yb = -(gaa * rb - gab * ra) * idet
+                p0, p1, p2 = a0 * ya + b0 * yb, a1 * ya + b1 * yb, a2 * ya + b2 * yb
+                if lam is None:     # least-squares multipliers: R R^T lam = -R c
+                    ca, cb = a0 + a1 + a2, b0 + b1 + b2
+                    lam = (-(gbb * ca - gab * cb) * idet, -(gaa * cb - gab * ca) * idet)
+                z0 = a1 * b2 - a2 * b1
+                z1 = a2 * b0 - a0 * b2
+                z2 = a0 * b1 - a1 * b0
+                # H v = sum lam_k (qG.v) qG / r over surfaces
+                hz0 = hz1 = hz2 = hp0 = hp1 = hp2 = 0.0
+                zhz = zhp = 0.0
+                for (row_k, q0, q1, q2, r) in hs:
+                    lk = lam[row_k] / r
+                    qz = q0 * z0 + q1 * z1 + q2 * z2
+                    qp = q0 * p0 + q1 * p1 + q2 * p2
+                    zhz += lk * qz * qz
+                    zhp += lk * qz * qp
+                    hz0 += lk * qz * q0
+                    hz1 += lk * qz * q1
+                    hz2 += lk * qz * q2
+                    hp0 += lk * qp * q0
+                    hp1 += lk * qp * q1
+                    hp2 += lk * qp * q2
+                alpha = -(z0 + z1 + z2 + zhp) / zhz
+                d0, d1, d2 = p0 + alpha * z0, p1 + alpha * z1, p2 + alpha * z2
+                e0 = 1.0 + hp0 + alpha * hz0
+                e1 = 1.0 + hp1 + alpha * hz1
+                e2 = 1.0 + hp2 + alpha * hz2
+                ca = a0 * e0 + a1 * e1 + a2 * e2
+                cb = b0 * e0 + b1 * e1 + b2 * e2
+                lam = (-(gbb * ca - gab * cb) * idet, -(gaa * cb - gab * ca) * idet)
+            n0 += d0
+            n1 += d1
+            n2 += d2
+            # Newton converges quadratically: after a step this small the error is below
+            # ~1e-11 relative, which the certificate's residual check confirms
+            if max(abs(d0), abs(d1), abs(d2)) <= 3e-6 * max(1.0, abs(n0), abs(n1), abs(n2)):
+                break
+        # certificate at the final point
+        rows, res, hs = _fast_rows(g, G, k, lo, hi, pattern, n0, n1, n2)
+        scale = max(1.0, abs(n0), abs(n1), abs(n2))
+        ptol = tol * scale
+        for v in res:
+            if abs(v) > ptol:
+                return None, None, it
+        for (row_k, q0, q1, q2, r) in hs:
+            if not r > 1e-7 * scale:
+                return None, None, it
+        if m == 3:
+            (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rows
+            # R^T lam = -1
+            m00 = b1 * c2 - b2 * c1
+            m01 = b2 * c0 - b0 * c2
+            m02 = b0 * c1 - b1 * c0
+            idet = 1.0 / (a0 * m00 + a1 * m01 + a2 * m02)
+            m10 = c1 * a2 - c2 * a1
+            m11 = c2 * a0 - c0 * a2
+            m12 = c0 * a1 - c1 * a0
+            m20 = a1 * b2 - a2 * b1
+            m21 = a2 * b0 - a0 * b2
+            m22 = a0 * b1 - a1 * b0
+            lam = (-(m00 + m01 + m02) * idet, -(m10 + m11 + m12) * idet,
+                   -(m20 + m21 + m22) * idet)
+        else:
+            (a0, a1, a2), (b0, b1, b2) = rows
+            gaa = a0 * a0 + a1 * a1 + a2 * a2
+            gab = a0 * b0 + a1 * b1 + a2 * b2
+            gbb = b0 * b0 + b1 * b1 + b2 * b2
+            idet = 1.0 / (gaa * gbb - gab * gab)
+            ca, cb = a0 + a1 + a2, b0 + b1 + b2
+            la = -(gbb * ca - gab * cb) * idet
+            lb = -(gaa * cb - gab * ca) * idet
+            lam = (la, lb)
+            if max(abs(1.0 + a0 * la + b0 * lb), abs(1.0 + a1 * la + b1 * lb),
+                   abs(1.0 + a2 * la + b2 * lb)) > tol:
+                return None, None, it
+        for v in lam:
+            if v < -tol:
+                return None, None, it
+        f = [g[0] + G[0] * n0 + G[1] * n1 + G[2] * n2,
+             g[1] + G[3] * n0 + G[4] * n1 + G[5] * n2,
+             g[2] + G[6] * n0 + G[7] * n1 + G[8] * n2,
+             g[3] + G[9] * n0 + G[10] * n1 + G[11] * n2,
+             g[4] + G[12] * n0 + G[13] * n1 + G[14] * n2,
+             g[5] + G[15] * n0 + G[16] * n1 + G[17] * n2]
+        Nl = (n0, n1, n2)
+        act = set(pattern)
+        for i in range(3):
+            if ('s', i) not in act:
+                if sqrt(f[2 * i] * f[2 * i] + f[2 * i + 1] * f[2 * i + 1]) - k[i] * Nl[i] > ptol:
+                    return None, None, it
+            if ('l', i) not in act and lo[i] - Nl[i] > ptol:
+                return None, None, it
+            if ('u', i) not in act and Nl[i] - hi[i] > ptol:
+                return None, None, it
+    except (ZeroDivisionError, OverflowError, ValueError):
+        return None, None, it
+    return [n0, n1, n2], f, it
+
+
+def _fast_rows(g, G, k, lo, hi, pattern, n0, n1, n2):
+    """Rows, residuals and surface Hessian data of :func:`fast_sum`'s pattern."""
+    rows, res, hs = [], [], []
+    Nl = (n0, n1, n2)
+    for typ, i in pattern:
+        if typ == 's':
+            b = 6 * i
+            Gb0, Gb1, Gb2, Gb3, Gb4, Gb5 = G[b:b + 6]
+            f0 = g[2 * i] + Gb0 * n0 + Gb1 * n1 + Gb2 * n2
+            f1 = g[2 * i + 1] + Gb3 * n0 + Gb4 * n1 + Gb5 * n2
+            r = math.sqrt(f0 * f0 + f1 * f1)
+            u0, u1 = f0 / r, f1 / r
+            row = [Gb0 * u0 + Gb3 * u1, Gb1 * u0 + Gb4 * u1, Gb2 * u0 + Gb5 * u1]
+            row[i] -= k[i]
+            hs.append((len(rows), Gb3 * u0 - Gb0 * u1, Gb4 * u0 - Gb1 * u1,
+                       Gb5 * u0 - Gb2 * u1, r))
+            rows.append(row)
+            res.append(r - k[i] * Nl[i])
+        elif typ == 'l':
+            rows.append(_NEG_E[i])
+            res.append(lo[i] - Nl[i])
+        else:
+            rows.append(_POS_E[i])
+            res.append(Nl[i] - hi[i])
+    return rows, res, hs
+
+
+_NEG_E = ((-1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, -1.0))
+_POS_E = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))

@@ -46,7 +46,7 @@ Definitions (see ``docs/grip.md`` for the reasoning):
   either way; elsewhere the status is exact.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 
 import numpy as np
@@ -116,23 +116,51 @@ class GripResult:
     status: object
     slip_margin: np.ndarray
     friction_use: np.ndarray
-    required_mu: object
     best_effort: object
     iterations: object
     objective: str
     warm_start: object = None
+    _required: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def required_mu(self):
+        """Smallest common friction coefficient holding the load (see the class doc).
+
+        It is a second (quasi-convex) problem, solved on first access (warm-started like
+        the forces) and then stored: a caller that does not read it does not pay for it.
+        """
+        r = self._required
+        if isinstance(r, _Lazy):
+            r = r()
+            object.__setattr__(self, '_required', r)
+        return r
+
+
+class _Lazy:
+    """A deferred ``required_mu`` computation (called once)."""
+
+    __slots__ = ('fn',)
+
+    def __init__(self, fn):
+        self.fn = fn
+
+    def __call__(self):
+        """Compute the value."""
+        return self.fn()
 
 
 class _Warm:
     """Warm-start token: the previous solution's active sets and points."""
 
-    __slots__ = ('shape', 'objective', 'main', 'ratio')
+    __slots__ = ('shape', 'objective', 'main', 'ratio', 'grasp', 'prep')
 
-    def __init__(self, shape, objective, main, ratio):
+    def __init__(self, shape, objective, main, ratio, grasp=None, prep=None):
         self.shape = shape
         self.objective = objective
         self.main = main        # single: (pattern, x scaled to N) or None; batch: (codes, x)
         self.ratio = ratio      # single: (pattern, x = (N, rho)) or None
+        self.grasp = grasp      # single: the grasp it was made for
+        self.prep = prep        # single: its _Prep (built on the first warm call)
 
     def __repr__(self):
         """Short description."""
@@ -187,6 +215,36 @@ def _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start
         raise GraspError('`warm_start` must be None or the `warm_start` of a previous '
                          f'GripResult, got {type(warm_start).__name__}.')
     return mu, s, lo, hi
+
+
+_NUMBER = (int, float)
+
+
+def _check_single(grasp, load, mu, safety_factor, min_force, max_force, objective,
+                  warm_start):
+    """Checks for one grasp, with a fast path for plain numbers; returns lists of floats."""
+    if (type(mu) in _NUMBER and type(safety_factor) in _NUMBER
+            and type(min_force) in _NUMBER and type(max_force) in _NUMBER
+            and type(objective) is str):
+        if objective not in OBJECTIVES:
+            _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start)
+        m, s, lo, hi = float(mu), float(safety_factor), float(min_force), float(max_force)
+        if not (0.0 < m < math.inf and 1.0 <= s < math.inf and 0.0 <= lo < math.inf
+                and lo <= hi and hi > 0.0) or (warm_start is not None
+                                                and not isinstance(warm_start, _Warm)):
+            _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start)
+        mu3, lo3, hi3 = [m, m, m], [lo, lo, lo], [hi, hi, hi]
+    else:
+        mu_a, s, lo_a, hi_a = _check(grasp, mu, safety_factor, min_force, max_force,
+                                     objective, warm_start)
+        mu3, lo3, hi3 = mu_a.tolist(), lo_a.tolist(), hi_a.tolist()
+    if type(load) is np.ndarray and load.shape == (6,) and load.dtype == float:
+        ld = load.tolist()
+    else:
+        ld = _check_load(grasp, load).tolist()
+    if not (math.isfinite(ld[0] + ld[1] + ld[2] + ld[3] + ld[4] + ld[5])):
+        raise GraspError('`load` must be finite.')
+    return ld, mu3, s, lo3, hi3
 
 
 def _check_load(grasp, load):
@@ -277,96 +335,165 @@ def min_normal_forces(grasp, load, mu, *, safety_factor=1.0, min_force=0.0,
     >>> r.status, r.normal_forces.round(6)
     ('optimal', array([6.666667, 6.666667, 6.666667]))
     """
+    if not grasp.shape:
+        args = _check_single(grasp, load, mu, safety_factor, min_force, max_force,
+                             objective, warm_start)
+        if warm_start is not None and (warm_start.shape != () or
+                                       warm_start.objective != objective):
+            warm_start = None
+        return _single(grasp, *args, objective, warm_start)
     mu, s, lo, hi = _check(grasp, mu, safety_factor, min_force, max_force, objective,
                            warm_start)
     load = _check_load(grasp, load)
     if warm_start is not None and (warm_start.shape != grasp.shape
                                    or warm_start.objective != objective):
         warm_start = None
-    if not grasp.shape:
-        return _single(grasp, load, mu, s, lo, hi, objective, warm_start)
     return _batch(grasp, load, mu, s, lo, hi, objective, warm_start)
 
 
 # ------------------------------------------------------------------------------------
 # One grasp (Python floats)
 # ------------------------------------------------------------------------------------
+class _Prep:
+    """Per-grasp data of the one-grasp fast path, as flat lists of floats.
+
+    ``A`` maps the load to ``g`` (``g_ia = sum_c A[6 (2 i + a) + c] load_c``), ``G`` is
+    ``friction_affine``'s ``G`` flattened, ``T`` the tangent frames and ``P`` the points.
+    Built once per grasp (six decompositions) on the first warm-started call.
+    """
+
+    __slots__ = ('A', 'G', 'T', 'P')
+
+    def __init__(self, grasp):
+        T = grasp.tangent_frames
+        cols = [-np.einsum('iad,id->ia', T, grasp.decompose(e)[:, :3]).ravel()
+                for e in np.eye(6)]
+        self.A = np.stack(cols, axis=-1).ravel().tolist()
+        self.G = grasp.friction_affine(np.zeros(6))[1].ravel().tolist()
+        self.T = T.ravel().tolist()
+        self.P = grasp.points.ravel().tolist()
+
+    def g(self, load):
+        """``g`` (6 floats) for ``load`` (6 floats)."""
+        (a00, a01, a02, a03, a04, a05, a10, a11, a12, a13, a14, a15, a20, a21, a22, a23,
+         a24, a25, a30, a31, a32, a33, a34, a35, a40, a41, a42, a43, a44, a45, a50, a51,
+         a52, a53, a54, a55) = self.A
+        l0, l1, l2, l3, l4, l5 = load
+        return [a00 * l0 + a01 * l1 + a02 * l2 + a03 * l3 + a04 * l4 + a05 * l5,
+                a10 * l0 + a11 * l1 + a12 * l2 + a13 * l3 + a14 * l4 + a15 * l5,
+                a20 * l0 + a21 * l1 + a22 * l2 + a23 * l3 + a24 * l4 + a25 * l5,
+                a30 * l0 + a31 * l1 + a32 * l2 + a33 * l3 + a34 * l4 + a35 * l5,
+                a40 * l0 + a41 * l1 + a42 * l2 + a43 * l3 + a44 * l4 + a45 * l5,
+                a50 * l0 + a51 * l1 + a52 * l2 + a53 * l3 + a54 * l4 + a55 * l5]
+
+
 def _single(grasp, load, mu, s, lo, hi, objective, warm):
-    g, G = _affine(grasp, load)
-    g = g.tolist()
-    G = G.tolist()
-    mu = mu.tolist()
-    lo = lo.tolist()
-    hi = hi.tolist()
-    k = [m / s for m in mu]
-    F0 = max(max(math.hypot(*gi) for gi in g), max(lo))
-    its = 0
+    """One grasp; ``load``, ``mu``, ``lo``, ``hi`` are lists of floats."""
+    prep = None
+    if warm is not None and warm.grasp is grasp:
+        prep = warm.prep if warm.prep is not None else _Prep(grasp)
+    if prep is not None:
+        gf = prep.g(load)
+        Gf = prep.G
+    else:
+        g_, G_ = _affine(grasp, np.asarray(load))
+        gf = g_.ravel().tolist()
+        Gf = G_.ravel().tolist()
+    k = [mu[0] / s, mu[1] / s, mu[2] / s]
+    F0 = max(math.sqrt(gf[0] * gf[0] + gf[1] * gf[1]), math.sqrt(gf[2] * gf[2] + gf[3] * gf[3]),
+             math.sqrt(gf[4] * gf[4] + gf[5] * gf[5]), lo[0], lo[1], lo[2])
     if F0 == 0.0:
         # no load and no minimum force: nothing to hold
-        N = [0.0, 0.0, 0.0]
-        status, best = OPTIMAL, False
-        required = 0.0
-        main_w, ratio_w = None, None
-    else:
-        sc = 1.0 / F0
-        gs = [[v * sc for v in gi] for gi in g]
-        los = [v * sc for v in lo]
-        his = [v * sc for v in hi]
-        cones = _socp.Cones(gs, G, k, los, his)
-        ratio_warm = None
-        if warm is not None and warm.ratio is not None:
-            pat, xr = warm.ratio
-            ratio_warm = (pat, [xr[0] * sc, xr[1] * sc, xr[2] * sc, xr[3]])
-        main_w = None
-        if objective == 'equal':
-            t, feas = _socp.equal_forces(cones, _socp.SCALAR)
-            N = [t, t, t] if feas else None
-            if N is not None and not _cones_hold(cones, N):
-                N = None
-        else:
-            mw = None
-            if warm is not None and warm.main is not None:
-                pat, xw = warm.main
-                mw = (pat, [v * sc for v in xw])
-            N, pat, its = _solve_main(cones, objective, mw)
-            if N is not None:
-                main_w = (pat, [v * F0 for v in N]) if pat is not None else None
-                N = N[:3]
+        return _finish_single(grasp, prep, gf, Gf, [0.0, 0.0, 0.0], mu, OPTIMAL, False, 0.0,
+                              0, objective, _Warm((), objective, None, None, grasp, prep))
+    sc = 1.0 / F0
+    gs = [v * sc for v in gf]
+    los = [lo[0] * sc, lo[1] * sc, lo[2] * sc]
+    his = [hi[0] * sc, hi[1] * sc, hi[2] * sc]
+    # the 1 kHz path: warm start of 'sum' on the previous active set, unrolled
+    if objective == 'sum' and warm is not None and warm.main is not None:
+        pat, xw = warm.main
+        N, f, its = _socp.fast_sum(gs, Gf, k, los, his, pat,
+                                   [xw[0] * sc, xw[1] * sc, xw[2] * sc])
         if N is not None:
-            status, best = OPTIMAL, False
+            Nu = [N[0] * F0, N[1] * F0, N[2] * F0]
+            token = _Warm((), objective, (pat, Nu), warm.ratio, grasp, prep)
+            return _finish_single(grasp, prep, gf, Gf, Nu, mu, OPTIMAL, False,
+                                  _required_single((gs, Gf, k, los, his), objective, F0,
+                                                   token), its, objective, token,
+                                  f=[v * F0 for v in f])
+    cones = _cones_of(gs, Gf, k, los, his)
+    its = 0
+    main_w = None
+    if objective == 'equal':
+        t, feas = _socp.equal_forces(cones, _socp.SCALAR)
+        N = [t, t, t] if feas else None
+        if N is not None and not _cones_hold(cones, N):
+            N = None
+    else:
+        mw = None
+        if warm is not None and warm.main is not None:
+            pat, xw = warm.main
+            mw = (pat, [v * sc for v in xw])
+        N, pat, its = _solve_main(cones, objective, mw)
+        if N is not None:
+            main_w = (pat, [v * F0 for v in N]) if pat is not None else None
+            N = N[:3]
+    status, best, required = OPTIMAL, False, None
+    if N is None:
         # feasibility (and best effort) from the min-max ratio with weights mu/s
-        if N is None:
-            rho, Nr, finite, rpat, it = _ratio(cones, k, objective, None)
-            its += it
-            if rho <= 1.0 + FEASIBILITY_TOLERANCE and finite:
-                # feasible after all (on the boundary, or the solver needed help): solve
-                # again from the feasible point; on the boundary it is the answer itself
-                N = Nr
-                status, best = OPTIMAL, False
-                if objective != 'equal' and rho < 1.0 - FEASIBILITY_TOLERANCE:
-                    x2, pat2, it2 = _solve_main(cones, objective, None, start=Nr)
-                    its += it2
-                    if x2 is not None:
-                        N = x2[:3]
-            else:
-                status, best = INFEASIBLE, True
-                # best effort: weights mu_i (physical friction); same minimiser if common
-                if max(mu) == min(mu):
-                    Nb, fin_b = Nr, finite
-                else:
-                    _, Nb, fin_b, _, it = _ratio(cones, mu, objective, None)
-                    its += it
-                N = Nb if fin_b else [math.nan] * 3
-        # required friction: common coefficient, safety factor 1
-        rho1, N1, _, rpat, it = _ratio(cones, [1.0, 1.0, 1.0], objective, ratio_warm)
+        rho, Nr, finite, rpat, it = _ratio(cones, k, objective, None)
         its += it
-        required = rho1 if rho1 > _ZERO_MU else 0.0
-        ratio_w = None
-        if rpat is not None:
-            ratio_w = (rpat, [N1[0] * F0, N1[1] * F0, N1[2] * F0, rho1])
-        N = [v * F0 for v in N]
-    return _finish_single(grasp, load, g, G, N, mu, status, best, required, its,
-                          objective, _Warm((), objective, main_w, ratio_w))
+        if rho <= 1.0 + FEASIBILITY_TOLERANCE and finite:
+            # feasible after all (on the boundary, or the solver needed help): solve
+            # again from the feasible point; on the boundary it is the answer itself
+            N = Nr
+            if objective != 'equal' and rho < 1.0 - FEASIBILITY_TOLERANCE:
+                x2, pat2, it2 = _solve_main(cones, objective, None, start=Nr)
+                its += it2
+                if x2 is not None:
+                    N = x2[:3]
+        else:
+            status, best = INFEASIBLE, True
+            # best effort: weights mu_i (physical friction); the same minimiser, and
+            # required_mu for free, when mu is common
+            if max(mu) == min(mu):
+                Nb, fin_b = Nr, finite
+                r1 = rho * k[0]
+                required = r1 if r1 > _ZERO_MU else 0.0
+            else:
+                _, Nb, fin_b, _, it = _ratio(cones, mu, objective, None)
+                its += it
+            N = Nb if fin_b else [math.nan] * 3
+    token = _Warm((), objective, main_w, warm.ratio if warm is not None else None, grasp,
+                  prep)
+    if required is None:
+        required = _required_single((gs, Gf, k, los, his), objective, F0, token)
+    return _finish_single(grasp, prep, gf, Gf, [v * F0 for v in N], mu, status, best,
+                          required, its, objective, token)
+
+
+def _cones_of(g, G, k, lo, hi):
+    """:class:`_socp.Cones` from flat lists (``g`` 6, ``G`` 18)."""
+    return _socp.Cones([[g[0], g[1]], [g[2], g[3]], [g[4], g[5]]],
+                       [[G[6 * i + 3 * a:6 * i + 3 * a + 3] for a in range(2)]
+                        for i in range(3)], k, lo, hi)
+
+
+def _required_single(data, objective, F0, token):
+    """Deferred ``required_mu`` (common mu, s = 1), warm-started from ``token.ratio``."""
+    def compute():
+        cones = _cones_of(*data)
+        rw = None
+        if token.ratio is not None:
+            pat, xr = token.ratio
+            sc = 1.0 / F0
+            rw = (pat, [xr[0] * sc, xr[1] * sc, xr[2] * sc, xr[3]])
+        rho1, N1, _, rpat, _ = _ratio(cones, [1.0, 1.0, 1.0], objective, rw)
+        # the next call on this token's successors starts from here
+        token.ratio = (rpat, [N1[0] * F0, N1[1] * F0, N1[2] * F0, rho1]) if rpat else None
+        return rho1 if rho1 > _ZERO_MU else 0.0
+    return _Lazy(compute)
 
 
 def _ratio(cones, w, objective, warm):
@@ -440,19 +567,41 @@ def _solve_main(cones, objective, warm, start=None):
     return x, pat, its
 
 
-def _finish_single(grasp, load, g, G, N, mu, status, best, required, its, objective,
-                   warm):
-    T = grasp.tangent_frames
-    P = grasp.points
-    Narr = np.array(N, dtype=float)
-    f = np.asarray(g) + np.einsum('iaj,j->ia', np.asarray(G), Narr)
-    force = np.einsum('ia,iad->id', f, T)
-    W = np.concatenate([force, np.cross(P, force)], axis=-1)
-    use = _use(np.linalg.norm(f, axis=-1), np.asarray(mu) * Narr)
-    return GripResult(normal_forces=Narr, friction_wrenches=W, status=status,
-                      slip_margin=1.0 - use, friction_use=use, required_mu=float(required),
-                      best_effort=bool(best), iterations=int(its), objective=objective,
-                      warm_start=warm)
+def _finish_single(grasp, prep, g, G, N, mu, status, best, required, its, objective,
+                   warm, f=None):
+    """Assemble the result of one grasp (friction, wrenches, margins) in Python floats."""
+    if prep is not None:
+        T, P = prep.T, prep.P
+    else:
+        T = grasp.tangent_frames.ravel().tolist()
+        P = grasp.points.ravel().tolist()
+    n0, n1, n2 = N
+    if f is None:
+        f = [g[r] + G[3 * r] * n0 + G[3 * r + 1] * n1 + G[3 * r + 2] * n2 for r in range(6)]
+    f0, f1, f2, f3, f4, f5 = f
+    (a0, a1, a2, b0, b1, b2, c0, c1, c2, d0, d1, d2, e0, e1, e2, h0, h1, h2) = T
+    x0, y0, z0 = f0 * a0 + f1 * b0, f0 * a1 + f1 * b1, f0 * a2 + f1 * b2
+    x1, y1, z1 = f2 * c0 + f3 * d0, f2 * c1 + f3 * d1, f2 * c2 + f3 * d2
+    x2, y2, z2 = f4 * e0 + f5 * h0, f4 * e1 + f5 * h1, f4 * e2 + f5 * h2
+    p0, q0, r0, p1, q1, r1, p2, q2, r2 = P
+    W = np.array([[x0, y0, z0, q0 * z0 - r0 * y0, r0 * x0 - p0 * z0, p0 * y0 - q0 * x0],
+                  [x1, y1, z1, q1 * z1 - r1 * y1, r1 * x1 - p1 * z1, p1 * y1 - q1 * x1],
+                  [x2, y2, z2, q2 * z2 - r2 * y2, r2 * x2 - p2 * z2, p2 * y2 - q2 * x2]])
+    fn = (math.sqrt(f0 * f0 + f1 * f1), math.sqrt(f2 * f2 + f3 * f3),
+          math.sqrt(f4 * f4 + f5 * f5))
+    cap = (mu[0] * n0, mu[1] * n1, mu[2] * n2)
+    big = max(fn[0], fn[1], fn[2], cap[0], cap[1], cap[2])
+    use = [0.0, 0.0, 0.0]
+    for i in range(3):
+        if fn[i] <= IDLE * big and cap[i] <= IDLE * big:
+            pass
+        elif cap[i] > 0.0:
+            use[i] = fn[i] / cap[i]
+        elif fn[i] > 0.0:
+            use[i] = math.inf
+    return GripResult(np.array(N, dtype=float), W, status,
+                      np.array([1.0 - use[0], 1.0 - use[1], 1.0 - use[2]]), np.array(use),
+                      bool(best), int(its), objective, warm, required)
 
 
 def _use(fnorm, cap):
@@ -561,13 +710,20 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm):
                     Nb[other], fb[other] = Nb2, fb2
                 Nw[rest[inf]] = np.where(fb[inf, None], Nb[inf], np.nan)
                 bw[rest[inf]] = True
-            ones = np.ones(work.size)
-            rho1, _, _, it = _batch_ratio(cones, [ones, ones, ones], objective)
-            its[work] += it
         N[work] = Nw * F0[work, None]
         status[work] = st
         best[work] = bw
-        required[work] = np.where(rho1 > _ZERO_MU, rho1, 0.0)
+    if work.size:
+        def compute():
+            out = required.copy()
+            ones = np.ones(work.size)
+            with np.errstate(all='ignore'):
+                rho1 = _batch_ratio(cones, [ones, ones, ones], objective)[0]
+            out[work] = np.where(rho1 > _ZERO_MU, rho1, 0.0)
+            return out.reshape(shape)
+        required_out = _Lazy(compute)
+    else:
+        required_out = required.reshape(shape)
     Tf = grasp.tangent_frames.reshape(B, 3, 2, 3)
     P = grasp.points.reshape(B, 3, 3)
     with np.errstate(all='ignore'):
@@ -584,9 +740,8 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm):
                       status=status.astype(str).reshape(shape),
                       slip_margin=(1.0 - use).reshape(shape + (3,)),
                       friction_use=use.reshape(shape + (3,)),
-                      required_mu=required.reshape(shape), best_effort=best.reshape(shape),
-                      iterations=its.reshape(shape), objective=objective,
-                      warm_start=warm_out)
+                      best_effort=best.reshape(shape), iterations=its.reshape(shape),
+                      objective=objective, warm_start=warm_out, _required=required_out)
 
 
 def _batch_main(cones, objective, warm, start=None):
