@@ -222,16 +222,17 @@ _NUMBER = (int, float)
 
 def _check_single(grasp, load, mu, safety_factor, min_force, max_force, objective,
                   warm_start):
-    """Checks for one grasp, with a fast path for plain numbers; returns lists of floats."""
+    """Check the arguments for one grasp (fast for plain numbers); return lists of floats."""
     if (type(mu) in _NUMBER and type(safety_factor) in _NUMBER
             and type(min_force) in _NUMBER and type(max_force) in _NUMBER
             and type(objective) is str):
         if objective not in OBJECTIVES:
             _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start)
         m, s, lo, hi = float(mu), float(safety_factor), float(min_force), float(max_force)
-        if not (0.0 < m < math.inf and 1.0 <= s < math.inf and 0.0 <= lo < math.inf
-                and lo <= hi and hi > 0.0) or (warm_start is not None
-                                                and not isinstance(warm_start, _Warm)):
+        good = (0.0 < m < math.inf and 1.0 <= s < math.inf and 0.0 <= lo < math.inf
+                and lo <= hi and hi > 0.0)
+        if not good or (warm_start is not None and not isinstance(warm_start, _Warm)):
+            # the full checks raise the right message
             _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start)
         mu3, lo3, hi3 = [m, m, m], [lo, lo, lo], [hi, hi, hi]
     else:
