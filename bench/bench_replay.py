@@ -2,7 +2,7 @@
 Benchmark the bag replay end to end (read, solve, write) against per-message loops.
 
 Usage: ``.venv/bin/python bench/bench_replay.py [--seconds S] [--wrench-rate HZ]
-[--contacts-rate HZ] [--repeat N]``
+[--contacts-rate HZ] [--tilt DEG] [--shake A] [--repeat N] [--slow-seconds S]``
 
 The bag is the demo scenario (lift, shake, tilt) recorded with a 1 kHz wrench and
 100 Hz contacts by default: every message answers one pair under the node's rule,
@@ -22,6 +22,7 @@ so 20 s give 22 000 pairs. Rows, each the best of ``--repeat`` runs, wall time:
 """
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 import shutil
 import sys
@@ -38,12 +39,8 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 
 
-def per_message_loop(bag, out, settings, limit=0):
-    """
-    Replay ``bag`` message by message with the single-grasp API; return pairs written.
-
-    ``limit``: stop after that many pairs (0: none).
-    """
+def per_message_loop(bag, out, settings):
+    """Replay ``bag`` message by message with the single-grasp API; return pairs written."""
     ts = get_typestore(Stores.ROS2_JAZZY)
     types = gm.MessageTypes.from_typestore(ts)
     layout = gm.normal_forces_layout(types, settings.joint_names)
@@ -77,9 +74,16 @@ def per_message_loop(bag, out, settings, limit=0):
                     gm.build_wrench_stamped(types, header, res.friction_wrenches[i]),
                     WRENCH_MSGTYPE))
             pairs += 1
-            if pairs == limit:
-                break
     return pairs
+
+
+def head(sc, seconds):
+    """Return the first ``seconds`` of a scenario (same motion, fewer samples)."""
+    cut = sc.stamps_ns[0] + int(seconds * 1e9)
+    keep = sc.stamps_ns < cut
+    return replace(sc, stamps_ns=sc.stamps_ns[keep], wrenches=sc.wrenches[keep],
+                   tilt=sc.tilt[keep], contacts_stamps_ns=sc.contacts_stamps_ns[
+                       sc.contacts_stamps_ns < cut])
 
 
 def read_only(bag):
@@ -146,8 +150,9 @@ def main(argv=None):
     parser.add_argument('--shake', type=float, default=8.0,
                         help='scenario shake peak [m/s^2] (default 8, the demo)')
     parser.add_argument('--repeat', type=int, default=3, help='runs per row (best kept)')
-    parser.add_argument('--loop-pairs', type=int, default=0,
-                        help='stop the per-message loop after this many pairs (0: all)')
+    parser.add_argument('--slow-seconds', type=float, default=0.0,
+                        help='run the two one-by-one rows on the first S seconds of the '
+                             'recording only (0: all of it); for a slow solver')
     args = parser.parse_args(argv)
 
     settings = Settings()
@@ -159,7 +164,7 @@ def main(argv=None):
         bags = {}
         for storage in ('mcap', 'sqlite3'):
             bags[storage] = tmp / f'in_{storage}'
-            n_messages = write_bag(sc, bags[storage], storage=storage)
+            write_bag(sc, bags[storage], storage=storage)
 
         def out(name, k):
             path = tmp / f'{name}_{k}'
@@ -173,12 +178,15 @@ def main(argv=None):
             assert s.batched > 0, 'the batched path was not used'
             rows.append((f'replay, batched solves ({storage})', s.messages, s.pairs, sec))
             singles = s.single
-        sec, s = best_of(args.repeat, lambda k: replay(bags['mcap'], out('pipe', k),
-                                                       batch=False))
+        slow = bags['mcap']
+        if 0 < args.slow_seconds < args.seconds:
+            slow = tmp / 'in_slow'
+            write_bag(head(sc, args.slow_seconds), slow)
+        sec, s = best_of(args.repeat, lambda k: replay(slow, out('pipe', k), batch=False))
         rows.append(('replay, pipeline solves one by one (mcap)', s.messages, s.pairs, sec))
         sec, pairs = best_of(args.repeat, lambda k: per_message_loop(
-            bags['mcap'], out('loop', k), settings, args.loop_pairs))
-        rows.append(('per-message loop, single-grasp API (mcap)', n_messages, pairs, sec))
+            slow, out('loop', k), settings))
+        rows.append(('per-message loop, single-grasp API (mcap)', s.messages, pairs, sec))
         sec, n = best_of(args.repeat, lambda k: solve_only(sc, settings))
         rows.append(('batched solve only, one per wrench (library)', 0, n, sec))
         sec, n = best_of(args.repeat, lambda k: read_only(bags['mcap']))

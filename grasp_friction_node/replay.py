@@ -38,6 +38,7 @@ output path is refused before anything is read.
 """
 
 from dataclasses import dataclass, field, fields, replace
+import math
 import os
 from pathlib import Path
 import shutil
@@ -383,16 +384,26 @@ class _Answer:
             setattr(self, name, value)
 
 
-def _rows(result, batch):
-    """Return ``(names, per-field sequences)`` to pick member ``j`` of a batched result."""
+def _rows(result, batch, skip=()):
+    """
+    Return ``(names, per-field sequences)`` to pick member ``j`` of a batched result.
+
+    The names are the result's public fields and properties (a property such as a
+    lazily computed ``required_mu`` is evaluated here, once for the whole batch);
+    those in ``skip`` are not evaluated and read NaN.
+    """
     names, seqs = [], []
-    for f in fields(result):
-        v = getattr(result, f.name)
+    public = [f.name for f in fields(result) if not f.name.startswith('_')]
+    public += [name for name, value in vars(type(result)).items()
+               if isinstance(value, property) and not name.startswith('_')
+               and name not in public]
+    for name in public:
+        v = math.nan if name in skip else getattr(result, name)
         if isinstance(v, np.ndarray) and v.shape[:1] == (batch,):
             v = v.tolist() if v.ndim == 1 else list(v)
         else:
             v = [v] * batch
-        names.append(f.name)
+        names.append(name)
         seqs.append(v)
     return names, seqs
 
@@ -408,8 +419,9 @@ class _BatchAnswers:
     being fed, or None if the request differs from the prediction.
     """
 
-    def __init__(self, settings):
+    def __init__(self, settings, required_mu=True):
         self.settings = settings
+        self._skip = () if required_mu else ('required_mu',)
         self.current = -1
         self.batched = 0
         self.single = 0
@@ -501,7 +513,7 @@ class _BatchAnswers:
             result = grasp.min_normal_forces(
                 self._loads, self._mu, safety_factor=self._kw[0], min_force=self._kw[1],
                 max_force=self._kw[2], objective=self._kw[3])
-        self._names, self._seqs = _rows(result, n)
+        self._names, self._seqs = _rows(result, n, self._skip)
         # Only optimal answers are used: the batched solver's best effort for an
         # infeasible pair may differ from the single-grasp one (the minimiser of the worst
         # ratio is not unique), so the pipeline solves those pairs itself, as the node.
@@ -882,7 +894,9 @@ def _run(reader, summary, outputs, settings, topics, storage, csv, plot, progres
         writer = _OutputBag(outputs.path(summary.out_bag), out_storage, out_topics)
     try:
         encoder = _Encoder(ts, settings.joint_names)
-        answers = _BatchAnswers(settings)
+        # required_mu is a second solve and not an output of the node: compute it for
+        # the batch only when the table or the plot shows it.
+        answers = _BatchAnswers(settings, required_mu=csv is not None or plot is not None)
         pipeline = _ReplayPipeline(settings, answers) if batch else Pipeline(settings)
         series = _Series() if (csv is not None or plot is not None) else None
         bar = Progress(total, progress)
