@@ -116,7 +116,7 @@ def quaternion_z_axis(x, y, z, w):
     """
     Return the z axis of the rotation given by quaternion ``(x, y, z, w)``.
 
-    The quaternion is normalised first, so any non-zero length is accepted.
+    The quaternion is normalised first, so any length from 1e-6 up is accepted.
     That axis is the third column of the rotation matrix:
     ``(2(xz + wy), 2(yz - wx), 1 - 2(x^2 + y^2))``.
 
@@ -126,12 +126,13 @@ def quaternion_z_axis(x, y, z, w):
         If the quaternion is not finite or has zero length.
 
     """
-    norm2 = x * x + y * y + z * z + w * w
-    if not math.isfinite(norm2):
+    if not all(map(math.isfinite, (x, y, z, w))):
         raise MessageError(f'orientation ({x}, {y}, {z}, {w}) is not finite')
-    if norm2 < 1e-12:
+    big = max(abs(x), abs(y), abs(z), abs(w))
+    if big < 1e-6:  # also what a default-constructed (all-zero) orientation gives
         raise MessageError(f'orientation ({x}, {y}, {z}, {w}) has zero length')
-    s = 2.0 / norm2
+    x, y, z, w = x / big, y / big, z / big, w / big   # no overflow in the squares
+    s = 2.0 / (x * x + y * y + z * z + w * w)
     return (s * (x * z + w * y), s * (y * z - w * x), 1.0 - s * (x * x + y * y))
 
 

@@ -157,7 +157,14 @@ def test_quaternion_z_axis_matches_rotation(q, scale):
     np.testing.assert_allclose(got, expect, atol=1e-12)
 
 
+def test_quaternion_z_axis_huge_and_tiny():
+    assert quaternion_z_axis(0, 0, 0, 1e300) == pytest.approx((0, 0, 1))
+    h = 1e-5 * math.sqrt(0.5)
+    assert quaternion_z_axis(h, 0, 0, h) == pytest.approx((0, -1, 0))
+
+
 @pytest.mark.parametrize('q, match', [((0, 0, 0, 0), 'zero length'),
+                                      ((1e-7, 0, 0, 0), 'zero length'),
                                       ((0, 0, math.nan, 1), 'not finite'),
                                       ((math.inf, 0, 0, 1), 'not finite')])
 def test_quaternion_rejects(q, match):
