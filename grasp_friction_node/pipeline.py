@@ -388,8 +388,6 @@ class PairResult:
         moment about the frame origin.
     slip_margin, friction_use : ndarray, shape (3,)
         As in ``GripResult``, for the published forces.
-    required_mu : float
-        Smallest friction coefficient that would hold the load.
     status : str
         Solver status, ``'optimal'`` or ``'infeasible'``.
     best_effort : bool
@@ -412,6 +410,8 @@ class PairResult:
         Friction coefficients used.
     load : ndarray, shape (6,)
         The external wrench solved for.
+    grip : GripResult
+        The solver's result, as returned.
 
     """
 
@@ -421,7 +421,6 @@ class PairResult:
     friction_wrenches: np.ndarray
     slip_margin: np.ndarray
     friction_use: np.ndarray
-    required_mu: float
     status: str
     best_effort: bool
     policy: str
@@ -435,6 +434,17 @@ class PairResult:
     tangent_frames: np.ndarray
     mu: np.ndarray
     load: np.ndarray
+    grip: object
+
+    @property
+    def required_mu(self):
+        """
+        Return the smallest common friction coefficient that would hold the load.
+
+        ``GripResult.required_mu``: a second solve, done on first access only
+        (the node reads it for diagnostics, not for every answer).
+        """
+        return float(self.grip.required_mu)
 
 
 @dataclass(frozen=True)
@@ -687,11 +697,11 @@ class Pipeline:
         result = PairResult(
             stamp_ns=stamp_ns, frame_id=contacts.frame_id, normal_forces=normal_forces,
             friction_wrenches=friction_wrenches, slip_margin=slip_margin,
-            friction_use=friction_use, required_mu=float(res.required_mu), status=status,
+            friction_use=friction_use, status=status,
             best_effort=best_effort, policy=policy, margin=float(grasp.margin),
             solve_time=solve_time, trigger=trigger, basis_reused=self._basis_reused,
             warm_started=warm is not None, points=grasp.points, normals=grasp.normals,
-            tangent_frames=grasp.tangent_frames, mu=mu, load=wrench.wrench)
+            tangent_frames=grasp.tangent_frames, mu=mu, load=wrench.wrench, grip=res)
         self._basis_reused = True  # the next solve on these contacts reuses this basis
         self._window_max_solve = max(self._window_max_solve, solve_time)
         if not (np.isfinite(normal_forces).all() and np.isfinite(friction_wrenches).all()):
