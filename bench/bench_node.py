@@ -44,6 +44,8 @@ N2 = -P2
 RATE = 1000.0
 WARMUP = 1.0
 BASE, STEP = 5.0, 0.0004
+#: The node's own diagnostics counters printed after each run.
+COUNTERS = ('received_wrench', 'answered', 'dropped_wrench', 'stale', 'invalid', 'error')
 
 
 def load(k):
@@ -151,8 +153,9 @@ def node_command():
 
 
 def measure(sut, seconds, env):
-    """Run one measurement; return ``(sent, received)`` arrays of ``(k, t_ns)``."""
+    """Run one measurement; return sent ``(k, t_ns)``, answers, CPU [s], last diagnostics."""
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64MultiArray
@@ -167,10 +170,17 @@ def measure(sut, seconds, env):
         context = rclpy.Context()
         rclpy.init(context=context)
         node = rclpy.create_node('bench_receiver', context=context)
-        got = []
+        got, diag = [], {}
         node.create_subscription(
             Float64MultiArray, 'normal_forces',
             lambda m: got.append((time.time_ns(), tuple(m.data))), QoSProfile(depth=100))
+
+        def on_diag(msg):
+            for st in msg.status:
+                if st.hardware_id == '/grasp_friction_node':
+                    diag.update({kv.key: kv.value for kv in st.values})
+
+        node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
         ex = SingleThreadedExecutor(context=context)
         ex.add_node(node)
         pub_cmd = [sys.executable, __file__, '--role', 'publisher', '--seconds', str(seconds),
@@ -180,7 +190,7 @@ def measure(sut, seconds, env):
             while pub_proc.poll() is None:
                 ex.spin_once(timeout_sec=0.05)
             cpu = _cpu_seconds(sut_proc.pid)
-            end = time.monotonic() + 0.5
+            end = time.monotonic() + 1.5   # the last answers and one more diagnostics report
             while time.monotonic() < end:
                 ex.spin_once(timeout_sec=0.05)
         finally:
@@ -196,7 +206,7 @@ def measure(sut, seconds, env):
         if pub_proc.returncode != 0:
             raise SystemExit(f'publisher failed with {pub_proc.returncode}')
         sent = np.load(out)
-    return sent, got, cpu
+    return sent, got, cpu, diag
 
 
 def _cpu_seconds(pid):
@@ -263,7 +273,7 @@ def main(argv=None):
     rows = []
     for _ in range(args.rounds):
         for sut in ('echo', 'node'):
-            sent, got, cpu = measure(sut, args.seconds, env)
+            sent, got, cpu, diag = measure(sut, args.seconds, env)
             recv, rel_err = match(sut, sent, got)
             answered = recv >= 0
             lat = (recv[answered] - sent[answered, 1]) * 1e-6
@@ -276,7 +286,8 @@ def main(argv=None):
                 'max_ms': float(lat.max()) if lat.size else float('nan'),
                 'match_error': rel_err,
                 # CPU of the node under test over its whole life, per measured message
-                'cpu_ms_per_msg': 1e3 * cpu / len(sent)})
+                'cpu_ms_per_msg': 1e3 * cpu / len(sent),
+                'node_counters': {k: diag[k] for k in COUNTERS if k in diag}})
     echo_median = np.median([r['median_ms'] for r in rows if r['sut'] == 'echo'])
     print(f'{args.seconds:g} s at {RATE:g} Hz per run, ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}, '
           f'{os.cpu_count()} CPUs')
@@ -289,6 +300,10 @@ def main(argv=None):
               f"{r['p90_ms']:.3f} | {r['p99_ms']:.3f} | {r['max_ms']:.3f} | "
               f"{'' if r['sut'] == 'echo' else f'{above:+.3f} ms'} | "
               f"{r['cpu_ms_per_msg']:.3f} |")
+    for r in rows:
+        if r['node_counters']:
+            print(f"node's own counters ({r['sut']}):",
+                  ', '.join(f'{k} {v}' for k, v in r['node_counters'].items()))
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2))
     return 0
