@@ -21,6 +21,7 @@ are replaced, any other existing directory is refused. rclpy and rosbags are
 imported inside the functions, so the package root never needs them.
 """
 
+import math
 import os
 from pathlib import Path
 import shutil
@@ -316,26 +317,39 @@ def run_demo(output='demo_output', *, duration=8.0, rate=100.0, contacts_rate=25
 
 def compare_line(live, offline, tol=1e-9):
     """
-    Return one line comparing the live outputs with the offline replay, row by row.
+    Return one line comparing the live outputs with the offline replay of the same input.
 
-    The node takes messages of its two input topics in arrival order, and a backlogged
-    executor may take a contacts message before a wrench that was published first; such a
-    pair then differs from the recording's order, which the replay follows exactly.
+    A live answer counts as equal if the replay has an answer with the same stamp whose
+    normal forces and friction wrenches agree to ``tol``. They may not all: the node takes
+    its two input topics in arrival order, and a backlogged executor may take a contacts
+    message before a wrench published just before it (the replay follows the recorded
+    order exactly), or its input queue may drop messages.
     """
     n, m = len(live['normal_forces']), len(offline['normal_forces'])
-    if n != m or n == 0:
-        return (f'live {n} vs offline {m} answers: the live run dropped or added some '
-                '(see node.log)')
-    dn = np.abs(live['normal_forces'] - offline['normal_forces']).max(axis=1)
-    df = np.abs(live['friction_wrenches'] - offline['friction_wrenches']).reshape(n, -1)
-    same = (dn <= tol) & (df.max(axis=1) <= tol)
-    worst = float(max(dn[same].max(initial=0.0), df[same].max(initial=0.0)))
-    if same.all():
+    if n == 0:
+        return 'no live answers to compare'
+    by_stamp = {}
+    for k, stamp in enumerate(offline['friction_stamp_ns'].tolist()):
+        by_stamp.setdefault(stamp, []).append(k)
+    equal, worst, in_order = 0, 0.0, 0
+    for k, stamp in enumerate(live['friction_stamp_ns'].tolist()):
+        best = math.inf
+        for j in by_stamp.get(stamp, ()):
+            d = max(float(np.abs(live['normal_forces'][k] - offline['normal_forces'][j]).max()),
+                    float(np.abs(live['friction_wrenches'][k]
+                                 - offline['friction_wrenches'][j]).max()))
+            best = min(best, d)
+            in_order += int(j == k and d <= tol)
+        if best <= tol:
+            equal += 1
+            worst = max(worst, best)
+    if equal == n == m:
         return (f'all {n} live answers equal the offline replay of input_bag '
-                f'(max difference {worst:.1e})')
-    return (f'{int(same.sum())} of {n} live answers equal the offline replay of input_bag '
-            f'(max difference {worst:.1e}); {int((~same).sum())} paired a neighbouring '
-            'message because the node took the two topics in another order than recorded')
+                f'(max difference {worst:.1e}; {in_order} in the same order)')
+    return (f'{equal} of {n} live answers equal an answer of the offline replay of '
+            f'input_bag ({m} answers; max difference {worst:.1e}); the others paired other '
+            'messages, as the node took its two topics in another order than recorded or '
+            'dropped some')
 
 
 def _commit(work, out, previous):
