@@ -252,30 +252,47 @@ def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
     state = (x, S, Z, Sl, Zl)
     with np.errstate(all='ignore'):
         if ops.batch:
-            done = np.zeros(np.shape(zero), bool)
-            iters = np.zeros(np.shape(zero), int)
+            B = np.shape(zero)[0]
+            full = state
+            iters = np.zeros(B, int)
+            idx = np.arange(B)          # members still iterating (compacted)
+            sub, Csub, cur = prob, Cm, state
+            done = np.zeros(B, bool)
             for _ in range(max_iter):
-                err = _residuals(prob, *state, ops)[4]
-                done |= (err <= tol) | ~np.isfinite(err)
-                if done.all():
+                resid = _residuals(sub, *cur, ops)
+                err = resid[4]
+                fin = (err <= tol) | ~np.isfinite(err)
+                if fin.all():
                     break
-                iters += ~done
-                new = _ipm_step(prob, Cm, state, ops)
-                ok = ~done
+                if fin.mean() > 0.25:
+                    # drop the converged members from the working set
+                    full = _scatter(full, idx, cur)
+                    keep = ~fin
+                    idx = idx[keep]
+                    sub = _take_problem(sub, keep)
+                    Csub = _take(Csub, keep)
+                    cur = _take_state(cur, keep)
+                    fin = fin[keep]
+                    resid = None
+                iters[idx] += ~fin
+                new = _ipm_step(sub, Csub, cur, ops, resid=resid)
+                ok = ~fin
                 for v in _flat(new):
                     ok &= np.isfinite(v)
-                state = _select(ok, new, state)
-                done |= ~ok
+                cur = _select(ok, new, cur)
+                done[idx[~ok]] = True
+            state = _scatter(full, idx, cur)
             err = _residuals(prob, *state, ops)[4]
             return (*_unpack(state), err, iters)
         iters = 0
         err = math.inf
         for _ in range(max_iter):
             try:
-                err = _residuals(prob, *state, ops)[4]
+                resid = _residuals(prob, *state, ops)
+                err = resid[4]
                 if not err > tol:
                     break
-                new = _ipm_step(prob, Cm, state, ops)
+                new = _ipm_step(prob, Cm, state, ops, resid=resid)
                 if not all(map(math.isfinite, _flat(new))):
                     break
             except (ZeroDivisionError, OverflowError, ValueError):
@@ -287,6 +304,29 @@ def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
         except (ZeroDivisionError, OverflowError, ValueError):
             err = math.inf
         return (*_unpack(state), err, iters)
+
+
+def _take_problem(prob, mask):
+    """Return the :class:`ConicProblem` of the members ``mask``."""
+    return ConicProblem(prob.c, _take(prob.a, mask), _take(prob.al, mask), _take(prob.B, mask),
+                        _take(prob.be, mask), _take(prob.D, mask), _take(prob.de, mask))
+
+
+def _take_state(state, mask):
+    return tuple(_take(list(v), mask) for v in state)
+
+
+def _scatter(full, idx, cur):
+    """Write the compacted state ``cur`` (members ``idx``) into ``full``."""
+    def put(f, c):
+        if isinstance(f, list):
+            return [put(a, b) for a, b in zip(f, c)]
+        if isinstance(f, np.ndarray) and f.ndim:
+            out = f.copy()
+            out[idx] = c
+            return out
+        return f
+    return tuple(put(list(f), list(c)) for f, c in zip(full, cur))
 
 
 def _unpack(state):
@@ -357,7 +397,7 @@ def _lin_lin(prob, r_, x):
     return s
 
 
-def _ipm_step(prob, Cm, state, ops):
+def _ipm_step(prob, Cm, state, ops, refine=True, resid=None):
     """One Mehrotra predictor-corrector step; returns the new state."""
     x, S, Z, Sl, Zl = state
     n = prob.n
@@ -365,7 +405,7 @@ def _ipm_step(prob, Cm, state, ops):
     L = len(Dm)
     rngn, rngL = range(n), range(L)
     sqrt = ops.sqrt
-    rp, rpl, rd, gap, err = _residuals(prob, x, S, Z, Sl, Zl, ops)
+    rp, rpl, rd, gap, err = resid if resid is not None else _residuals(prob, *state, ops)
     mu = gap / (3 + L)
     zero = 0.0 * x[0]
     one = zero + 1.0
@@ -447,6 +487,8 @@ def _ipm_step(prob, Cm, state, ops):
                 v = v + Dm[r_][j] * Tl[r_]
             rhs.append(v)
         dx = _chol_solve(Lc, rhs, n)
+        if not refine:
+            return _finish_direction(dx, T, Tl)
         # one step of iterative refinement on M^T dz = rd
         e = list(rd)
         for i in range(3):
@@ -460,7 +502,9 @@ def _ipm_step(prob, Cm, state, ops):
             for j in rngn:
                 e[j] = e[j] - Dm[r_][j] * dzl
         corr = _chol_solve(Lc, e, n)
-        dx = [dx[j] - corr[j] for j in rngn]
+        return _finish_direction([dx[j] - corr[j] for j in rngn], T, Tl)
+
+    def _finish_direction(dx, T, Tl):
         dS, dZ = [], []
         for i in range(3):
             m_ = _cone_lin(prob, i, dx)
@@ -953,6 +997,10 @@ def _row_codes(cones, kind):
     return out
 
 
+#: KKT error at which the interior-point method hands over to the Newton polish (which
+#: makes the answer exact: there is no need to push the interior point further).
+IPM_TOL = 1e-8
+
 #: Candidate elements, in the fixed order used to encode a pattern as a bit mask.
 ELEMENTS = tuple((t, i) for t in (SURFACE, APEX, LOWER, UPPER, TOP) for i in range(3))
 _BIT = {el: 1 << k for k, el in enumerate(ELEMENTS)}
@@ -1077,7 +1125,7 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None):
             x = x1
     prob = grip_problem(cones, kind, 0.0)
     x0 = start_point(cones, kind, ops) if start is None else list(start)
-    x, Z, Zl, Sl, err, it = ipm(prob, x0, ops, max_iter=40 if start is None else 80)
+    x, Z, Zl, Sl, err, it = ipm(prob, x0, ops, tol=IPM_TOL, max_iter=40 if start is None else 80)
     its += it
     if not err <= 1e-4:
         return None, None, its
@@ -1100,6 +1148,11 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None):
         if pattern is None:
             break
         xp = x1
+    if err > 1e-10:
+        # no certified active set (a degenerate optimum): the interior point alone, pushed
+        # to full accuracy
+        x, Z, Zl, Sl, err, it = ipm(prob, x0, ops, tol=1e-11, max_iter=60)
+        its += it
     return (x if err <= 1e-6 else None), None, its
 
 
@@ -1669,7 +1722,7 @@ def solve_batch(cones, kind, *, warm=None, start=None, max_iter=40):
         sub = cones_subset(cones, rest)
         prob = grip_problem(sub, kind, np.zeros(rest.size))
         x0 = start_point(sub, kind, BATCH) if start is None else [v[rest] for v in start]
-        xi, Z, Zl, Sl, err, it = ipm(prob, x0, BATCH, max_iter=max_iter)
+        xi, Z, Zl, Sl, err, it = ipm(prob, x0, BATCH, tol=IPM_TOL, max_iter=max_iter)
         its[rest] += it
         near = err <= 1e-4
         gc = guess_codes_batch(sub, kind, prob, xi, Z, Zl, Sl)
@@ -1677,6 +1730,19 @@ def solve_batch(cones, kind, *, warm=None, start=None, max_iter=40):
         xp, ok, it = polish_batch(sub, kind, np.where(near, gc, 0), xi)
         ok &= near
         its[rest] += it
+        redo = np.nonzero(near & ~ok & (err > 1e-10))[0]
+        if redo.size:
+            # no certified active set (degenerate optima): the interior point alone,
+            # pushed to full accuracy
+            sub2 = cones_subset(sub, redo)
+            prob2 = grip_problem(sub2, kind, np.zeros(redo.size))
+            x2, _, _, _, err2, it2 = ipm(prob2, [v[redo] for v in x0], BATCH, tol=1e-11,
+                                         max_iter=60)
+            for j in range(n):
+                xi[j][redo] = x2[j]
+            err = err.copy()
+            err[redo] = err2
+            its[rest[redo]] += it2
         for j in range(n):
             x[j][rest] = np.where(ok, xp[j], xi[j])
         acc = ok | (err <= 1e-6)

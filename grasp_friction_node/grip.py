@@ -441,10 +441,19 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm):
             main_w = (pat, [v * F0 for v in N]) if pat is not None else None
             N = N[:3]
     status, best, required = OPTIMAL, False, None
+    ratio_w = warm.ratio if warm is not None else None
     if N is None:
-        # feasibility (and best effort) from the min-max ratio with weights mu/s
-        rho, Nr, finite, rpat, it = _ratio(cones, k, objective, None)
+        # feasibility (and best effort) from the min-max ratio with weights mu/s; with a
+        # common mu it is the required-friction problem scaled, so it shares its warm start
+        common = max(mu) == min(mu)
+        rw = None
+        if common and ratio_w is not None:
+            pat_r, xr = ratio_w
+            rw = (pat_r, [xr[0] * sc, xr[1] * sc, xr[2] * sc, xr[3] / k[0]])
+        rho, Nr, finite, rpat, it = _ratio(cones, k, objective, rw)
         its += it
+        if common and rpat is not None:
+            ratio_w = (rpat, [Nr[0] * F0, Nr[1] * F0, Nr[2] * F0, rho * k[0]])
         if rho <= 1.0 + FEASIBILITY_TOLERANCE and finite:
             # feasible after all (on the boundary, or the solver needed help): solve
             # again from the feasible point; on the boundary it is the answer itself
@@ -458,7 +467,7 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm):
             status, best = INFEASIBLE, True
             # best effort: weights mu_i (physical friction); the same minimiser, and
             # required_mu for free, when mu is common
-            if max(mu) == min(mu):
+            if common:
                 Nb, fin_b = Nr, finite
                 r1 = rho * k[0]
                 required = r1 if r1 > _ZERO_MU else 0.0
@@ -466,8 +475,7 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm):
                 _, Nb, fin_b, _, it = _ratio(cones, mu, objective, None)
                 its += it
             N = Nb if fin_b else [math.nan] * 3
-    token = _Warm((), objective, main_w, warm.ratio if warm is not None else None, grasp,
-                  prep)
+    token = _Warm((), objective, main_w, ratio_w, grasp, prep)
     if required is None:
         required = _required_single((gs, Gf, k, los, his), objective, F0, token)
     return _finish_single(grasp, prep, gf, Gf, [v * F0 for v in N], mu, status, best,

@@ -1,0 +1,195 @@
+"""Benchmark of the minimum-normal-force solver (grip.py, _socp.py); prints one table.
+
+Rows (all in the same run, so the ratios are comparable):
+
+- one grasp, cold: ``grasp.min_normal_forces(load, mu)`` without a warm start, a new load
+  each call (the grasp object and its basis exist, as in the node);
+- one grasp, warm: the same, warm-started from the previous call, the load drifting by
+  0.1 % per call (a 1 kHz loop); the first call of each sequence is excluded;
+- both again with ``required_mu`` read (it is solved on first access);
+- Clarabel called directly on the reduced problem (3 variables, 3 cones; set-up + solve);
+- CVXPY + Clarabel on the full formulation (9 unknowns, parametrised, canonicalised once);
+- a batch of grasps (default 100 000) in one call.
+
+Usage: ``python bench/bench_grip.py [--batch 100000] [--grasps 40] [--repeat 200]``.
+Needs the test extras (cvxpy, clarabel, scipy) for the reference rows.
+"""
+
+import argparse
+import math
+import time
+
+from grasp_friction_node import Grasp
+import numpy as np
+
+
+def random_grasp(rng):
+    """Draw a well-conditioned generic grasp: contacts on a sphere, normals tilted inward."""
+    while True:
+        p = rng.normal(size=(3, 3))
+        p = 0.05 * p / np.linalg.norm(p, axis=1, keepdims=True)
+        n = -p / 0.05 + 0.4 * rng.normal(size=(3, 3))
+        try:
+            g = Grasp(p, n)
+        except Exception:
+            continue
+        if g.margin > 1e-2:
+            return g
+
+
+def holdable_load(rng, g, spread=0.3):
+    """Draw a load the contacts can resist (minus friction-free contact forces) plus noise."""
+    c = rng.uniform(0.5, 2.0, size=3)
+    return -(c @ g.nu) + spread * rng.normal(size=6) * np.r_[1, 1, 1, 0.05, 0.05, 0.05]
+
+
+def median_us(times):
+    return 1e6 * float(np.median(times))
+
+
+def bench_single(grasps, loads, mu, repeat, read_required=False):
+    """Median [µs] of cold calls and of warm calls on a drifting load."""
+    cold, warm = [], []
+    for g, ld in zip(grasps, loads):
+        for r in range(repeat // 10):
+            load = ld * (1.0 + 0.01 * r)
+            t = time.perf_counter()
+            res = g.min_normal_forces(load, mu)
+            if read_required:
+                res.required_mu
+            cold.append(time.perf_counter() - t)
+        res = g.min_normal_forces(ld, mu)
+        prev = res.warm_start
+        for r in range(repeat):
+            load = ld * (1.0 + 1e-3 * r)
+            t = time.perf_counter()
+            res = g.min_normal_forces(load, mu, warm_start=prev)
+            if read_required:
+                res.required_mu
+            dt = time.perf_counter() - t
+            prev = res.warm_start
+            if r:
+                warm.append(dt)
+    return median_us(cold), median_us(warm)
+
+
+def bench_clarabel(grasps, loads, mu):
+    import clarabel
+    from scipy import sparse
+    times = []
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    for g, ld in zip(grasps, loads):
+        gg, GG = g.friction_affine(ld)
+        for r in range(5):
+            # s = b - A x in three 3-D cones: (mu N_i, g_i + G_i N)
+            A = np.zeros((9, 3))
+            b = np.zeros(9)
+            for i in range(3):
+                A[3 * i, i] = -mu
+                A[3 * i + 1:3 * i + 3] = -GG[i]
+                b[3 * i + 1:3 * i + 3] = gg[i] * (1 + 0.01 * r)
+            t = time.perf_counter()
+            solver = clarabel.DefaultSolver(sparse.csc_matrix((3, 3)), np.ones(3),
+                                            sparse.csc_matrix(A), b,
+                                            [clarabel.SecondOrderConeT(3)] * 3, settings)
+            solver.solve()
+            times.append(time.perf_counter() - t)
+    return median_us(times)
+
+
+def bench_cvxpy(grasps, loads, mu):
+    import cvxpy as cp
+    load = cp.Parameter(6)
+    px = [cp.Parameter((3, 3)) for _ in range(3)]
+    n = [cp.Parameter(3) for _ in range(3)]
+    kn = [cp.Parameter(3) for _ in range(3)]
+    tang = [cp.Parameter((3, 3)) for _ in range(3)]
+    c = [cp.Variable(3) for _ in range(3)]
+    cons = [load[:3] + c[0] + c[1] + c[2] == 0,
+            load[3:] + sum(px[i] @ c[i] for i in range(3)) == 0]
+    cons += [cp.norm(tang[i] @ c[i]) <= kn[i] @ c[i] for i in range(3)]
+    prob = cp.Problem(cp.Minimize(sum(n[i] @ c[i] for i in range(3))), cons)
+    times = []
+    for g, ld in zip(grasps, loads):
+        P, N = g.points, g.normals
+        for i in range(3):
+            p = P[i]
+            px[i].value = np.array([[0, -p[2], p[1]], [p[2], 0, -p[0]], [-p[1], p[0], 0]])
+            n[i].value = N[i]
+            kn[i].value = mu * N[i]
+            tang[i].value = np.eye(3) - np.outer(N[i], N[i])
+        for r in range(3):
+            load.value = ld * (1 + 0.01 * r)
+            t = time.perf_counter()
+            prob.solve(solver='CLARABEL')
+            times.append(time.perf_counter() - t)
+    return median_us(times)
+
+
+def bench_batch(B, mu, rng):
+    base = [random_grasp(rng) for _ in range(64)]
+    idx = rng.integers(0, len(base), size=B)
+    P = np.stack([base[i].points for i in idx])
+    N = np.stack([base[i].normals for i in idx])
+    loads = np.stack([holdable_load(rng, base[i]) for i in idx])
+    t = time.perf_counter()
+    g = Grasp(P, N)
+    t_grasp = time.perf_counter() - t
+    t = time.perf_counter()
+    g.friction_affine(loads)            # the decomposition's basis, cached by the grasp
+    t_basis = time.perf_counter() - t
+    t = time.perf_counter()
+    res = g.min_normal_forces(loads, mu)
+    t_solve = time.perf_counter() - t
+    t = time.perf_counter()
+    res.required_mu
+    t_req = time.perf_counter() - t
+    feasible = float(np.mean(res.status == 'optimal'))
+    return t_grasp, t_basis, t_solve, t_req, feasible
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--batch', type=int, default=100_000)
+    ap.add_argument('--grasps', type=int, default=40)
+    ap.add_argument('--repeat', type=int, default=200)
+    ap.add_argument('--mu', type=float, default=1.2)
+    args = ap.parse_args(argv)
+    rng = np.random.default_rng(1)
+    grasps = [random_grasp(rng) for _ in range(args.grasps)]
+    loads = [holdable_load(rng, g) for g in grasps]
+    ok = sum(g.min_normal_forces(ld, args.mu).status == 'optimal'
+             for g, ld in zip(grasps, loads))
+    cold, warm = bench_single(grasps, loads, args.mu, args.repeat)
+    cold_r, warm_r = bench_single(grasps, loads, args.mu, args.repeat, read_required=True)
+    rows = [('one grasp, cold', cold), ('one grasp, warm', warm),
+            ('one grasp, cold + required_mu', cold_r),
+            ('one grasp, warm + required_mu', warm_r)]
+    try:
+        clar = bench_clarabel(grasps, loads, args.mu)
+        cvx = bench_cvxpy(grasps, loads, args.mu)
+    except ImportError as exc:          # the test extras are not installed
+        clar = cvx = math.nan
+        print(f'(reference rows skipped: {exc})')
+    rows += [('Clarabel direct, reduced problem', clar), ('CVXPY + Clarabel, full problem', cvx)]
+    print(f'grasps: {args.grasps} generic, {ok} feasible at mu = {args.mu}; '
+          f'warm: {args.repeat} calls each, load drifting 0.1 %/call')
+    print(f'{"case":38s} {"median µs":>10s} {"vs cold":>9s}')
+    for name, us in rows:
+        print(f'{name:38s} {us:10.1f} {us / cold:9.2f}')
+    print(f'speed-up of cold over Clarabel direct: {clar / cold:.1f}x, '
+          f'over CVXPY full: {cvx / cold:.0f}x')
+    if args.batch:
+        t_grasp, t_basis, t_solve, t_req, feas = bench_batch(args.batch, args.mu, rng)
+        B = args.batch
+        print(f'batch of {B}: {feas:.1%} feasible')
+        print(f'{"  Grasp(points, normals)":38s} {t_grasp:8.3f} s')
+        print(f'{"  friction_affine (basis, first call)":38s} {t_basis:8.3f} s')
+        print(f'{"  min_normal_forces":38s} {t_solve:8.3f} s  {B / t_solve:10.0f} grasps/s')
+        print(f'{"  + required_mu (on access)":38s} {t_req:8.3f} s  '
+              f'{B / (t_solve + t_req):10.0f} grasps/s')
+
+
+if __name__ == '__main__':
+    main()
