@@ -73,8 +73,9 @@ def test_demo_end_to_end(tmp_path):
     # message before a wrench published just before it (two topics have no common order).
     same = np.abs(live['normal_forces'] - again['normal_forces']).max(axis=1) <= 1e-9
     assert same.mean() >= 0.9
-    assert demo.compare_line(live, again) in text
-    assert f'all {n} live answers equal' in text or f' of {n} live answers equal' in text
+    printed = next(line for line in text.splitlines() if line.startswith('  check'))
+    assert printed == '  check       ' + demo.compare_line(live, again), text
+    assert f'all {n} live answers equal' in printed or f' of {n} live answers equal' in printed
     # Every live answer, in order or not, is the solve of the fixed contacts with one of
     # the wrenches stamped within the stamp tolerance before its stamp (to 1e-6 N: this
     # reference is the batched solve, whose best effort for an infeasible pair may differ
