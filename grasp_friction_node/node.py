@@ -27,9 +27,9 @@ import time
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseArray, WrenchStamped
-from grasp_friction_node.messages import build_header
-from grasp_friction_node.messages import build_wrench_stamped, friction_cone_triangles
-from grasp_friction_node.messages import MessageTypes, normal_forces_layout, slip_colour
+from grasp_friction_node.messages import build_header, friction_cone_triangles
+from grasp_friction_node.messages import MessageTypes, normal_forces_layout
+from grasp_friction_node.messages import ns_to_sec_nanosec, slip_colour
 from grasp_friction_node.pipeline import CONTACTS, EXTERNAL_WRENCH, OK, PARAMETER_SPECS
 from grasp_friction_node.pipeline import PARAMETERS, Pipeline, Settings, WAITING, WARN
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -144,6 +144,7 @@ class GraspFrictionNode(Node):
         self._pub_friction = [
             self.create_publisher(WrenchStamped, f'friction_wrench/finger_{i + 1}', qos_out)
             for i in range(3)]
+        self._friction_msgs = [WrenchStamped() for _ in range(3)]
         self._pub_markers = self.create_publisher(MarkerArray, 'markers', qos_out)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         contacts_type = PointCloud2 if settings.contacts_type == 'point_cloud2' else PoseArray
@@ -259,19 +260,30 @@ class GraspFrictionNode(Node):
     # Outputs ----------------------------------------------------------------
 
     def _publish(self, result):
-        """Publish one answer: normal forces first (latency), then the rest."""
+        """
+        Publish one answer: normal forces first (latency), then the rest.
+
+        The output messages are allocated once and refilled: constructing
+        rclpy messages costs more than the solve.
+        """
         msg = self._forces_msg
         msg.data = result.normal_forces.tolist()
         self._pub_forces.publish(msg)
-        types = self._types
-        header = build_header(types, result.stamp_ns, result.frame_id)
-        for pub, wrench in zip(self._pub_friction, result.friction_wrenches):
-            pub.publish(build_wrench_stamped(types, header, wrench))
+        sec, nanosec = ns_to_sec_nanosec(result.stamp_ns)
+        for pub, msg, w in zip(self._pub_friction, self._friction_msgs,
+                               result.friction_wrenches.tolist()):
+            stamp = msg.header.stamp
+            stamp.sec, stamp.nanosec = sec, nanosec
+            msg.header.frame_id = result.frame_id
+            f, m = msg.wrench.force, msg.wrench.torque
+            f.x, f.y, f.z, m.x, m.y, m.z = w
+            pub.publish(msg)
         settings = self._pipeline.settings
         if settings.publish_markers:
             now = time.monotonic()
             if now - self._last_markers >= 1.0 / settings.markers_rate:
                 self._last_markers = now
+                header = build_header(self._types, result.stamp_ns, result.frame_id)
                 self._pub_markers.publish(self.markers(result, header))
 
     def markers(self, result, header):
