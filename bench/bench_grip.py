@@ -1,4 +1,5 @@
-"""Benchmark of the minimum-normal-force solver (grip.py, _socp.py); prints one table.
+"""
+Benchmark of the minimum-normal-force solver (grip.py, _socp.py); prints one table.
 
 Rows (all in the same run, so the ratios are comparable):
 
@@ -13,6 +14,7 @@ Rows (all in the same run, so the ratios are comparable):
 
 Usage: ``python bench/bench_grip.py [--batch 100000] [--grasps 40] [--repeat 200]``.
 Needs the test extras (cvxpy, clarabel, scipy) for the reference rows.
+
 """
 
 import argparse

@@ -1,4 +1,5 @@
-"""Dedicated solvers for the grip-force problem: three variables, three 3-D cones.
+"""
+Dedicated solvers for the grip-force problem: three variables, three 3-D cones.
 
 The grip problem of :mod:`grasp_friction_node.grip`, scaled so that forces are of order
 one, is a second-order cone program (SOCP) in the normal forces ``N`` (3 numbers)
@@ -40,6 +41,7 @@ active constraints (written ``c_k(x) <= 0``) and a multiplier per row:
 With ``m`` rows and ``n`` variables the solver handles ``m = n`` (a vertex: ``x`` from
 the rows alone) and ``m = n - 1`` (a curve: one null direction, second-order step along
 it). Stationarity is ``c + R^T lam = 0``.
+
 """
 
 import math
@@ -89,7 +91,8 @@ BATCH = _Ops(True)
 # Problem data
 # ------------------------------------------------------------------------------------
 class Cones:
-    """The three friction cones ``||g_i + G_i N|| <= w_i N_i`` in component form.
+    """
+    The three friction cones ``||g_i + G_i N|| <= w_i N_i`` in component form.
 
     Parameters
     ----------
@@ -101,6 +104,7 @@ class Cones:
         Cone slopes ``k_i = mu_i / s`` (or the weights of the ratio problem).
     lo, hi : list of 3 components
         Limits on ``N_i`` [scaled N]; ``lo >= 0``, ``hi`` may be ``inf``.
+
     """
 
     __slots__ = ('g', 'G', 'w', 'lo', 'hi')
@@ -146,11 +150,13 @@ def _lin_step(ops, u, d):
 
 
 class ConicProblem:
-    """``min c.x`` s.t. ``(a_i.x + al_i, B_i x + be_i)`` in the cone, ``D_l.x + de_l >= 0``.
+    """
+    ``min c.x`` s.t. ``(a_i.x + al_i, B_i x + be_i)`` in the cone, ``D_l.x + de_l >= 0``.
 
     Components as in :class:`Cones`. ``c`` is a list of ``n`` floats (shared by all
     members); ``a[i]`` and ``B[i][r]`` lists of ``n`` components; ``al[i]``, ``be[i][r]``
     components; ``D[l]`` lists of ``n`` components, ``de[l]`` components.
+
     """
 
     __slots__ = ('c', 'a', 'al', 'B', 'be', 'D', 'de', 'n')
@@ -191,11 +197,13 @@ def _chol_solve(L, b, n):
 
 
 def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
-    """Primal-dual interior-point method for a :class:`ConicProblem`.
+    """
+    Primal-dual interior-point method for a :class:`ConicProblem`.
 
     Parameters
     ----------
     prob : ConicProblem
+        The problem (one grasp or a batch).
     x0 : list of n components
         Starting point (need not be feasible).
     ops : _Ops
@@ -203,6 +211,7 @@ def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
     tol : float
         Target relative KKT error (duality gap and residuals, see :func:`_residuals`).
     max_iter : int
+        Iteration limit.
 
     Returns
     -------
@@ -223,6 +232,7 @@ def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
     For a cone ``s = (a.x + al, B x + be)`` the block of ``M^T W^-2 M`` is
     ``(2 v v^T - C) / eta^2`` with ``v = M^T J w`` and the fixed ``C = a a^T - B^T B``.
     Members that converge (or break down) are frozen while the rest iterate.
+
     """
     n = prob.n
     A, Bm, Dm = prob.a, prob.B, prob.D
@@ -747,20 +757,25 @@ def _multipliers(rows, c, ops):
 
 
 def newton(cones, kind, pattern, x, ops, *, lam=None, max_iter=20, tol=1e-13):
-    """Newton's method on the KKT system of the active set ``pattern``.
+    """
+    Newton's method on the KKT system of the active set ``pattern``.
 
     Parameters
     ----------
     cones : Cones
+        The problem data.
     kind : {'sum', 'max', 'ratio'}
+        Which problem (see :data:`SUM`).
     pattern : tuple of elements
         With ``m`` rows (:func:`pattern_rows`), ``m == n`` or ``m == n - 1``.
     x : list of n components
         Starting point (the previous solution when warm).
     ops : _Ops
+        :data:`SCALAR` or :data:`BATCH`.
     lam : list of m components, optional
         Multiplier estimates (for the second-order step along a curve).
     max_iter : int
+        Iteration limit.
     tol : float
         Stop when the step is below ``tol`` relative to ``max(1, |x|)``.
 
@@ -779,6 +794,7 @@ def newton(cones, kind, pattern, x, ops, *, lam=None, max_iter=20, tol=1e-13):
     along the curve, ``z.(c + H dx) = 0``, ``H`` the Hessian of the Lagrangian.
     Raises ``ZeroDivisionError``/``ValueError`` (floats) or gives NaN (arrays) when the
     pattern does not describe a regular point; :func:`certify` then fails.
+
     """
     c = _C[kind]
     n = len(c)
@@ -817,15 +833,23 @@ def newton(cones, kind, pattern, x, ops, *, lam=None, max_iter=20, tol=1e-13):
 
 
 def certify(cones, kind, pattern, x, lam, ops, *, tol=1e-9):
-    """Check the KKT conditions of an active-set solution.
+    """
+    Check the KKT conditions of an active-set solution.
 
     Parameters
     ----------
-    cones, kind, pattern : as for :func:`newton`
+    cones : Cones
+        The problem data.
+    kind : {'sum', 'max', 'ratio'}
+        Which problem.
+    pattern : tuple of elements
+        The active set.
     x : list of n components
+        The point to certify.
     lam : list of m components
         Multipliers (from :func:`newton`).
     ops : _Ops
+        :data:`SCALAR` or :data:`BATCH`.
     tol : float
         Relative tolerance (forces are scaled to order one, multipliers are
         dimensionless).
@@ -841,6 +865,7 @@ def certify(cones, kind, pattern, x, lam, ops, *, tol=1e-9):
         (Scalar mode) the most violated inactive constraint.
     negative : int or None
         (Scalar mode) index in ``pattern`` of the most negative multiplier.
+
     """
     c = _C[kind]
     n = len(c)
@@ -912,11 +937,13 @@ def certify(cones, kind, pattern, x, lam, ops, *, tol=1e-9):
 # The grip problem: set-up, active-set guess, drivers
 # ------------------------------------------------------------------------------------
 def grip_problem(cones, kind, zero):
-    """Build the :class:`ConicProblem` of ``min sum N`` (``kind='sum'``) or ``min max N``.
+    """
+    Build the :class:`ConicProblem` of ``min sum N`` (``kind='sum'``) or ``min max N``.
 
     ``zero`` is ``0.0`` or a zero array of the batch shape; rows for limits that are
     absent (``lo = 0``, ``hi = inf``) are made inert (``0 x + 1 >= 0``) in a batch and
     left out for one grasp.
+
     """
     n = 3 if kind == SUM else 4
     batch = not isinstance(zero, float)
@@ -1017,12 +1044,14 @@ def decode(code):
 
 
 def guess_pattern(cones, kind, prob, x, Z, Zl, Sl, ops):
-    """Active set suggested by an interior-point solution, as bit masks.
+    """
+    Active set suggested by an interior-point solution, as bit masks.
 
     A cone is inactive where its multiplier is negligible next to its slack, at its
     apex where the slack is negligible next to the multiplier (only if ``lo_i = 0``), and
     on its surface otherwise. A linear row is active where its multiplier exceeds its
     slack. Returns the code (int, or int array).
+
     """
     code = 0 if not ops.batch else np.zeros(np.shape(x[0]), np.int64)
     xs = ops.abs(x[0])
@@ -1082,16 +1111,19 @@ def _update(pattern, violated, negative, n):
 
 
 def solve_scalar(cones, kind, *, warm=None, polish=True, start=None):
-    """One grasp: warm Newton if possible, else interior point plus Newton polish.
+    """
+    One grasp: warm Newton if possible, else interior point plus Newton polish.
 
     Parameters
     ----------
     cones : Cones
         Float components.
     kind : {'sum', 'max'}
+        The objective.
     warm : (pattern, x) or None
         Active set and point of a previous solution.
     polish : bool
+        Polish the interior-point solution by Newton (else return it as is).
     start : list of floats, optional
         Starting point of the interior-point method.
 
@@ -1104,6 +1136,7 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None):
         Certified active set (``None`` if only the interior-point accuracy is reached).
     iterations : int
         Interior-point plus Newton iterations.
+
     """
     ops = SCALAR
     n = 3 if kind == SUM else 4
@@ -1125,7 +1158,20 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None):
             x = x1
     prob = grip_problem(cones, kind, 0.0)
     x0 = start_point(cones, kind, ops) if start is None else list(start)
-    x, Z, Zl, Sl, err, it = ipm(prob, x0, ops, tol=IPM_TOL, max_iter=40 if start is None else 80)
+    if kind == SUM and start is None:
+        # the unrolled interior point (same iteration, ~3x cheaper in Python floats)
+        lin = []
+        for i in range(3):
+            if cones.lo[i] > 0.0:
+                lin.append((i, 1.0, -cones.lo[i]))
+            if cones.hi[i] < math.inf:
+                lin.append((i, -1.0, cones.hi[i]))
+        gf = [cones.g[i][a] for i in range(3) for a in range(2)]
+        Gf = [cones.G[i][a][j] for i in range(3) for a in range(2) for j in range(3)]
+        x, Z, Zl, Sl, err, it = ipm_sum(gf, Gf, cones.w, lin)
+    else:
+        x, Z, Zl, Sl, err, it = ipm(prob, x0, ops, tol=IPM_TOL,
+                                    max_iter=40 if start is None else 80)
     its += it
     if not err <= 1e-4:
         return None, None, its
@@ -1166,7 +1212,8 @@ CAP = 1e6
 
 
 def _ratio_problem(cones, rho, d, zero, eps, box):
-    """Phase-one problem of the ratio iteration, ``x = (N, u)`` with ``u = t + eps sum(N)``.
+    """
+    Phase-one problem of the ratio iteration, ``x = (N, u)`` with ``u = t + eps sum(N)``.
 
         min t + eps sum(N)   s.t.  |g_i + G_i N| <= rho w_i N_i + t d_i,
                                    lo_i <= N_i <= min(hi_i, CAP).
@@ -1174,6 +1221,7 @@ def _ratio_problem(cones, rho, d, zero, eps, box):
     The small ``eps`` (a component: it may differ per member) keeps the solution near the
     least squeeze instead of wherever the slack is largest (often the cap, where the ratio
     hardly changes); ``t < 0`` still means a better point.
+
     """
     a, al, B, be = [], [], [], []
     for i in range(3):
@@ -1220,13 +1268,15 @@ def ratios(cones, N, ops):
 
 
 def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
-    """``rho* = min over N in [lo, hi] of max_i |f_i(N)| / (w_i N_i)``.
+    """
+    ``rho* = min over N in [lo, hi] of max_i |f_i(N)| / (w_i N_i)``.
 
     Parameters
     ----------
     cones : Cones
         ``w`` are the weights (friction coefficients ``mu_i``, or ones).
     ops : _Ops
+        :data:`SCALAR` or :data:`BATCH`.
     warm : (pattern, x) or None
         Active set and ``x = (N, rho)`` of a previous solution (scalar mode).
     max_outer : int
@@ -1259,6 +1309,7 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
     ``sum lam_i w_i N_i = 1``), ``N*`` minimises the convex
     ``sum lam_i (|f_i| - rho* w_i N_i)`` over the box, which is zero at ``N*`` and would be
     negative at any point with all ratios below ``rho*``.
+
     """
     batch = ops.batch
     its = 0 if not batch else np.zeros(np.shape(cones.w[0] + 0.0 * cones.g[0][0]), int)
@@ -1440,7 +1491,8 @@ def _equal_data(cones, ops):
 
 
 def equal_forces(cones, ops):
-    """``min t`` s.t. ``|g_i + t a_i| <= w_i t``, ``t`` in ``[max lo, min hi]``.
+    """
+    ``min t`` s.t. ``|g_i + t a_i| <= w_i t``, ``t`` in ``[max lo, min hi]``.
 
     In ``s = 1/t`` each cone is a convex quadratic inequality
     ``|g_i|^2 s^2 + 2 g_i.a_i s + |a_i|^2 - w_i^2 <= 0``; the smallest ``t`` is one over
@@ -1451,6 +1503,7 @@ def equal_forces(cones, ops):
     t : component
         The common force (NaN where infeasible).
     feasible : bool or bool array
+
     """
     a, L, U = _equal_data(cones, ops)
     with np.errstate(all='ignore'):
@@ -1512,7 +1565,8 @@ def equal_forces(cones, ops):
 
 
 def min_max_ratio_1d(cones, ops):
-    """``min over t in [max lo, min hi] of max_i |g_i + t a_i| / (w_i t)``, exactly.
+    """
+    ``min over t in [max lo, min hi] of max_i |g_i + t a_i| / (w_i t)``, exactly.
 
     In ``s = 1/t`` the ratios ``|g_i s + a_i| / w_i`` are convex, so the minimum of
     their maximum is at an end of the interval, at the minimiser of one of them, or
@@ -1523,6 +1577,7 @@ def min_max_ratio_1d(cones, ops):
     rho : component
     t : component
         The minimiser (``inf`` where the infimum is only approached as ``t -> inf``).
+
     """
     a, L, U = _equal_data(cones, ops)
     batch = ops.batch
@@ -1618,17 +1673,21 @@ def cones_subset(cones, idx):
 
 
 def polish_batch(cones, kind, codes, x, *, max_iter=20):
-    """Newton on each member's active set (grouped by pattern) and certify.
+    """
+    Newton on each member's active set (grouped by pattern) and certify.
 
     Parameters
     ----------
     cones : Cones
         Array components, ``B`` members.
     kind : {'sum', 'max', 'ratio'}
+        Which problem.
     codes : int array (B,)
         Pattern codes (:func:`encode`).
     x : list of n arrays (B,)
         Starting points.
+    max_iter : int
+        Newton iteration limit.
 
     Returns
     -------
@@ -1637,6 +1696,7 @@ def polish_batch(cones, kind, codes, x, *, max_iter=20):
     ok : bool array (B,)
         Certified.
     iterations : int array (B,)
+
     """
     n = len(_C[kind])
     x = [np.array(v, dtype=float) for v in x]
@@ -1675,18 +1735,21 @@ def guess_codes_batch(cones, kind, prob, x, Z, Zl, Sl):
 
 
 def solve_batch(cones, kind, *, warm=None, start=None, max_iter=40):
-    """Solve a batch: warm Newton where given, else interior point and polish.
+    """
+    Solve a batch: warm Newton where given, else interior point and polish.
 
     Parameters
     ----------
     cones : Cones
         Array components.
     kind : {'sum', 'max'}
+        The objective.
     warm : (codes, x) or None
         Pattern codes (``-1``: none) and points of previous solutions.
     start : list of n arrays, optional
         Starting points of the interior-point method.
     max_iter : int
+        Interior-point iteration limit.
 
     Returns
     -------
@@ -1696,6 +1759,7 @@ def solve_batch(cones, kind, *, warm=None, start=None, max_iter=40):
     codes : int array
         Certified pattern codes (``-1`` where not certified).
     iterations : int array
+
     """
     n = 3 if kind == SUM else 4
     B = np.shape(cones.w[0] + 0.0 * cones.g[0][0])[0]
@@ -1757,7 +1821,8 @@ def solve_batch(cones, kind, *, warm=None, start=None, max_iter=40):
 # One grasp, objective 'sum': unrolled warm start (the 1 kHz path)
 # ------------------------------------------------------------------------------------
 def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9):
-    """Warm Newton and certificate for ``min sum N``, Python floats, no lists in the loop.
+    """
+    Warm Newton and certificate for ``min sum N``, Python floats, no lists in the loop.
 
     Same method as :func:`newton` + :func:`certify` for a pattern of surfaces (``'s'``)
     and limits (``'l'``, ``'u'``) with 2 or 3 rows, unrolled for speed.
@@ -1768,10 +1833,20 @@ def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9):
         ``g_ia`` finger-major (scaled).
     G : list of 18 floats
         ``G_iaj``, index ``6 i + 3 a + j``.
-    k, lo, hi : lists of 3 floats
+    k : list of 3 floats
+        Cone slopes ``mu_i / s``.
+    lo : list of 3 floats
+        Lower force limits (scaled).
+    hi : list of 3 floats
+        Upper force limits (scaled, may be inf).
     pattern : tuple of elements
+        The active set to try.
     N : list of 3 floats
         Starting point.
+    max_iter : int
+        Newton iteration limit.
+    tol : float
+        Relative tolerance of the certificate.
 
     Returns
     -------
@@ -1780,6 +1855,7 @@ def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9):
     f : list of 6 floats
         Friction at ``N`` (tangent frames).
     iterations : int
+
     """
     m = len(pattern)
     if m not in (2, 3):
@@ -1949,3 +2025,318 @@ def _fast_rows(g, G, k, lo, hi, pattern, n0, n1, n2):
 
 _NEG_E = ((-1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, -1.0))
 _POS_E = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+
+# ------------------------------------------------------------------------------------
+# One grasp, objective 'sum': unrolled interior point (the cold path)
+# ------------------------------------------------------------------------------------
+def ipm_sum(g, G, k, lin, tol=IPM_TOL, max_iter=40):
+    """
+    :func:`ipm` for ``min sum N`` of one grasp, unrolled over the three cones.
+
+    Same iteration as :func:`_ipm_step` (Nesterov-Todd scaling, Mehrotra
+    predictor-corrector, one refinement step) for the cones ``(k_i N_i, g_i + G_i N)`` and
+    the rows ``sign N_j + off >= 0``, in Python floats with the cone maps' sparsity used.
+
+    Parameters
+    ----------
+    g : list of 6 floats
+        ``g_ia`` finger-major (scaled).
+    G : list of 18 floats
+        ``G_iaj``, index ``6 i + 3 a + j``.
+    k : list of 3 floats
+        Cone slopes ``mu_i / s``.
+    lin : list of (j, sign, off)
+        The linear rows (force limits).
+    tol : float
+        Target relative KKT error.
+    max_iter : int
+        Iteration limit.
+
+    Returns
+    -------
+    As :func:`ipm`: ``x, z, zl, sl, err, iterations``.
+
+    """
+    sqrt = math.sqrt
+    # start: each finger alone, pushed into the cones; z at the cones' axes
+    x = [max(math.hypot(g[2 * i], g[2 * i + 1]) / k[i], 1e-3) for i in range(3)]
+    for (j, sg, off) in lin:
+        if sg < 0:
+            x[j] = min(x[j], off)
+    L = len(lin)
+    f = _f6(g, G, x)
+    S = [[k[i] * x[i], f[2 * i], f[2 * i + 1]] for i in range(3)]
+    Sl = [sg * x[j] + off for (j, sg, off) in lin]
+    shift = 1.0
+    for s0, s1, s2 in S:
+        shift = max(shift, sqrt(s1 * s1 + s2 * s2) - s0 + 1.0)
+    for v in Sl:
+        shift = max(shift, 1.0 - v)
+    for s in S:
+        s[0] += shift
+    Sl = [v + shift for v in Sl]
+    Z = [[1.0, 0.0, 0.0] for _ in range(3)]
+    Zl = [1.0] * L
+    # C_i = k^2 e_i e_i^T - G_i^T G_i (upper triangle, row-major: 00 01 02 11 12 22)
+    Cm = []
+    for i in range(3):
+        b = 6 * i
+        p0, p1, p2, q0, q1, q2 = G[b:b + 6]
+        c = [-(p0 * p0 + q0 * q0), -(p0 * p1 + q0 * q1), -(p0 * p2 + q0 * q2),
+             -(p1 * p1 + q1 * q1), -(p1 * p2 + q1 * q2), -(p2 * p2 + q2 * q2)]
+        c[(0, 3, 5)[i]] += k[i] * k[i]
+        Cm.append(c)
+    state = (x, S, Z, Sl, Zl)
+    its = 0
+    err = math.inf
+    try:
+        for _ in range(max_iter):
+            res = _sum_residuals(g, G, k, lin, state)
+            err = res[4]
+            if not err > tol:
+                break
+            state = _sum_step(g, G, k, lin, Cm, state, res)
+            its += 1
+        err = _sum_residuals(g, G, k, lin, state)[4]
+    except (ZeroDivisionError, OverflowError, ValueError):
+        pass
+    x, S, Z, Sl, Zl = state
+    return x, Z, Zl, Sl, err, its
+
+
+def _f6(g, G, x):
+    n0, n1, n2 = x
+    return [g[r] + G[3 * r] * n0 + G[3 * r + 1] * n1 + G[3 * r + 2] * n2 for r in range(6)]
+
+
+def _sum_residuals(g, G, k, lin, state):
+    x, S, Z, Sl, Zl = state
+    f = _f6(g, G, x)
+    rp = []
+    mnorm = max(1.0, max(abs(v) for v in g))
+    xnorm = max(1.0, abs(x[0]), abs(x[1]), abs(x[2]))
+    err_p = 0.0
+    for i in range(3):
+        s = S[i]
+        r = (s[0] - k[i] * x[i], s[1] - f[2 * i], s[2] - f[2 * i + 1])
+        rp.append(r)
+        err_p = max(err_p, abs(r[0]), abs(r[1]), abs(r[2]))
+    rpl = []
+    for (j, sg, off), sl in zip(lin, Sl):
+        mnorm = max(mnorm, abs(off))
+        r = sl - sg * x[j] - off
+        rpl.append(r)
+        err_p = max(err_p, abs(r))
+    rd = [1.0, 1.0, 1.0]
+    for i in range(3):
+        z0, z1, z2 = Z[i]
+        b = 6 * i
+        rd[0] -= G[b] * z1 + G[b + 3] * z2
+        rd[1] -= G[b + 1] * z1 + G[b + 4] * z2
+        rd[2] -= G[b + 2] * z1 + G[b + 5] * z2
+        rd[i] -= k[i] * z0
+    for (j, sg, off), zl in zip(lin, Zl):
+        rd[j] -= sg * zl
+    gap = 0.0
+    for s, z in zip(S, Z):
+        gap += s[0] * z[0] + s[1] * z[1] + s[2] * z[2]
+    for sl, zl in zip(Sl, Zl):
+        gap += sl * zl
+    pobj = x[0] + x[1] + x[2]
+    err = max(gap / max(1.0, abs(pobj)), err_p / (mnorm * xnorm),
+              max(abs(rd[0]), abs(rd[1]), abs(rd[2])))
+    return rp, rpl, rd, gap, err
+
+
+def _sum_step(g, G, k, lin, Cm, state, res):
+    """One Mehrotra step of :func:`ipm_sum`."""
+    x, S, Z, Sl, Zl = state
+    rp, rpl, rd, gap, _ = res
+    sqrt = math.sqrt
+    L = len(lin)
+    mu = gap / (3 + L)
+    W, IE, LAM = [], [], []
+    h00 = h01 = h02 = h11 = h12 = h22 = 0.0
+    for i in range(3):
+        s0, s1, s2 = S[i]
+        z0, z1, z2 = Z[i]
+        ss = sqrt(s0 * s0 - s1 * s1 - s2 * s2)
+        zs = sqrt(z0 * z0 - z1 * z1 - z2 * z2)
+        a0, a1, a2 = s0 / ss, s1 / ss, s2 / ss
+        b0, b1, b2 = z0 / zs, z1 / zs, z2 / zs
+        gam2 = 2.0 * sqrt((1.0 + a0 * b0 + a1 * b1 + a2 * b2) * 0.5)
+        w0, w1, w2 = (a0 + b0) / gam2, (a1 - b1) / gam2, (a2 - b2) / gam2
+        eta = sqrt(ss / zs)
+        t = w1 * z1 + w2 * z2
+        cc = z0 + t / (1.0 + w0)
+        LAM.append((eta * (w0 * z0 + t), eta * (z1 + cc * w1), eta * (z2 + cc * w2)))
+        W.append((w0, w1, w2))
+        IE.append(1.0 / eta)
+        b = 6 * i
+        # v = M^T J w = k w0 e_i - G_i^T (w1, w2)
+        v0 = -(G[b] * w1 + G[b + 3] * w2)
+        v1 = -(G[b + 1] * w1 + G[b + 4] * w2)
+        v2 = -(G[b + 2] * w1 + G[b + 5] * w2)
+        if i == 0:
+            v0 += k[0] * w0
+        elif i == 1:
+            v1 += k[1] * w0
+        else:
+            v2 += k[2] * w0
+        ie2 = 1.0 / (eta * eta)
+        c = Cm[i]
+        h00 += (2.0 * v0 * v0 - c[0]) * ie2
+        h01 += (2.0 * v0 * v1 - c[1]) * ie2
+        h02 += (2.0 * v0 * v2 - c[2]) * ie2
+        h11 += (2.0 * v1 * v1 - c[3]) * ie2
+        h12 += (2.0 * v1 * v2 - c[4]) * ie2
+        h22 += (2.0 * v2 * v2 - c[5]) * ie2
+    LAML, DL, SDL = [], [], []
+    for (j, sg, off), sl, zl in zip(lin, Sl, Zl):
+        LAML.append(sqrt(sl * zl))
+        dl = zl / sl
+        DL.append(dl)
+        SDL.append(sqrt(dl))
+        if j == 0:
+            h00 += dl
+        elif j == 1:
+            h11 += dl
+        else:
+            h22 += dl
+    reg = 1e-13 * max(h00, h11, h22) + 1e-300
+    h00 += reg
+    h11 += reg
+    h22 += reg
+    # Cholesky
+    l00 = sqrt(h00)
+    l10 = h01 / l00
+    l20 = h02 / l00
+    l11 = sqrt(h11 - l10 * l10)
+    l21 = (h12 - l20 * l10) / l11
+    l22 = sqrt(h22 - l20 * l20 - l21 * l21)
+
+    def solve(b0, b1, b2):
+        y0 = b0 / l00
+        y1 = (b1 - l10 * y0) / l11
+        y2 = (b2 - l20 * y0 - l21 * y1) / l22
+        x2 = y2 / l22
+        x1 = (y1 - l21 * x2) / l11
+        return (y0 - l10 * x1 - l20 * x2) / l00, x1, x2
+
+    def winv(i, u0, u1, u2):
+        w0, w1, w2 = W[i]
+        t = -(w1 * u1 + w2 * u2)
+        cc = u0 + t / (1.0 + w0)
+        ie = IE[i]
+        return (w0 * u0 + t) * ie, (u1 - cc * w1) * ie, (u2 - cc * w2) * ie
+
+    def winv2(i, u0, u1, u2):
+        w0, w1, w2 = W[i]
+        p = w0 * u0 - w1 * u1 - w2 * u2
+        ie2 = IE[i] * IE[i]
+        return ((2.0 * w0 * p - u0) * ie2, (u1 - 2.0 * w1 * p) * ie2,
+                (u2 - 2.0 * w2 * p) * ie2)
+
+    def mlin(i, d0, d1, d2):
+        b = 6 * i
+        return (k[i] * (d0, d1, d2)[i], G[b] * d0 + G[b + 1] * d1 + G[b + 2] * d2,
+                G[b + 3] * d0 + G[b + 4] * d1 + G[b + 5] * d2)
+
+    def mt(i, t0, t1, t2, acc):
+        b = 6 * i
+        acc[0] += G[b] * t1 + G[b + 3] * t2
+        acc[1] += G[b + 1] * t1 + G[b + 4] * t2
+        acc[2] += G[b + 2] * t1 + G[b + 5] * t2
+        acc[i] += k[i] * t0
+
+    def direction(what, whatl):
+        T = []
+        rhs = [-rd[0], -rd[1], -rd[2]]
+        for i in range(3):
+            a0, a1, a2 = winv(i, *what[i])
+            c0, c1, c2 = winv2(i, *rp[i])
+            t = (a0 + c0, a1 + c1, a2 + c2)
+            T.append(t)
+            mt(i, *t, rhs)
+        Tl = []
+        for r_ in range(L):
+            j, sg, off = lin[r_]
+            t = SDL[r_] * whatl[r_] + DL[r_] * rpl[r_]
+            Tl.append(t)
+            rhs[j] += sg * t
+        d = solve(*rhs)
+        # one refinement step on M^T dz = rd
+        e = list(rd)
+        for i in range(3):
+            q = winv2(i, *mlin(i, *d))
+            t = T[i]
+            mt(i, q[0] - t[0], q[1] - t[1], q[2] - t[2], e)
+        for r_ in range(L):
+            j, sg, off = lin[r_]
+            e[j] += sg * (DL[r_] * sg * d[j] - Tl[r_])
+        c = solve(*e)
+        d = (d[0] - c[0], d[1] - c[1], d[2] - c[2])
+        dS, dZ = [], []
+        for i in range(3):
+            m0, m1, m2 = mlin(i, *d)
+            r0, r1, r2 = rp[i]
+            dS.append((m0 - r0, m1 - r1, m2 - r2))
+            q0, q1, q2 = winv2(i, m0, m1, m2)
+            t = T[i]
+            dZ.append((t[0] - q0, t[1] - q1, t[2] - q2))
+        dSl, dZl = [], []
+        for r_ in range(L):
+            j, sg, off = lin[r_]
+            m = sg * d[j]
+            dSl.append(m - rpl[r_])
+            dZl.append(Tl[r_] - DL[r_] * m)
+        return d, dS, dZ, dSl, dZl
+
+    def steplen(dS, dZ, dSl, dZl):
+        alpha = 1.0
+        for i in range(3):
+            alpha = min(alpha, _soc_step(SCALAR, *S[i], *dS[i]),
+                        _soc_step(SCALAR, *Z[i], *dZ[i]))
+        for r_ in range(L):
+            if dSl[r_] < 0.0:
+                alpha = min(alpha, -Sl[r_] / dSl[r_])
+            if dZl[r_] < 0.0:
+                alpha = min(alpha, -Zl[r_] / dZl[r_])
+        return alpha
+
+    d, dS, dZ, dSl, dZl = direction([(-a, -b, -c) for a, b, c in LAM], [-v for v in LAML])
+    aa = steplen(dS, dZ, dSl, dZl)
+    gap_a = 0.0
+    for i in range(3):
+        s, z, ds, dz = S[i], Z[i], dS[i], dZ[i]
+        gap_a += ((s[0] + aa * ds[0]) * (z[0] + aa * dz[0])
+                  + (s[1] + aa * ds[1]) * (z[1] + aa * dz[1])
+                  + (s[2] + aa * ds[2]) * (z[2] + aa * dz[2]))
+    for r_ in range(L):
+        gap_a += (Sl[r_] + aa * dSl[r_]) * (Zl[r_] + aa * dZl[r_])
+    sig = gap_a / gap
+    smu = min(max(sig * sig * sig, 0.0), 1.0) * mu
+    what = []
+    for i in range(3):
+        q0, q1, q2 = winv(i, *dS[i])
+        l0, l1, l2 = LAM[i]
+        p0, p1, p2 = -l0 - q0, -l1 - q1, -l2 - q2
+        d0 = smu - (l0 * l0 + l1 * l1 + l2 * l2) - (q0 * p0 + q1 * p1 + q2 * p2)
+        d1 = -2.0 * l0 * l1 - (q0 * p1 + p0 * q1)
+        d2 = -2.0 * l0 * l2 - (q0 * p2 + p0 * q2)
+        v0 = (l0 * d0 - l1 * d1 - l2 * d2) / (l0 * l0 - l1 * l1 - l2 * l2)
+        what.append((v0, (d1 - v0 * l1) / l0, (d2 - v0 * l2) / l0))
+    whatl = []
+    for r_ in range(L):
+        q = SDL[r_] * dSl[r_]
+        lm = LAML[r_]
+        whatl.append((smu - lm * lm + q * (lm + q)) / lm)
+    d, dS, dZ, dSl, dZl = direction(what, whatl)
+    a = min(1.0, 0.99 * steplen(dS, dZ, dSl, dZl))
+    x = [x[0] + a * d[0], x[1] + a * d[1], x[2] + a * d[2]]
+    S = [[s[0] + a * ds[0], s[1] + a * ds[1], s[2] + a * ds[2]] for s, ds in zip(S, dS)]
+    Z = [[z[0] + a * dz[0], z[1] + a * dz[1], z[2] + a * dz[2]] for z, dz in zip(Z, dZ)]
+    Sl = [v + a * dv for v, dv in zip(Sl, dSl)]
+    Zl = [v + a * dv for v, dv in zip(Zl, dZl)]
+    return x, S, Z, Sl, Zl

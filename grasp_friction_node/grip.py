@@ -1,4 +1,5 @@
-"""Minimum normal forces: the grip-force problem with exact friction cones.
+"""
+Minimum normal forces: the grip-force problem with exact friction cones.
 
 With the decomposition of :class:`~grasp_friction_node.Grasp` (eq. 11), the friction
 finger ``i`` must supply is affine in the normal forces,
@@ -44,6 +45,7 @@ Definitions (see ``docs/grip.md`` for the reasoning):
   ``max_i |F_i| / ((mu_i / s) N_i)``; the problem is feasible iff ``rho* <= 1``. Members
   with ``|rho* - 1| <= FEASIBILITY_TOLERANCE`` are on the boundary and may be reported
   either way; elsewhere the status is exact.
+
 """
 
 from dataclasses import dataclass, field
@@ -80,7 +82,8 @@ _ZERO_MU = ZERO_MU
 
 @dataclass(frozen=True)
 class GripResult:
-    """Minimum normal forces for one grasp or a batch (leading axes ``...``).
+    """
+    Minimum normal forces for one grasp or a batch (leading axes ``...``).
 
     Attributes
     ----------
@@ -109,6 +112,7 @@ class GripResult:
     warm_start : object
         Pass as ``warm_start`` to the next call (same grasp, nearby load) to start from
         this solution.
+
     """
 
     normal_forces: np.ndarray
@@ -124,10 +128,12 @@ class GripResult:
 
     @property
     def required_mu(self):
-        """Smallest common friction coefficient holding the load (see the class doc).
+        """
+        Smallest common friction coefficient holding the load (see the class doc).
 
         It is a second (quasi-convex) problem, solved on first access (warm-started like
         the forces) and then stored: a caller that does not read it does not pay for it.
+
         """
         r = self._required
         if isinstance(r, _Lazy):
@@ -268,11 +274,13 @@ def _check_load(grasp, load):
 
 
 def _affine(grasp, load):
-    """Return ``(g, G)`` of ``friction_affine``; for a batch with bad members, computed here.
+    """
+    Return ``(g, G)`` of ``friction_affine``; for a batch with bad members, computed here.
 
     (``friction_affine`` decomposes the normal lines, which are NaN for an invalid member,
     and raises; the same formula is applied with those members' lines zeroed, their rows
     coming out NaN from the decomposition.)
+
     """
     if not grasp.shape or np.all(np.asarray(grasp.status) == 0):
         return grasp.friction_affine(load)
@@ -290,7 +298,8 @@ def _affine(grasp, load):
 # ------------------------------------------------------------------------------------
 def min_normal_forces(grasp, load, mu, *, safety_factor=1.0, min_force=0.0,
                       max_force=math.inf, objective='sum', warm_start=None):
-    """Smallest normal forces that hold ``load`` without slipping, exact friction cones.
+    """
+    Smallest normal forces that hold ``load`` without slipping, exact friction cones.
 
     Parameters
     ----------
@@ -335,6 +344,7 @@ def min_normal_forces(grasp, load, mu, *, safety_factor=1.0, min_force=0.0,
     >>> r = min_normal_forces(Grasp(p, -p), [0, 0, -10, 0, 0, 0], 0.5)
     >>> r.status, r.normal_forces.round(6)
     ('optimal', array([6.666667, 6.666667, 6.666667]))
+
     """
     if not grasp.shape:
         args = _check_single(grasp, load, mu, safety_factor, min_force, max_force,
@@ -356,11 +366,13 @@ def min_normal_forces(grasp, load, mu, *, safety_factor=1.0, min_force=0.0,
 # One grasp (Python floats)
 # ------------------------------------------------------------------------------------
 class _Prep:
-    """Per-grasp data of the one-grasp fast path, as flat lists of floats.
+    """
+    Per-grasp data of the one-grasp fast path, as flat lists of floats.
 
     ``A`` maps the load to ``g`` (``g_ia = sum_c A[6 (2 i + a) + c] load_c``), ``G`` is
     ``friction_affine``'s ``G`` flattened, ``T`` the tangent frames and ``P`` the points.
     Built once per grasp (six decompositions) on the first warm-started call.
+
     """
 
     __slots__ = ('A', 'G', 'T', 'P')

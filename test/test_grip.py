@@ -1,9 +1,11 @@
-"""Minimum normal forces: worked examples, failure modes, properties (grip.py, _socp.py).
+"""
+Minimum normal forces: worked examples, failure modes, properties (grip.py, _socp.py).
 
 Tier 1: answers argued by hand (the paper's Example 2, an antipodal-plus-one grasp).
 Tier 2: properties checked two ways (batch vs. loop, warm vs. cold, the contract with the
 decomposition, rigid motions, scaling). Tier 3: every bad argument raises ``GraspError``
 naming it. The comparison with an independent solver is in ``test_grip_oracle.py``.
+
 """
 
 import math
@@ -55,7 +57,8 @@ def check_solution(grasp, load, res, mu, s=1.0, lo=0.0, hi=math.inf, tol=1e-9, m
 @pytest.mark.parametrize('objective', OBJECTIVES)
 @pytest.mark.parametrize('mu, s', [(0.5, 1.0), (0.3, 2.0), (1.2, 1.5)])
 def test_cylinder_example_2(objective, mu, s):
-    """Each finger carries a third of the weight by friction: ``N_i = (10/3) s / mu``.
+    """
+    Each finger carries a third of the weight by friction: ``N_i = (10/3) s / mu``.
 
     The normals lie in the plane of the contacts and sum to zero, so an equal squeeze
     ``N (nu_1 + nu_2 + nu_3) = 0`` leaves the equilibrium unchanged; the vertical
@@ -63,6 +66,7 @@ def test_cylinder_example_2(objective, mu, s):
     by any squeeze (only the in-plane friction depends on ``N``), so the cone of every
     finger is tight at the smallest equal ``N``, and unequal forces only add in-plane
     friction: the answer is the same for every objective.
+
     """
     g = cylinder()
     assert np.abs(g.nu.sum(axis=0)).max() < 1e-12        # the squeeze is internal
@@ -100,7 +104,8 @@ def test_cylinder_force_limit(objective):
 
 @pytest.mark.parametrize('mu, s', [(0.8, 1.5), (1.0, 1.0)])
 def test_antipodal_plus_one(mu, s):
-    """Weight on the pinch axis: the pinch holds it, finger 3 is idle.
+    """
+    Weight on the pinch axis: the pinch holds it, finger 3 is idle.
 
     Finger 3's friction along z would make a moment about the x axis that nothing else
     can balance (fingers 1, 2 act at points of that axis), and its normal force must be
@@ -108,6 +113,7 @@ def test_antipodal_plus_one(mu, s):
     ``F_3 = 0``, and by the mirror symmetry ``x -> -x`` fingers 1 and 2 share the weight:
     ``N_1 = N_2 = (W / 2) / k`` with ``k = mu / s``. The same for ``max`` (finger 3 does
     not set the maximum; the least total breaks the tie).
+
     """
     g = antipodal_plus_one()
     k = mu / s
@@ -122,9 +128,11 @@ def test_antipodal_plus_one(mu, s):
 
 
 def test_antipodal_plus_one_min_force():
-    """``N_3 = m``: fingers 1, 2 add ``m/2`` of friction along +y each.
+    """
+    ``N_3 = m``: fingers 1, 2 add ``m/2`` of friction along +y each.
 
     Then ``|F_1| = |F_2| = sqrt(W^2 + m^2) / 2`` and ``N_1 = N_2 = sqrt(W^2 + m^2)/(2k)``.
+
     """
     g = antipodal_plus_one()
     mu, s, m = 0.8, 1.5, 2.0
@@ -138,10 +146,12 @@ def test_antipodal_plus_one_min_force():
 
 @pytest.mark.parametrize('mu', [0.8, 1.3])
 def test_antipodal_plus_one_equal(mu):
-    """One actuator: finger 3 pushes with ``t`` too, so ``sqrt(W^2/4 + t^2/4) = k t``.
+    """
+    One actuator: finger 3 pushes with ``t`` too, so ``sqrt(W^2/4 + t^2/4) = k t``.
 
     ``t = W / sqrt(4 k^2 - 1)`` for ``k > 1/2``; with unlimited force the required
     friction is the limit ``t -> inf`` of ``sqrt(W^2 + t^2) / (2 t)``, i.e. 1/2.
+
     """
     g = antipodal_plus_one()
     res = min_normal_forces(g, WEIGHT, mu, objective='equal')

@@ -1,4 +1,5 @@
-"""Minimum normal forces against an independent oracle: CVXPY + Clarabel, full formulation.
+"""
+Minimum normal forces against an independent oracle: CVXPY + Clarabel, full formulation.
 
 The oracle knows nothing of the decomposition: nine unknowns (a contact force
 ``c_i in R^3`` per finger), the six equilibrium equations
@@ -17,6 +18,7 @@ infinity), with random loads, per-finger friction, safety factors and force limi
   ``(1 - 1e-4)`` times our worst ratio, feasible with ``(1 + 1e-4)``), and ``required_mu``
   is the threshold (feasible ``1e-4`` above it, infeasible ``1e-4`` below; closer, Clarabel
   itself becomes unreliable).
+
 """
 
 import math
