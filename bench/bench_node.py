@@ -271,6 +271,7 @@ def main(argv=None):
                ROS_DOMAIN_ID=os.environ.get('BENCH_DOMAIN_ID', str(random.randint(120, 200))))
     os.environ.update(env)
     rows = []
+    load_before = os.getloadavg()[0]
     for _ in range(args.rounds):
         for sut in ('echo', 'node'):
             sent, got, cpu, diag = measure(sut, args.seconds, env)
@@ -290,7 +291,8 @@ def main(argv=None):
                 'node_counters': {k: diag[k] for k in COUNTERS if k in diag}})
     echo_median = np.median([r['median_ms'] for r in rows if r['sut'] == 'echo'])
     print(f'{args.seconds:g} s at {RATE:g} Hz per run, ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}, '
-          f'{os.cpu_count()} CPUs')
+          f'{os.cpu_count()} CPUs, load average {load_before:.2f} before and '
+          f'{os.getloadavg()[0]:.2f} after (1 min)')
     print('| node | sent | answered | median ms | p90 ms | p99 ms | max ms | median above echo '
           '| CPU ms/msg |')
     print('|---|---|---|---|---|---|---|---|---|')
