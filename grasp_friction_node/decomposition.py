@@ -310,23 +310,34 @@ class Grasp:
             raise GraspError(f'`{name}` must be finite.')
         return np.ascontiguousarray(w.reshape(-1, 6).T)
 
-    def _apply(self, W):
-        """``P_i(W)``, shape ``(..., 3, 6)``; ``W`` as returned by :meth:`_wrench`."""
+    def _apply(self, *Ws):
+        """
+        ``P_i(W)``, shape ``(..., 3, 6)``, for each ``W`` as returned by :meth:`_wrench`.
+
+        Returns one array for one wrench, else a list; a batch computes its screws once
+        per chunk for all of them.
+        """
         if not self._shape:
             b = self._b
-            return np.array(_kernel.apply(b[0], self._rows, b[9], b[10], self._P, W)
-                            ).reshape(3, 6)
-        out = np.empty((self._P.shape[0], 18))
+            outs = [np.array(_kernel.apply(b[0], self._rows, b[9], b[10], self._P, W)
+                             ).reshape(3, 6) for W in Ws]
+            return outs[0] if len(Ws) == 1 else outs
+        B = self._P.shape[0]
+        outs = [np.empty((B, 18)) for _ in Ws]
         buf = np.empty((18, _CHUNK))
         for sl, p, b, rows in self._chunks():
             dst = buf[:, :sl.stop - sl.start]
-            with np.errstate(all='ignore'):          # bad members are NaN, masked below
-                parts = _kernel.apply(b[0], rows, b[9], b[10], p, W[:, sl])
-            for k, v in enumerate(parts):
-                dst[k] = v
-            out[sl] = dst.T
-        out[self._batch_status()[0] != GraspStatus.OK] = np.nan
-        return out.reshape(self._shape + (3, 6))
+            for W, out in zip(Ws, outs):
+                with np.errstate(all='ignore'):          # bad members are NaN, masked below
+                    parts = _kernel.apply(b[0], rows, b[9], b[10], p, W[:, sl])
+                for k, v in enumerate(parts):
+                    dst[k] = v
+                out[sl] = dst.T
+        bad = self._batch_status()[0] != GraspStatus.OK
+        for out in outs:
+            out[bad] = np.nan
+        outs = [out.reshape(self._shape + (3, 6)) for out in outs]
+        return outs[0] if len(Ws) == 1 else outs
 
     def decompose(self, wrench):
         """
@@ -419,6 +430,9 @@ class Grasp:
         """Points and unit normals as 9 components each (floats, or ``(B,)`` arrays)."""
         if not self._shape:
             return self._P, self._N
+        cached = self._cache.get('components')
+        if cached is not None:
+            return cached
         bad = self._batch_status()[0] != GraspStatus.OK
         with np.errstate(all='ignore'):
             n = self._N.reshape(-1, 3, 3)
@@ -426,6 +440,7 @@ class Grasp:
         p, n = self._P.copy(), n.reshape(-1, 9)
         p[bad] = np.nan
         n[bad] = np.nan
+        self._cache['components'] = p.T, n.T
         return p.T, n.T
 
     def _vec(self, v):
@@ -545,13 +560,20 @@ class Grasp:
         """
         T = self.tangent_frames
         G = self._cache.get('G')
+        W = self._wrench(load, 'load')
         if G is None:
             # column j: -P_i(nu_j), projected on the tangent frame of finger i
-            parts = np.stack([self.decompose(nu) for nu in np.moveaxis(self.nu, -2, 0)], -1)
-            G = -np.einsum('...iad,...idj->...iaj', T, parts[..., FORCE, :])
+            nu = self.nu
+            if self._shape:       # components (6, B); NaN rows of bad members are masked
+                nus = [np.ascontiguousarray(nu[..., j, :].reshape(-1, 6).T) for j in range(3)]
+            else:
+                nus = [nu[j].tolist() for j in range(3)]
+            *cols, f = self._apply(*nus, W)
+            G = -(T @ np.stack(cols, -1)[..., FORCE, :])      # (.., 3, 2, 3) @ (.., 3, 3, 3)
             self._cache['G'] = G
-        f = self.decompose(load)[..., FORCE]
-        g = -np.einsum('...iad,...id->...ia', T, f)
+        else:
+            f = self._apply(W)
+        g = -(T @ f[..., FORCE, None])[..., 0]
         return g, G
 
     def min_normal_forces(self, load, mu, *, safety_factor=1.0, min_force=0.0,
