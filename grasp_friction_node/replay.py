@@ -571,7 +571,14 @@ class _AnsweringGrasp:
         result = self._answers.answer(self._grasp, load, mu, kwargs)
         if result is None:
             self._answers.single += 1
-            return self._grasp.min_normal_forces(load, mu, **kwargs)
+            # The pipeline passes the warm start of the previous answer, which is the
+            # batch's when that came from the batch; then start from this grasp's last
+            # own solve instead (the answer does not depend on it, only the speed).
+            if getattr(kwargs.get('warm_start'), 'shape', ()) != ():
+                kwargs['warm_start'] = self._values.get('_warm')
+            result = self._grasp.min_normal_forces(load, mu, **kwargs)
+            self._values['_warm'] = getattr(result, 'warm_start', None)
+            return result
         self._answers.batched += 1
         return result
 
