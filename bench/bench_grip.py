@@ -129,7 +129,7 @@ def bench_cvxpy(grasps, loads, mu):
     return median_us(times)
 
 
-def bench_batch(B, mu, rng):
+def bench_batch(B, mu, rng, req_batch=2000):
     base = [random_grasp(rng) for _ in range(64)]
     idx = rng.integers(0, len(base), size=B)
     P = np.stack([base[i].points for i in idx])
@@ -144,10 +144,15 @@ def bench_batch(B, mu, rng):
     t = time.perf_counter()
     res = g.min_normal_forces(loads, mu)
     t_solve = time.perf_counter() - t
-    t = time.perf_counter()
-    res.required_mu
-    t_req = time.perf_counter() - t
     feasible = float(np.mean(res.status == 'optimal'))
+    # required_mu (a second, quasi-convex problem, solved on access) on a sub-batch
+    b = min(B, req_batch)
+    sub = Grasp(P[:b], N[:b])
+    sub.friction_affine(loads[:b])
+    rs = sub.min_normal_forces(loads[:b], mu)
+    t = time.perf_counter()
+    rs.required_mu
+    t_req = (time.perf_counter() - t) / b
     return t_grasp, t_basis, t_solve, t_req, feasible
 
 
@@ -189,8 +194,7 @@ def main(argv=None):
         print(f'{"  Grasp(points, normals)":38s} {t_grasp:8.3f} s')
         print(f'{"  friction_affine (basis, first call)":38s} {t_basis:8.3f} s')
         print(f'{"  min_normal_forces":38s} {t_solve:8.3f} s  {B / t_solve:10.0f} grasps/s')
-        print(f'{"  + required_mu (on access)":38s} {t_req:8.3f} s  '
-              f'{B / (t_solve + t_req):10.0f} grasps/s')
+        print(f'{"  required_mu on access (2000 members)":38s} {t_req * 1e6:8.0f} µs per member')
 
 
 if __name__ == '__main__':

@@ -1178,6 +1178,15 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None):
     if not polish:
         return (x if err <= 1e-6 else None), None, its
     pattern = _trim(decode(guess_pattern(cones, kind, prob, x, Z, Zl, Sl, ops)), n)
+    if kind == SUM:
+        # the unrolled Newton and certificate first (the common patterns)
+        gf = [cones.g[i][a] for i in range(3) for a in range(2)]
+        Gf = [cones.G[i][a][j] for i in range(3) for a in range(2) for j in range(3)]
+        N1, _, it = fast_sum(gf, Gf, cones.w, cones.lo, cones.hi, pattern, x[:3],
+                             max_iter=20)
+        its += it
+        if N1 is not None:
+            return N1, pattern, its
     xp = x
     for _ in range(3):
         if pattern_rows(pattern) not in (n, n - 1):
