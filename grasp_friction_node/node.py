@@ -35,6 +35,7 @@ from grasp_friction_node.pipeline import PARAMETERS, Pipeline, Settings, WAITING
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import ParameterType, SetParametersResult
 import rclpy
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -127,6 +128,7 @@ class GraspFrictionNode(Node):
         self._pipeline = Pipeline(settings)
         self._types = MessageTypes.from_rclpy()
         self._loggers = {}
+        self._log_next = {}
         self.node_errors = 0
         self._last_markers = -float('inf')
         self._markers_msg = None
@@ -140,13 +142,21 @@ class GraspFrictionNode(Node):
                                 reliability=ReliabilityPolicy.RELIABLE)
         qos_out = QoSProfile(depth=settings.qos_depth, history=HistoryPolicy.KEEP_LAST,
                              reliability=ReliabilityPolicy.RELIABLE)
-        self._pub_forces = self.create_publisher(Float64MultiArray, 'normal_forces', qos_out)
+        # No QoS event handlers on the outputs: each one is two more entities in every
+        # wait of the executor (measurable at 1 kHz), and a RELIABLE + VOLATILE
+        # publisher is compatible with every subscriber but a TRANSIENT_LOCAL one.
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
+        self._pub_forces = self.create_publisher(Float64MultiArray, 'normal_forces', qos_out,
+                                                 event_callbacks=quiet)
         self._pub_friction = [
-            self.create_publisher(WrenchStamped, f'friction_wrench/finger_{i + 1}', qos_out)
+            self.create_publisher(WrenchStamped, f'friction_wrench/finger_{i + 1}', qos_out,
+                                  event_callbacks=quiet)
             for i in range(3)]
         self._friction_msgs = [WrenchStamped() for _ in range(3)]
-        self._pub_markers = self.create_publisher(MarkerArray, 'markers', qos_out)
-        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._pub_markers = self.create_publisher(MarkerArray, 'markers', qos_out,
+                                                  event_callbacks=quiet)
+        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10,
+                                               event_callbacks=quiet)
         contacts_type = PointCloud2 if settings.contacts_type == 'point_cloud2' else PoseArray
         self._subs = {
             CONTACTS: self.create_subscription(contacts_type, 'contacts', self._on_contacts,
@@ -241,15 +251,21 @@ class GraspFrictionNode(Node):
         Waiting for the first message of a kind is normal and logged as INFO,
         callback failures as ERROR, everything else as WARN.
         """
+        # Throttled here: rclpy's own throttle inspects the caller's frame and file
+        # first, which costs more than a solve on every suppressed call.
+        now = time.monotonic()
+        if now < self._log_next.get(kind, 0.0):
+            return
+        self._log_next[kind] = now + LOG_THROTTLE
         logger = self._loggers.get(kind)
         if logger is None:
             logger = self._loggers[kind] = self.get_logger().get_child(kind)
         if error:
-            logger.error(text, throttle_duration_sec=LOG_THROTTLE)
+            logger.error(text)
         elif kind == WAITING:
-            logger.info(text, throttle_duration_sec=LOG_THROTTLE)
+            logger.info(text)
         else:
-            logger.warning(text, throttle_duration_sec=LOG_THROTTLE)
+            logger.warning(text)
 
     def _handle(self, outcome):
         if outcome.reason:
@@ -264,7 +280,8 @@ class GraspFrictionNode(Node):
         Publish one answer: normal forces first (latency), then the rest.
 
         The output messages are allocated once and refilled: constructing
-        rclpy messages costs more than the solve.
+        rclpy messages costs more than the solve. Friction wrenches and
+        markers are only built and sent while someone subscribes to them.
         """
         msg = self._forces_msg
         msg.data = result.normal_forces.tolist()
@@ -272,6 +289,8 @@ class GraspFrictionNode(Node):
         sec, nanosec = ns_to_sec_nanosec(result.stamp_ns)
         for pub, msg, w in zip(self._pub_friction, self._friction_msgs,
                                result.friction_wrenches.tolist()):
+            if not pub.get_subscription_count():
+                continue
             stamp = msg.header.stamp
             stamp.sec, stamp.nanosec = sec, nanosec
             msg.header.frame_id = result.frame_id
@@ -279,7 +298,7 @@ class GraspFrictionNode(Node):
             f.x, f.y, f.z, m.x, m.y, m.z = w
             pub.publish(msg)
         settings = self._pipeline.settings
-        if settings.publish_markers:
+        if settings.publish_markers and self._pub_markers.get_subscription_count():
             now = time.monotonic()
             if now - self._last_markers >= 1.0 / settings.markers_rate:
                 self._last_markers = now
