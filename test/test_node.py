@@ -213,6 +213,9 @@ def start(context, namespace, msg_type=PoseArray, client_qos=None, **params):
     client = Client(context, namespace, msg_type, client_qos)
     client.executor.add_node(node)
     client.wait_for_graph()
+    # the node publishes friction wrenches and markers only to matched subscribers
+    outputs = [node._pub_forces, node._pub_markers] + node._pub_friction
+    assert client.spin_until(lambda: all(p.get_subscription_count() for p in outputs))
     return node, client
 
 
@@ -588,4 +591,38 @@ def test_messages_dropped_in_the_queue_are_counted(context, namespace):
         assert values(status)['dropped_wrench'] == str(node.dropped['external_wrench'])
     finally:
         client.destroy()
+        node.destroy_node()
+
+
+def test_friction_wrenches_and_markers_only_while_subscribed(context, namespace):
+    node = GraspFrictionNode(context=context, namespace=namespace)
+    other = rclpy.create_node('forces_only', namespace=namespace, context=context)
+    forces = []
+    sub = other.create_subscription(Float64MultiArray, 'normal_forces', forces.append, 10)
+    pubs = (other.create_publisher(PoseArray, 'contacts', 10),
+            other.create_publisher(WrenchStamped, 'external_wrench', 10))
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(node)
+    ex.add_node(other)
+
+    def spin_until(cond):
+        end = time.monotonic() + TIMEOUT
+        while not cond() and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.01)
+        return cond()
+
+    try:
+        assert spin_until(lambda: sub.get_publisher_count() and node._pub_forces
+                          .get_subscription_count() and all(p.get_subscription_count()
+                                                            for p in pubs))
+        pubs[0].publish(pose_array(PG, NG))
+        pubs[1].publish(wrench_msg([0, 0, -2.0, 0, 0, 0]))
+        assert spin_until(lambda: forces)
+        assert node._friction_msgs[0].header.frame_id == ''   # never filled: nobody listened
+        assert node._markers_msg is None
+        np.testing.assert_allclose(forces[0].data, expected(PG, NG, [0, 0, -2.0, 0, 0, 0])
+                                   .normal_forces, rtol=1e-9)
+    finally:
+        ex.shutdown()
+        other.destroy_node()
         node.destroy_node()

@@ -139,6 +139,8 @@ def test_fuzz_then_a_good_pair(context, contacts_type):
     make_contacts = random_cloud if cls is PointCloud2 else random_pose_array
     try:
         client.wait_for_graph()
+        outputs = [node._pub_forces, node._pub_markers] + node._pub_friction
+        assert client.spin_until(lambda: all(p.get_subscription_count() for p in outputs))
         published = 0
         end = time.monotonic() + SECONDS
         while time.monotonic() < end:
