@@ -251,8 +251,8 @@ class GraspFrictionNode(Node):
         Waiting for the first message of a kind is normal and logged as INFO,
         callback failures as ERROR, everything else as WARN.
         """
-        # Throttled here: rclpy's own throttle inspects the caller's frame and file
-        # first, which costs more than a solve on every suppressed call.
+        # Checked here first: rclpy's throttle inspects the caller's frame and file
+        # before it decides, which costs more than a solve on every suppressed call.
         now = time.monotonic()
         if now < self._log_next.get(kind, 0.0):
             return
@@ -260,12 +260,8 @@ class GraspFrictionNode(Node):
         logger = self._loggers.get(kind)
         if logger is None:
             logger = self._loggers[kind] = self.get_logger().get_child(kind)
-        if error:
-            logger.error(text)
-        elif kind == WAITING:
-            logger.info(text)
-        else:
-            logger.warning(text)
+        log = logger.error if error else logger.info if kind == WAITING else logger.warning
+        log(text, throttle_duration_sec=LOG_THROTTLE)
 
     def _handle(self, outcome):
         if outcome.reason:
