@@ -504,6 +504,11 @@ class DiagnosticReport:
     values: tuple = field(default=())
 
 
+def _frozen(a):
+    a.setflags(write=False)
+    return a
+
+
 @dataclass
 class _Latest:
     """The latest message of one kind: parsed data, or why it is unusable."""
@@ -534,12 +539,14 @@ class Pipeline:
         if reason:
             raise ValueError(reason)
         self._settings = settings
+        self._mu = _frozen(settings.mu)
         self._clock = clock
         self.counters = Counters()
         self._contacts = _Latest()
         self._wrench = _Latest()
         self._grasp = None
         self._grasp_key = None
+        self._grasp_geometry = None
         self._warm = None
         self._basis_reused = False
         self._raw_contacts = None
@@ -566,6 +573,7 @@ class Pipeline:
             return reason
         if settings != self._settings:
             self._settings = settings
+            self._mu = _frozen(settings.mu)
             self._warm = None
             self._grasp_key = None
             if self._raw_contacts is not None:
@@ -621,6 +629,7 @@ class Pipeline:
             return
         self._basis_reused = False
         self._grasp_key = key
+        self._grasp_geometry = None
         self._warm = None
         try:
             self._grasp = Grasp(contacts.points, normals)
@@ -665,8 +674,14 @@ class Pipeline:
     def _solve(self, trigger, stamp_ns, contacts, wrench):
         settings = self._settings
         grasp = self._grasp
-        mu = settings.mu
+        mu = self._mu
         warm = self._warm
+        if self._grasp_geometry is None:  # once per grasp: these allocate on every access
+            arrays = [np.array(a) for a in (grasp.points, grasp.normals, grasp.tangent_frames)]
+            for a in arrays:
+                a.setflags(write=False)  # shared by every result on this grasp
+            self._grasp_geometry = (*arrays, float(grasp.margin))
+        points, normals, frames, margin = self._grasp_geometry
         t0 = self._clock()
         try:
             res = grasp.min_normal_forces(
@@ -698,10 +713,10 @@ class Pipeline:
             stamp_ns=stamp_ns, frame_id=contacts.frame_id, normal_forces=normal_forces,
             friction_wrenches=friction_wrenches, slip_margin=slip_margin,
             friction_use=friction_use, status=status,
-            best_effort=best_effort, policy=policy, margin=float(grasp.margin),
+            best_effort=best_effort, policy=policy, margin=margin,
             solve_time=solve_time, trigger=trigger, basis_reused=self._basis_reused,
-            warm_started=warm is not None, points=grasp.points, normals=grasp.normals,
-            tangent_frames=grasp.tangent_frames, mu=mu, load=wrench.wrench, grip=res)
+            warm_started=warm is not None, points=points, normals=normals,
+            tangent_frames=frames, mu=mu, load=wrench.wrench, grip=res)
         self._basis_reused = True  # the next solve on these contacts reuses this basis
         self._window_max_solve = max(self._window_max_solve, solve_time)
         if not (np.isfinite(normal_forces).all() and np.isfinite(friction_wrenches).all()):
