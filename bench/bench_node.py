@@ -181,6 +181,8 @@ def measure(sut, seconds, env):
                     diag.update({kv.key: kv.value for kv in st.values})
 
         node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
+        # wakes spin_once() at 10 Hz: a spin_once(timeout) builds a timer on every call
+        node.create_timer(0.1, lambda: None)
         ex = SingleThreadedExecutor(context=context)
         ex.add_node(node)
         pub_cmd = [sys.executable, __file__, '--role', 'publisher', '--seconds', str(seconds),
@@ -188,11 +190,11 @@ def measure(sut, seconds, env):
         pub_proc = subprocess.Popen(pub_cmd, env=env)
         try:
             while pub_proc.poll() is None:
-                ex.spin_once(timeout_sec=0.05)
+                ex.spin_once()
             cpu = _cpu_seconds(sut_proc.pid)
             end = time.monotonic() + 1.5   # the last answers and one more diagnostics report
             while time.monotonic() < end:
-                ex.spin_once(timeout_sec=0.05)
+                ex.spin_once()
         finally:
             sut_proc.send_signal(signal.SIGINT)
             try:
