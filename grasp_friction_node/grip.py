@@ -560,15 +560,8 @@ def _solve_main(cones, objective, warm, start=None):
     c2 = _socp.Cones(cones.g, cones.G, cones.w, cones.lo, hi2)
     w2 = None
     if pat is not None:
-        p2 = []
-        for el in pat:
-            if el[0] == _socp.TOP:
-                if (_socp.UPPER, el[1]) not in p2:
-                    p2.append((_socp.UPPER, el[1]))
-            else:
-                p2.append(el)
-        p2 = _socp._trim(tuple(p2), 3)
-        if _socp.pattern_rows(p2) in (2, 3):
+        p2 = _second_stage_pattern(pat)
+        if p2 is not None:
             w2 = (p2, x[:3])
     x2, pat2, it2 = _socp.solve_scalar(c2, _socp.SUM, warm=w2)
     its += it2
@@ -784,15 +777,8 @@ def _batch_main(cones, objective, warm, start=None):
     # stage 2 from the stage-1 active sets (top rows become upper limits)
     c2codes = np.full(codes.shape, -1, np.int64)
     for code in np.unique(codes[codes >= 0]):
-        p2 = []
-        for el in _socp.decode(int(code)):
-            if el[0] == _socp.TOP:
-                if (_socp.UPPER, el[1]) not in p2:
-                    p2.append((_socp.UPPER, el[1]))
-            else:
-                p2.append(el)
-        p2 = _socp._trim(tuple(p2), 3)
-        if _socp.pattern_rows(p2) in (2, 3):
+        p2 = _second_stage_pattern(_socp.decode(int(code)))
+        if p2 is not None:
             c2codes[codes == code] = _socp.encode(p2)
     have = solved & (c2codes >= 0)
     done2 = np.zeros(solved.shape, bool)
@@ -839,3 +825,21 @@ def _batch_ratio(cones, w, objective):
         return rho, np.stack([t, t, t], axis=-1), fin, np.zeros(np.shape(rho), int)
     rho, N, fin, _, its = _socp.min_max_ratio(c, _socp.BATCH)
     return rho, np.stack(N, axis=-1), fin, its
+
+
+def _second_stage_pattern(pattern):
+    """
+    Map the active set of a ``'max'`` solve to a warm start of its least-total stage.
+
+    ``N_i = t`` becomes ``N_i`` at its (new) upper limit; ``None`` when the result is not
+    a pattern the Newton solver can start from (2 or 3 active rows).
+    """
+    p2 = []
+    for el in pattern:
+        if el[0] == _socp.TOP:
+            if (_socp.UPPER, el[1]) not in p2:
+                p2.append((_socp.UPPER, el[1]))
+        else:
+            p2.append(el)
+    p2 = _socp._trim(tuple(p2), 3)
+    return p2 if _socp.pattern_rows(p2) in (2, 3) else None
