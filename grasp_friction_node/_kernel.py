@@ -18,6 +18,7 @@ invariant under rigid motions); see :mod:`grasp_friction_node.screws` for conven
 """
 
 THIRD = 1.0 / 3.0
+SEVEN_THIRDS = 7.0 / 3.0
 
 
 def basis(P, N):
@@ -134,66 +135,113 @@ def margin_terms(b):
     return terms
 
 
-def operator(b):
+def operator(P, N):
     """
-    Build the dual rows that apply eq. (11).
+    Build the operator of eq. (11) and the quantities that certify it, with few flops.
+
+    Works about the first contact ``p_1`` (``q_i = p_i - p_1``, so ``q_1 = 0`` and
+    ``d_1 = 0``) and uses two identities of the construction: every ``Sigma_i(p_i)`` is
+    the contact-plane normal ``nT = q_2 x q_3``, and the six denominators of eq. (10)
+    are one number up to sign, ``[xi_i|Sigma_i] = -[eta_i|S_i] = x . nT =: D`` (because
+    ``q_i . nT = 0``, and ``S_i(p_i) x n_i = -u_i``). Then
+    ``f_i = ([X|Sigma_i] u_i - [X|S_i] e_i) / D``: fingers 2 and 3 are computed so, and
+    finger 1 is what remains of ``X``. Scale factors cancel, so the normals need not
+    be unit.
+
+    Parameters
+    ----------
+    P : sequence of 9 components
+        Contact points ``p_1, p_2, p_3`` [m], finger-major ``(x1, y1, z1, x2, ...)``.
+    N : sequence of 9 components
+        Inward normals (any non-zero length), same order.
 
     Returns
     -------
-    rows : tuple of 6 rows of 6 components
-        ``swap(Sigma_i) / [xi_i|Sigma_i]`` for the three fingers, then
-        ``swap(S_i) / [eta_i|S_i]``: ``x_i = rows[i] . X_c``, ``y_i = rows[3 + i] . X_c``
-        (eq. 10) for a wrench ``X_c`` whose moment is taken about the centroid.
+    op : tuple of 38 components
+        The input of :func:`apply`.
+    rhs, nT2, Q, N2 : components
+        A certificate that the grasp is regular: the margin and the distance checks of
+        :class:`~grasp_friction_node.Grasp` pass when ``rhs < 1 / tol^2`` (``rhs``
+        bounds ``1 / margin^2`` from above) and ``nT2 > 9 tol^2 Q^2``, with
+        ``nT2 = |nT|^2`` and ``Q = |q_2|^2 + |q_3|^2``. ``N2`` is the product of the
+        squared normal lengths (far from 1, the products may under/overflow).
 
     """
-    (q0, q1, q2), sigma, l, mS = b[1], b[3], b[5], b[6]
-    den_xi, den_eta = b[11], b[12]
-    rows = []
-    for (qj, qk), s, den in zip(((q1, q2), (q2, q0), (q0, q1)), sigma, den_xi):
-        r = 1.0 / den
-        # moment of Sigma_i (direction q_k - q_j through q_j) is q_j x q_k
-        rows.append(((qj[1] * qk[2] - qj[2] * qk[1]) * r, (qj[2] * qk[0] - qj[0] * qk[2]) * r,
-                     (qj[0] * qk[1] - qj[1] * qk[0]) * r, s[0] * r, s[1] * r, s[2] * r))
-    for li, mi, den in zip(l, mS, den_eta):
-        r = 1.0 / den
-        rows.append((mi[0] * r, mi[1] * r, mi[2] * r, li[0] * r, li[1] * r, li[2] * r))
-    return tuple(rows)
+    p0x, p0y, p0z, p1x, p1y, p1z, p2x, p2y, p2z = P
+    n0x, n0y, n0z, n1x, n1y, n1z, n2x, n2y, n2z = N
+    q1x, q1y, q1z = p1x - p0x, p1y - p0y, p1z - p0z
+    q2x, q2y, q2z = p2x - p0x, p2y - p0y, p2z - p0z
+    tx = q1y * q2z - q1z * q2y
+    ty = q1z * q2x - q1x * q2z
+    tz = q1x * q2y - q1y * q2x
+    # directions of S_2 and S_3 (S_1's is not needed)
+    l1x, l1y, l1z = n2y * n0z - n2z * n0y, n2z * n0x - n2x * n0z, n2x * n0y - n2y * n0x
+    l2x, l2y, l2z = n0y * n1z - n0z * n1y, n0z * n1x - n0x * n1z, n0x * n1y - n0y * n1x
+    w = n1x * l1x + n1y * l1y + n1z * l1z
+    d1 = n1x * q1x + n1y * q1y + n1z * q1z
+    d2 = n2x * q2x + n2y * q2y + n2z * q2z
+    # p = (x; w) about p_1: x = sum d_i l_i with d_1 = 0
+    xx = d1 * l1x + d2 * l2x
+    xy = d1 * l1y + d2 * l2y
+    xz = d1 * l1z + d2 * l2z
+    D = xx * tx + xy * ty + xz * tz
+    # certificate: with Q = |q_2|^2 + |q_3|^2 >= 3 L^2, |u_i|^2 <= 2 (|x|^2 + w^2 Q)
+    # and |e_i|^2 (L^2 |l_i|^2 + |mS_i|^2) <= 7 L^2 nT2 prod |n_j|^2 (moments about
+    # the centroid); nT2 <= |sigma_i|^2 |sigma_j|^2 bounds the coincidence checks
+    Q = q1x * q1x + q1y * q1y + q1z * q1z + q2x * q2x + q2y * q2y + q2z * q2z
+    nT2 = tx * tx + ty * ty + tz * tz
+    N2 = ((n0x * n0x + n0y * n0y + n0z * n0z) * (n1x * n1x + n1y * n1y + n1z * n1z)
+          * (n2x * n2x + n2y * n2y + n2z * n2z))
+    r = 1.0 / D
+    rhs = (nT2 * (2.0 * (xx * xx + xy * xy + xz * xz + w * w * Q) + SEVEN_THIRDS * Q * N2)
+           * (r * r))
+    # u_i = x - w q_i along p p_i and e_i = n_i x nT along eta_i, both over D
+    xx, xy, xz, w, tx, ty, tz = xx * r, xy * r, xz * r, w * r, tx * r, ty * r, tz * r
+    op = (p0x, p0y, p0z, p1x, p1y, p1z, p2x, p2y, p2z, n0x, n0y, n0z,
+          q1x, q1y, q1z, q2x, q2y, q2z, l1x, l1y, l1z, l2x, l2y, l2z, d1, d2,
+          w * q1x - xx, w * q1y - xy, w * q1z - xz,
+          n1z * ty - n1y * tz, n1x * tz - n1z * tx, n1y * tx - n1x * ty,
+          xx - w * q2x, xy - w * q2y, xz - w * q2z,
+          n2z * ty - n2y * tz, n2x * tz - n2z * tx, n2y * tx - n2x * ty)
+    return op, rhs, nT2, Q, N2
 
 
-def apply(c, rows, u, e, P, W):
+def apply(op, W):
     """
     Friction parts ``P_i(X)`` of a wrench ``X`` (eq. 11): their forces and moments.
 
     Parameters
     ----------
-    c : vector
-        Centroid the rows refer to.
-    rows, u, e
-        From :func:`operator` and :func:`basis`.
-    P : sequence of 9 components
-        Contact points (moments of the parts are taken about the frame origin).
+    op : tuple
+        From :func:`operator`.
     W : sequence of 6 components
         The wrench ``(f; m)``, moment about the frame origin.
 
     Returns
     -------
-    list of 18 components, finger-major ``(f_1, m_1, f_2, ...)``.
+    tuple of 18 components, finger-major ``(f_1, m_1, f_2, ...)``, moments about the
+    frame origin.
 
     """
+    (p0x, p0y, p0z, p1x, p1y, p1z, p2x, p2y, p2z, n0x, n0y, n0z,
+     q1x, q1y, q1z, q2x, q2y, q2z, l1x, l1y, l1z, l2x, l2y, l2z, d1, d2,
+     U1x, U1y, U1z, E1x, E1y, E1z, U2x, U2y, U2z, E2x, E2y, E2z) = op
     fx, fy, fz, mx, my, mz = W
-    cx, cy, cz = c
-    # moment about the centroid: m_c = m + f x c
-    mx, my, mz = mx + fy * cz - fz * cy, my + fz * cx - fx * cz, mz + fx * cy - fy * cx
-    out = []
-    for i in range(3):
-        a = rows[i]
-        b = rows[3 + i]
-        x = a[0] * fx + a[1] * fy + a[2] * fz + a[3] * mx + a[4] * my + a[5] * mz
-        y = b[0] * fx + b[1] * fy + b[2] * fz + b[3] * mx + b[4] * my + b[5] * mz
-        ui, ei = u[i], e[i]
-        gx = x * ui[0] + y * ei[0]
-        gy = x * ui[1] + y * ei[1]
-        gz = x * ui[2] + y * ei[2]
-        px, py, pz = P[3 * i], P[3 * i + 1], P[3 * i + 2]
-        out += (gx, gy, gz, py * gz - pz * gy, pz * gx - px * gz, px * gy - py * gx)
-    return out
+    # moment about p_1: X(p_1) = m + f x p_1
+    ax = mx + fy * p0z - fz * p0y
+    ay = my + fz * p0x - fx * p0z
+    az = mz + fx * p0y - fy * p0x
+    fn = fx * n0x + fy * n0y + fz * n0z
+    # [X|Sigma_i] (Sigma_2 through p_1 along -q_3, Sigma_3 along q_2) and [X|S_i]
+    # (S_i has moment -d_3 n_1, resp. d_2 n_1, about p_1)
+    x1 = q2x * ax + q2y * ay + q2z * az
+    x2 = q1x * ax + q1y * ay + q1z * az
+    y1 = l1x * ax + l1y * ay + l1z * az - d2 * fn
+    y2 = l2x * ax + l2y * ay + l2z * az + d1 * fn
+    g1x, g1y, g1z = x1 * U1x + y1 * E1x, x1 * U1y + y1 * E1y, x1 * U1z + y1 * E1z
+    g2x, g2y, g2z = x2 * U2x + y2 * E2x, x2 * U2y + y2 * E2y, x2 * U2z + y2 * E2z
+    h1x, h1y, h1z = p1y * g1z - p1z * g1y, p1z * g1x - p1x * g1z, p1x * g1y - p1y * g1x
+    h2x, h2y, h2z = p2y * g2z - p2z * g2y, p2z * g2x - p2x * g2z, p2x * g2y - p2y * g2x
+    return (fx - g1x - g2x, fy - g1y - g2y, fz - g1z - g2z,
+            mx - h1x - h2x, my - h1y - h2y, mz - h1z - h2z,
+            g1x, g1y, g1z, h1x, h1y, h1z, g2x, g2y, g2z, h2x, h2y, h2z)

@@ -21,6 +21,8 @@ from . import _kernel
 from .errors import GraspError, SingularGraspError
 from .screws import cross, FORCE
 
+_operator, _apply = _kernel.operator, _kernel.apply
+
 #: Threshold on the singularity margin (and on the relative size of contact
 #: separations and of the contact triangle): below it a grasp is singular or degenerate.
 #: Results lose about ``eps / margin`` relative accuracy, so at most ~1e-10 here.
@@ -28,6 +30,16 @@ SINGULARITY_TOLERANCE = 1e-6
 
 #: Batches are processed in chunks of this many grasps, so temporaries stay in cache.
 _CHUNK = 4096
+
+_TOL2 = SINGULARITY_TOLERANCE * SINGULARITY_TOLERANCE
+#: The fast certificate of :func:`_kernel.operator` passes only with this much to
+#: spare (its bounds use other rounding than the exact checks); grasps that fail it
+#: take the exact checks, so every decision is the exact one.
+_KTOL2 = 16.0 * _TOL2
+_K9TOL2 = 9.0 * _KTOL2
+_SHAPE33 = (3, 3)
+_SHAPE6 = (6,)
+_F = np.dtype(float)
 
 
 class GraspStatus(enum.IntEnum):
@@ -48,6 +60,8 @@ def _as_array(value, name, tail):
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise GraspError(f'Expected `{name}` to be an array of numbers: {exc}') from None
+    if arr.shape == tail:
+        return arr
     if arr.shape[arr.ndim - len(tail):] != tail or arr.ndim < len(tail):
         want = ', '.join(['...'] + [str(t) for t in tail])
         raise GraspError(f'Expected `{name}` to have shape ({want}), got {arr.shape}.')
@@ -79,9 +93,25 @@ def _unit_normals_list(N):
     return out
 
 
+def _unit_normals_array(n):
+    """Normalise ``(9, m)`` normal components (rescaled first: no under/overflow)."""
+    n = n.reshape(3, 3, -1)
+    n = n / np.abs(n).max(axis=1)[:, None]
+    n /= np.sqrt((n * n).sum(axis=1))[:, None]
+    return n.reshape(9, -1)
+
+
+def _regular(rhs, nT2, Q, N2):
+    """Whether the certificate of :func:`_kernel.operator` holds, for ``(B,)`` arrays."""
+    return (_KTOL2 * rhs < 1.0) & (nT2 > _K9TOL2 * Q * Q) & (N2 > 1e-100) & (N2 < 1e100)
+
+
 def _margin(terms):
     """Smallest normalised denominator; ``terms`` as from :func:`_kernel.margin_terms`."""
     return min(math.sqrt(n / d) if d > 0.0 else 0.0 for n, d in terms)
+
+
+_OK = GraspStatus.OK
 
 
 class Grasp:
@@ -133,30 +163,51 @@ class Grasp:
 
     """
 
-    __slots__ = ('_P', '_N', '_b', '_rows', '_shape', '_status', '_margin', '_cache')
+    __slots__ = ('_P', '_N', '_op', '_shape', '_status', '_margin', '_cache')
 
     def __init__(self, points, normals):
-        pts = _as_array(points, 'points', (3, 3))
-        nrm = _as_array(normals, 'normals', (3, 3))
+        try:
+            pts, nrm = np.asarray(points, _F), np.asarray(normals, _F)
+        except (TypeError, ValueError):
+            pts = nrm = None
+        self._cache = {}
+        self._margin = None
+        if pts is not None and pts.shape == _SHAPE33 and nrm.shape == _SHAPE33:
+            # one grasp. P, N (normals as given) are kept; unit normals and the screws
+            # come when needed.
+            self._shape = ()
+            self._status = _OK
+            self._P = P = pts.ravel().tolist()
+            self._N = N = nrm.ravel().tolist()
+            try:
+                op, rhs, nT2, Q, N2 = _operator(P, N)
+            except ZeroDivisionError:
+                op = None
+            else:
+                # normals far from unit length could under/overflow the certificate
+                if not (_KTOL2 * rhs < 1.0 and nT2 > _K9TOL2 * Q * Q
+                        and 1e-100 < N2 < 1e100):
+                    op = None
+            self._op = op if op is not None else self._init_single_exact(P, N)
+            return
+        pts = _as_array(points, 'points', _SHAPE33)
+        nrm = _as_array(normals, 'normals', _SHAPE33)
         if pts.shape != nrm.shape:
             raise GraspError(f'Expected `points` and `normals` to have the same shape, got '
                              f'{pts.shape} and {nrm.shape}.')
-        self._cache = {}
         self._shape = pts.shape[:-2]
-        if pts.ndim == 2:
-            self._init_single(pts.ravel().tolist(), nrm.ravel().tolist())
-        else:
-            # copies: a Grasp must not change when the caller's arrays do
-            self._init_batch(np.array(pts.reshape(-1, 9)), np.array(nrm.reshape(-1, 9)))
+        # copies: a Grasp must not change when the caller's arrays do
+        self._init_batch(np.array(pts.reshape(-1, 9)), np.array(nrm.reshape(-1, 9)))
 
     # -- construction ------------------------------------------------------------------
-    def _init_single(self, P, N):
+    def _init_single_exact(self, P, N):
+        """Check one grasp exactly (raises what is wrong); return its operator."""
         _check_finite_list(P, 'points', (3, 3))
         _check_finite_list(N, 'normals', (3, 3))
         N = _unit_normals_list(N)
         b = _kernel.basis(P, N)
         _, _, L2, sigma, nT, l, mS, x, w, u, e, den_xi, den_eta = b
-        tol2 = SINGULARITY_TOLERANCE * SINGULARITY_TOLERANCE
+        tol2 = _TOL2
         sig2 = [s[0] * s[0] + s[1] * s[1] + s[2] * s[2] for s in sigma]
         if min(sig2) <= tol2 * L2:
             i = sig2.index(min(sig2))
@@ -175,10 +226,9 @@ class Grasp:
             if (den_xi[i] * den_xi[i] <= tol2 * nT2 * u2
                     or den_eta[i] * den_eta[i] <= tol2 * e2 * s2):
                 self._singular(b)
-        self._P, self._N, self._b = P, N, b
-        self._rows = _kernel.operator(b)
-        self._status = GraspStatus.OK
-        self._margin = None
+        self._cache['unit'] = N
+        self._cache['basis'] = b
+        return _kernel.operator(P, N)[0]
 
     @staticmethod
     def _singular(b):
@@ -193,47 +243,74 @@ class Grasp:
                                  f'{margin:.3g} < {SINGULARITY_TOLERANCE:g}).')
 
     def _init_batch(self, P, N):
-        # Only the inputs are stored. The screws are recomputed chunk by chunk when
-        # needed (cheaper than writing and re-reading ~60 doubles per grasp through
-        # memory), and status and margin come from the first pass over the batch.
-        self._P, self._N, self._b, self._rows = P, N, None, None
+        # Only the inputs are stored. The operator is recomputed chunk by chunk when
+        # needed (cheaper than writing and re-reading ~40 doubles per grasp through
+        # memory); status comes from the first pass over the batch, margin when read.
+        self._P, self._N, self._op = P, N, None
         self._status = self._margin = None
 
     def _batch_status(self):
         if self._status is None:
-            for _ in self._chunks(with_operator=False):
+            for _ in self._chunks():
                 pass
-        return self._status, self._margin
+        return self._status
 
-    def _chunks(self, with_operator=True):
+    def _batch_margin(self):
+        if self._margin is None:
+            P, N = self._P, self._N
+            margins = np.empty(P.shape[0])
+            for lo in range(0, P.shape[0], _CHUNK):
+                sl = slice(lo, lo + _CHUNK)
+                with np.errstate(all='ignore'):
+                    p = np.ascontiguousarray(P[sl].T)
+                    n = _unit_normals_array(np.ascontiguousarray(N[sl].T))
+                    margins[sl] = self._chunk_status(p, n, _kernel.basis(p, n), _TOL2)[1]
+            self._margin = margins
+        return self._margin
+
+    def _chunks(self):
         """
-        Yield ``(slice, points, basis, operator)`` over chunks of a batch.
+        Yield ``(slice, operator)`` over chunks of a batch.
 
-        Fills the per-member status and margin on the first pass. Without the operator
-        (``with_operator=False``) it yields only the slices.
+        Members that fail the fast certificate get the exact checks (and, when regular,
+        an operator built from unit normals); the first pass fills the status.
         """
         P, N = self._P, self._N
         B = P.shape[0]
-        tol2 = SINGULARITY_TOLERANCE * SINGULARITY_TOLERANCE
         first = self._status is None
         if first:
-            status, margins = np.empty(B, dtype=np.int8), np.empty(B)
+            status = np.zeros(B, dtype=np.int8)
+            exact = []
+        else:
+            exact = self._cache['exact']
         for lo in range(0, B, _CHUNK):
             sl = slice(lo, min(lo + _CHUNK, B))
             with np.errstate(all='ignore'):
                 p = np.ascontiguousarray(P[sl].T)             # (9, m) components
-                n = np.ascontiguousarray(N[sl].T).reshape(3, 3, -1)
-                scale = np.abs(n).max(axis=1)
-                n = n / scale[:, None]
-                n /= np.sqrt((n * n).sum(axis=1))[:, None]
-                n = n.reshape(9, -1)
-                b = _kernel.basis(p, n)
+                n = np.ascontiguousarray(N[sl].T)
+                op, *checks = _kernel.operator(p, n)
                 if first:
-                    status[sl], margins[sl] = self._chunk_status(p, n, b, tol2)
-                rows = _kernel.operator(b) if with_operator else None
-            yield sl, p, b, rows
+                    idx = np.flatnonzero(~_regular(*checks))
+                    if idx.size:
+                        ps, nu = p[:, idx], _unit_normals_array(n[:, idx])
+                        st, _ = self._chunk_status(ps, nu, _kernel.basis(ps, nu), _TOL2)
+                        status[lo + idx] = st
+                        keep = st == GraspStatus.OK
+                        idx, nu = idx[keep], nu[:, keep]
+                        exact.append(lo + idx)
+                else:
+                    a, b = np.searchsorted(exact, [sl.start, sl.stop])
+                    idx = exact[a:b] - lo
+                    nu = _unit_normals_array(n[:, idx]) if idx.size else None
+                if idx.size:
+                    sub = _kernel.operator(p[:, idx], nu)[0]
+                    op = [np.array(c) for c in op]
+                    for c, s in zip(op, sub):
+                        c[idx] = s
+            yield sl, op
         if first:
-            self._status, self._margin = status, margins
+            self._cache['exact'] = np.concatenate(exact) if exact else np.empty(0, int)
+            self._status = status
 
     @staticmethod
     def _chunk_status(p, n, b, tol2):
@@ -264,16 +341,16 @@ class Grasp:
         """:class:`GraspStatus` of the grasp, or an int8 array of codes for a batch."""
         if not self._shape:
             return self._status
-        return self._batch_status()[0].reshape(self._shape)
+        return self._batch_status().reshape(self._shape)
 
     @property
     def margin(self):
         """Dimensionless singularity margin, shape ``(...)``; 0 at a singular grasp."""
         if not self._shape:
             if self._margin is None:
-                self._margin = _margin(_kernel.margin_terms(self._b))
+                self._margin = _margin(_kernel.margin_terms(self._full_basis()))
             return self._margin
-        return self._batch_status()[1].reshape(self._shape)
+        return self._batch_margin().reshape(self._shape)
 
     def _arr(self, flat, tail):
         """Component list/array ``(k, B)`` -> ``(..., *tail)``."""
@@ -293,13 +370,14 @@ class Grasp:
 
     # -- the decomposition -------------------------------------------------------------
     def _wrench(self, wrench, name):
-        w = _as_array(wrench, name, (6,))
+        w = _as_array(wrench, name, _SHAPE6)
         if not self._shape:
             if w.ndim != 1:
                 raise GraspError(f'Expected `{name}` to have shape (6,) for one grasp, '
                                  f'got {w.shape}.')
             wl = w.tolist()
-            _check_finite_list(wl, name, (6,))
+            if not math.isfinite(sum(wl)):                # rare: find the culprit
+                _check_finite_list(wl, name, (6,))
             return wl
         try:
             w = np.broadcast_to(w, self._shape + (6,))
@@ -318,22 +396,21 @@ class Grasp:
         per chunk for all of them.
         """
         if not self._shape:
-            b = self._b
-            outs = [np.array(_kernel.apply(b[0], self._rows, b[9], b[10], self._P, W)
-                             ).reshape(3, 6) for W in Ws]
+            op = self._op
+            outs = [np.fromiter(_apply(op, W), _F).reshape(3, 6) for W in Ws]
             return outs[0] if len(Ws) == 1 else outs
         B = self._P.shape[0]
         outs = [np.empty((B, 18)) for _ in Ws]
         buf = np.empty((18, _CHUNK))
-        for sl, p, b, rows in self._chunks():
+        for sl, op in self._chunks():
             dst = buf[:, :sl.stop - sl.start]
             for W, out in zip(Ws, outs):
                 with np.errstate(all='ignore'):          # bad members are NaN, masked below
-                    parts = _kernel.apply(b[0], rows, b[9], b[10], p, W[:, sl])
+                    parts = _kernel.apply(op, W[:, sl])
                 for k, v in enumerate(parts):
                     dst[k] = v
                 out[sl] = dst.T
-        bad = self._batch_status()[0] != GraspStatus.OK
+        bad = self._batch_status() != GraspStatus.OK
         for out in outs:
             out[bad] = np.nan
         outs = [out.reshape(self._shape + (3, 6)) for out in outs]
@@ -360,6 +437,17 @@ class Grasp:
             ``wrench`` has the wrong shape or is not finite.
 
         """
+        op = self._op
+        if op is not None:                          # one grasp, the common case inline
+            try:
+                w = np.asarray(wrench, _F)
+            except (TypeError, ValueError):
+                w = None
+            if w is not None and w.shape == _SHAPE6:
+                W = w.tolist()
+                if math.isfinite(sum(W)):
+                    return np.fromiter(_apply(op, W), _F).reshape(3, 6)
+            return np.fromiter(_apply(op, self._wrench(wrench, 'wrench')), _F).reshape(3, 6)
         return self._apply(self._wrench(wrench, 'wrench'))
 
     def _loaded(self, load, normal_forces):
@@ -408,7 +496,7 @@ class Grasp:
     def _nu_list(self):
         nu = self._cache.get('nu_list')
         if nu is None:
-            P, N = self._P, self._N
+            P, N = self._components()
             nu = []
             for i in range(3):
                 px, py, pz = P[3 * i:3 * i + 3]
@@ -429,11 +517,14 @@ class Grasp:
     def _components(self):
         """Points and unit normals as 9 components each (floats, or ``(B,)`` arrays)."""
         if not self._shape:
-            return self._P, self._N
+            N = self._cache.get('unit')
+            if N is None:
+                N = self._cache['unit'] = _unit_normals_list(self._N)
+            return self._P, N
         cached = self._cache.get('components')
         if cached is not None:
             return cached
-        bad = self._batch_status()[0] != GraspStatus.OK
+        bad = self._batch_status() != GraspStatus.OK
         with np.errstate(all='ignore'):
             n = self._N.reshape(-1, 3, 3)
             n = n / np.linalg.norm(n, axis=-1, keepdims=True)
