@@ -37,11 +37,14 @@ output path is refused before anything is read.
 
 """
 
+from collections import defaultdict
 from dataclasses import dataclass, field, fields, replace
+from io import BytesIO
 import math
 import os
 from pathlib import Path
 import shutil
+import struct
 import sys
 import tempfile
 import time
@@ -52,8 +55,8 @@ from .decomposition import Grasp, GraspStatus
 from .messages import build_header, build_normal_forces, build_wrench_stamped
 from .messages import contacts_from_point_cloud2, contacts_from_pose_array
 from .messages import MessageTypes, normal_forces_layout
-from .pipeline import ANSWERED, CONTACTS, EXTERNAL_WRENCH, INFEASIBLE, OUTCOMES
-from .pipeline import pair_events, Pipeline, Settings
+from .pipeline import ANSWERED, CONTACTS, EXTERNAL_WRENCH, INFEASIBLE, OUTCOMES, STALE
+from .pipeline import Pipeline, Settings
 
 #: ROS message type of the contacts topic for each ``contacts_type``.
 CONTACTS_MSGTYPES = {'pose_array': 'geometry_msgs/msg/PoseArray',
@@ -227,9 +230,15 @@ def make_settings(params_file=None, overrides=None):
 
 # -- bag access -------------------------------------------------------------------------
 
+_TYPESTORES = []
+
+
 def _typestore():
-    from rosbags.typesys import get_typestore, Stores
-    return get_typestore(Stores.ROS2_JAZZY)
+    """Return the ROS 2 Jazzy typestore (one per process: it compiles its codecs once)."""
+    if not _TYPESTORES:
+        from rosbags.typesys import get_typestore, Stores
+        _TYPESTORES.append(get_typestore(Stores.ROS2_JAZZY))
+    return _TYPESTORES[0]
 
 
 def storage_of(path):
@@ -290,6 +299,116 @@ def _find_connection(reader, topic, expected_type, what, hint=''):
     return conns
 
 
+# -- fast decoding of the inputs --------------------------------------------------------
+#
+# The replay reads the two input types' fixed CDR layouts directly (rosbags'
+# deserialize_cdr builds a dataclass per message, in Python): the header's stamp and
+# frame of every message, and the six doubles of a WrenchStamped. Anything that does not
+# have exactly the expected little-endian layout is deserialised by rosbags instead.
+
+#: Encapsulation header of a little-endian plain CDR message (rosbags and Fast-CDR).
+CDR_LE = b'\x00\x01\x00\x00'
+
+
+def _align8(n):
+    return (n + 7) & ~7
+
+
+@dataclass
+class DecodedWrenches:
+    """
+    ``geometry_msgs/WrenchStamped`` messages read from their CDR bytes, as arrays.
+
+    ``decoded[k]`` says message ``k`` had exactly the little-endian layout (header,
+    NUL-terminated UTF-8 frame, the six doubles, nothing after); only then are its
+    ``sec``, ``nanosec``, ``frames[k]`` and ``values[k]`` set (else 0, None, NaN).
+    ``valid[k]``: decoded, finite and ``nanosec < 1e9`` (what the node accepts).
+    """
+
+    decoded: np.ndarray
+    sec: np.ndarray
+    nanosec: np.ndarray
+    frames: list
+    values: np.ndarray
+
+    @property
+    def valid(self):
+        """Say which messages the node accepts (decoded, finite, ``nanosec`` below 1e9)."""
+        return self.decoded & np.isfinite(self.values).all(axis=1) & (
+            self.nanosec < 1_000_000_000)
+
+    @property
+    def stamp_ns(self):
+        """``header.stamp`` in integer nanoseconds (0 where not decoded)."""
+        return self.sec * 1_000_000_000 + self.nanosec
+
+
+def decode_wrench_stamped(raws):
+    """
+    Read serialised ``geometry_msgs/WrenchStamped`` messages (CDR bytes) as arrays.
+
+    Messages of one size are read together through a ``(n, size)`` byte view. The
+    layout after the 4-byte encapsulation header: ``sec`` (int32), ``nanosec``
+    (uint32), the frame's length ``L`` (uint32, counting the NUL) and bytes, padding to
+    8, six float64 (force, torque); all little-endian.
+
+    Returns
+    -------
+    DecodedWrenches
+
+    """
+    n = len(raws)
+    out = DecodedWrenches(np.zeros(n, bool), np.zeros(n, np.int64), np.zeros(n, np.int64),
+                          [None] * n, np.full((n, 6), np.nan))
+    groups = {}
+    for k, raw in enumerate(raws):
+        groups.setdefault(len(raw), []).append(k)
+    for size, idx in groups.items():
+        if size < 4 + 16 + 48:
+            continue
+        idx = np.asarray(idx)
+        buf = np.frombuffer(b''.join([raws[k] for k in idx]), np.uint8).reshape(-1, size)
+        strlen = np.ascontiguousarray(buf[:, 12:16]).view('<u4').ravel().astype(np.int64)
+        good = (buf[:, :4] == np.frombuffer(CDR_LE, np.uint8)).all(axis=1) & (strlen >= 1) & (
+            4 + ((12 + strlen + 7) & ~7) + 48 == size)
+        for length in np.unique(strlen[good]).tolist():
+            rows = np.flatnonzero(good & (strlen == length))
+            sub = buf[rows]
+            rows = rows[sub[:, 15 + length] == 0]           # the terminating NUL
+            sub = buf[rows]
+            if not len(rows):
+                continue
+            names = sub[:, 16:15 + length]
+            if (names == names[0]).all():
+                frame_of = [bytes(names[0])] * len(rows)
+            else:
+                frame_of = [bytes(r) for r in names]
+            texts = {}
+            for b in set(frame_of):
+                try:
+                    texts[b] = b.decode()
+                except UnicodeDecodeError:
+                    texts[b] = None                       # rosbags decides (and fails)
+            keep = np.array([texts[b] is not None for b in frame_of])
+            at = 4 + _align8(12 + length)
+            ks = idx[rows[keep]]
+            out.decoded[ks] = True
+            out.sec[ks] = np.ascontiguousarray(sub[keep, 4:8]).view('<i4').ravel()
+            out.nanosec[ks] = np.ascontiguousarray(sub[keep, 8:12]).view('<u4').ravel()
+            out.values[ks] = np.ascontiguousarray(sub[keep, at:at + 48]).view('<f8')
+            for k, b in zip(ks.tolist(), [b for b, g in zip(frame_of, keep) if g]):
+                out.frames[k] = texts[b]
+    return out
+
+
+def header_stamp(raw):
+    """Return ``(sec, nanosec)`` of a little-endian CDR message with a Header, or None."""
+    if len(raw) < 16 or bytes(raw[:4]) != CDR_LE:
+        return None
+    return (int.from_bytes(raw[4:8], 'little', signed=True),
+            int.from_bytes(raw[8:12], 'little'))
+
+
 # -- fast serialisation of the outputs --------------------------------------------------
 
 class _Encoder:
@@ -300,9 +419,10 @@ class _Encoder:
     (:func:`~grasp_friction_node.messages.build_wrench_stamped`,
     :func:`~grasp_friction_node.messages.build_normal_forces`) and serialised by
     rosbags; a batch is that template with its stamp and float64 fields
-    overwritten in place. The template is checked once against a direct
-    serialisation of sentinel values; if the layout is not the expected one,
-    every message is serialised one by one instead.
+    overwritten in place, as rows of a ``(n, size)`` byte array. The template is
+    checked once against a direct serialisation of sentinel values; if the layout
+    is not the expected one, every message is serialised one by one instead (a list
+    of bytes).
     """
 
     def __init__(self, typestore, joint_names):
@@ -339,7 +459,7 @@ class _Encoder:
         """Return a template if patching reproduces ``serialize`` exactly, else None."""
         sentinel = np.array([1.5, -2.25, 3.125, -4.0625, 5.5, -6.75][:count])
         template = serialize(np.zeros(6))
-        if template[:2] != b'\x00\x01':  # little-endian CDR only
+        if template[:4] != CDR_LE:  # little-endian CDR only
             return None
         expect = serialize(sentinel)
         got = self._patch(template, count, [stamp_ns] if with_stamp else None,
@@ -347,7 +467,11 @@ class _Encoder:
         return template if got == expect else None
 
     def wrench_stamped(self, stamps_ns, frame_id, wrenches):
-        """Return serialised ``WrenchStamped`` messages, one per row of ``wrenches (n, 6)``."""
+        """
+        Return serialised ``WrenchStamped`` messages, one per row of ``wrenches (n, 6)``.
+
+        A ``(n, size)`` uint8 array, or (if the template check failed) a list of bytes.
+        """
         if frame_id not in self._wrench_templates:
             stamp = 1_234_567_890_123_456_789
             self._wrench_templates[frame_id] = self._checked(
@@ -356,17 +480,19 @@ class _Encoder:
         template = self._wrench_templates[frame_id]
         if template is None:
             return [self._serialize_wrench(s, frame_id, w) for s, w in zip(stamps_ns, wrenches)]
-        return _split(self._patch(template, 6, stamps_ns, wrenches))
+        return self._patch(template, 6, stamps_ns, wrenches)
 
     def normal_forces(self, forces):
         """Return serialised ``Float64MultiArray`` messages, one per row of ``forces (n, 3)``."""
         if self._forces_template is None:
             return [self._serialize_forces(f) for f in forces]
-        return _split(self._patch(self._forces_template, 3, None, forces))
+        return self._patch(self._forces_template, 3, None, forces)
 
 
 def _split(rows):
-    """Return the rows of a 2-D uint8 array as a list of bytes objects."""
+    """Return the rows of a 2-D uint8 array (or a list of bytes) as a list of bytes."""
+    if not isinstance(rows, np.ndarray):
+        return list(rows)
     if len(rows) == 0:
         return []
     blob = rows.tobytes()
@@ -408,85 +534,122 @@ def _rows(result, batch, skip=()):
     return names, seqs
 
 
+def pair_chunk(is_contacts, stamps_ns, tolerance_ns, last_contacts=None, last_wrench=None):
+    """
+    Pair a chunk of messages with the node's rule, as arrays (:func:`pair_events`).
+
+    Parameters
+    ----------
+    is_contacts : bool array (n,)
+        Kind of each message, in arrival order.
+    stamps_ns : int64 array (n,)
+        Header stamps.
+    tolerance_ns : int
+        The stamp tolerance.
+    last_contacts, last_wrench : int or None
+        Stamps of the latest message of each kind before the chunk (None: none yet).
+
+    Returns
+    -------
+    contacts_index, wrench_index : int arrays (n,)
+        Latest message of each kind at each message (-1: the one before the chunk,
+        -2: none yet).
+    answered : bool array (n,)
+        The pair is to be solved (else waiting or stale).
+    waiting : bool array (n,)
+        A kind has not been received yet.
+    stamp_ns : int64 array (n,)
+        The newer of the two stamps (the outputs' stamp).
+
+    """
+    is_contacts = np.asarray(is_contacts, bool)
+    stamps = np.asarray(stamps_ns, np.int64)
+    n = len(stamps)
+    idx = np.arange(n)
+    ci = np.maximum.accumulate(np.where(is_contacts, idx, -1)) if n else idx
+    wi = np.maximum.accumulate(np.where(is_contacts, -1, idx)) if n else idx
+    if last_contacts is None:
+        ci = np.where(ci < 0, -2, ci)
+    if last_wrench is None:
+        wi = np.where(wi < 0, -2, wi)
+    ext = np.concatenate([stamps, [last_contacts or 0, last_wrench or 0]]).astype(np.int64)
+    # index -1 reads the carried stamp; -2 (none) reads 0 and is masked by ``waiting``
+    c_st = np.where(ci == -1, ext[n], ext[np.where(ci >= 0, ci, n)])
+    w_st = np.where(wi == -1, ext[n + 1], ext[np.where(wi >= 0, wi, n + 1)])
+    waiting = (ci == -2) | (wi == -2)
+    answered = ~waiting & ((c_st == 0) | (np.abs(c_st - w_st) <= tolerance_ns))
+    return ci, wi, answered, waiting, np.maximum(c_st, w_st)
+
+
 class _BatchAnswers:
     """
-    Batched solves of the pairs the pipeline is predicted to ask for, one chunk at a time.
+    Batched solves of the pairs of one chunk, for the fast path and for the pipeline.
 
-    :meth:`prepare` takes a chunk of messages, predicts the pairs with
-    :func:`~grasp_friction_node.pipeline.pair_events` and solves them together.
-    :meth:`answer` is called from inside the pipeline's solve (via
-    :class:`_AnsweringGrasp`) and returns the batched result for the message
-    being fed, or None if the request differs from the prediction.
+    :meth:`solve` takes the predicted pairs of a chunk (contacts geometry and load
+    of each) and solves them together. :meth:`answer` is called from inside the
+    pipeline's solve (via :class:`_AnsweringGrasp`) and returns the batched result
+    for the message being fed, or None if the request differs from the prediction.
+    While :attr:`context` is set the pipeline is only being told the latest messages
+    (see :class:`_Replayer`): its solves then get a placeholder and nothing is solved.
     """
 
     def __init__(self, settings, required_mu=True):
         self.settings = settings
         self._skip = () if required_mu else ('required_mu',)
         self.current = -1
+        self.context = False
         self.batched = 0
         self.single = 0
         self._sign = 1.0 if settings.normals_point_into_object else -1.0
         self._parse = (contacts_from_point_cloud2 if settings.contacts_type == 'point_cloud2'
                        else contacts_from_pose_array)
         self._geometry = {}
-        self._last = {}
-        self._candidate = []
+        self._next_id = 0
+        self._candidate = np.zeros(0, np.int64)
+        self.candidates = []
         self._kw = (settings.safety_factor, settings.min_normal_force,
                     settings.max_normal_force, settings.objective)
         self._mu = settings.mu
         self._mu_bytes = self._mu.tobytes()
-        self._checked = (None, None)
+        self._checked = {}
+        self.n = 0
 
-    def _contacts(self, msg, raw):
-        """Return the predicted ``(geometry id, points, normals)`` of a contacts message."""
-        key = bytes(raw[12:])  # everything after the CDR header and the stamp
-        hit = self._geometry.get(key)
+    def geometry(self, msg, payload):
+        """
+        Return ``(geometry id, points, normals)`` of a contacts message, or None.
+
+        ``payload`` (the CDR bytes after the stamp) is the cache key: contacts that
+        repeat but for the stamp are parsed once. None: the node will not use them.
+        """
+        hit = self._geometry.get(payload)
         if hit is None:
             if len(self._geometry) >= 4096:
                 self._geometry.clear()
             try:
                 c = self._parse(msg)
-                hit = (len(self._geometry), c.points, c.normals * self._sign)
+                hit = (self._next_id, c.points, c.normals * self._sign)
+                self._next_id += 1
             except Exception:  # the pipeline will find it unusable and not ask
                 hit = False
-            self._geometry[key] = hit
+            self._geometry[payload] = hit
         return hit or None
 
-    def prepare(self, kinds, msgs, raws):
-        """Predict and batch-solve the pairs of one chunk (lists in arrival order)."""
-        events, items = [], []
-        # Start from the latest message of each kind of the previous chunk (only the
-        # latest of each kind matters, not their order).
-        for kind, (stamp, item) in self._last.items():
-            events.append((kind, stamp))
-            items.append(item)
-        offset = len(events)
-        for kind, msg, raw in zip(kinds, msgs, raws):
-            stamp = msg.header.stamp
-            stamp = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-            if kind == EXTERNAL_WRENCH:
-                item = raw[len(raw) - 48:] if len(raw) >= 60 else None  # the six doubles
-            else:
-                item = self._contacts(msg, raw)
-            events.append((kind, stamp))
-            items.append(item)
-            self._last[kind] = (stamp, item)
-        pairing = pair_events(events, self.settings.stamp_tolerance_ns)[offset:]
+    def solve(self, candidate, geo_ids, points, normals, loads):
+        """
+        Batch-solve the predicted pairs of a chunk.
 
-        candidate = [-1] * len(kinds)
-        geo, loads = [], []
-        for k, pr in enumerate(pairing):
-            if pr.outcome == ANSWERED:
-                c, w = items[pr.contacts_index], items[pr.wrench_index]
-                if c is not None and w is not None:
-                    candidate[k] = len(geo)
-                    geo.append(c)
-                    loads.append(w)
-        n = len(geo)
-        loads = np.frombuffer(b''.join(loads), '<f8').reshape(n, 6).astype(float)
+        ``candidate[k]`` is the pair index of message ``k`` (-1: none); pair ``j`` has
+        the geometry ``geo_ids[j]`` (``points[j]``, ``normals[j]``, shape (3, 3)) and
+        the load ``loads[j]``. Pairs whose load is not finite or whose grasp is not OK
+        are dropped (``candidate`` -1).
+        """
+        candidate = np.asarray(candidate, np.int64)
+        loads = np.asarray(loads, dtype=float).reshape(-1, 6)
+        geo_ids = np.asarray(geo_ids, np.int64)
+        n = len(loads)
         grasp = None
         if n:
-            grasp = Grasp(np.array([c[1] for c in geo]), np.array([c[2] for c in geo]))
+            grasp = Grasp(points, normals)
             # The pipeline refuses non-finite wrenches and grasps that are not OK: keep
             # them out of the batch (the batched solver also rejects a non-finite load).
             keep = np.isfinite(loads).all(axis=1) & (grasp.status == GraspStatus.OK)
@@ -494,54 +657,85 @@ class _BatchAnswers:
                 keep = np.flatnonzero(keep)
                 renumber = np.full(n, -1)
                 renumber[keep] = np.arange(len(keep))
-                candidate = [int(renumber[j]) if j >= 0 else -1 for j in candidate]
-                geo = [geo[j] for j in keep]
-                loads = loads[keep]
+                candidate = np.where(candidate >= 0, renumber[np.maximum(candidate, 0)], -1)
+                points, normals = points[keep], normals[keep]
+                loads, geo_ids = loads[keep], geo_ids[keep]
                 n = len(keep)
-                grasp = Grasp(np.array([c[1] for c in geo]),
-                              np.array([c[2] for c in geo])) if n else None
+                grasp = Grasp(points, normals) if n else None
         self._candidate = candidate
-        self._batch = n
+        self.n = n
+        self._checked = {}
+        self._seqs = None
         if n == 0:
+            self.usable = np.zeros(0, bool)
+            self.candidates = [-1] * len(candidate)
+            self.geo_ids = []
             return
         self._loads = loads
-        self._load_bytes = [row.tobytes() for row in self._loads]
-        self._geo_id = [c[0] for c in geo]
+        self.geo_ids = geo_ids.tolist()
         self._points = grasp.points
         self._normals = grasp.normals
         with np.errstate(all='ignore'):
-            result = grasp.min_normal_forces(
-                self._loads, self._mu, safety_factor=self._kw[0], min_force=self._kw[1],
+            self.result = grasp.min_normal_forces(
+                loads, self._mu, safety_factor=self._kw[0], min_force=self._kw[1],
                 max_force=self._kw[2], objective=self._kw[3])
-        self._names, self._seqs = _rows(result, n, self._skip)
+        self.normal_forces = np.asarray(self.result.normal_forces, dtype=float)
+        self.friction_wrenches = np.asarray(self.result.friction_wrenches, dtype=float)
         # Only optimal answers are used: the batched solver's best effort for an
         # infeasible pair may differ from the single-grasp one (the minimiser of the worst
         # ratio is not unique), so the pipeline solves those pairs itself, as the node.
-        self._usable = (np.atleast_1d(result.status) == 'optimal').tolist()
-        self._checked = (None, None)
+        self.usable = ((np.atleast_1d(self.result.status) == 'optimal')
+                       & np.isfinite(self.normal_forces).all(axis=1)
+                       & np.isfinite(self.friction_wrenches).all(axis=(1, 2)))
+        #: per message of the chunk: its usable pair index, or -1
+        self.candidates = np.where(candidate >= 0, np.where(
+            self.usable[np.maximum(candidate, 0)], candidate, -1), -1).tolist()
+
+    def candidate(self, k):
+        """Return the pair index of message ``k`` of the chunk if it is usable, else -1."""
+        return self.candidates[k] if 0 <= k < len(self.candidates) else -1
+
+    def member(self, j):
+        """Return member ``j`` of the batched result (``GripResult`` attribute names)."""
+        if self._seqs is None:
+            self._names, self._seqs = _rows(self.result, self.n, self._skip)
+        return _Answer(self._names, [seq[j] for seq in self._seqs])
+
+    def matches(self, grasp, j):
+        """Say whether pair ``j``'s geometry is ``grasp``'s (to ``GEOMETRY_MATCH``)."""
+        key = (id(grasp), self.geo_ids[j])
+        hit = self._checked.get(key)
+        if hit is None or hit[0] is not grasp:
+            scale = max(float(np.abs(self._points[j]).max()), 1e-300)
+            ok = bool(np.abs(grasp.points - self._points[j]).max() <= GEOMETRY_MATCH * scale
+                      and np.abs(grasp.normals - self._normals[j]).max() <= GEOMETRY_MATCH)
+            hit = (grasp, ok)
+            self._checked[key] = hit
+        return hit[1]
 
     def answer(self, grasp, load, mu, kwargs):
         """Return the batched ``GripResult`` for the message being fed, or None."""
-        if not 0 <= self.current < len(self._candidate):
-            return None
-        j = self._candidate[self.current]
-        if j < 0 or not self._usable[j]:
+        j = self.candidate(self.current)
+        if j < 0:
             return None
         if (kwargs.get('safety_factor'), kwargs.get('min_force'), kwargs.get('max_force'),
                 kwargs.get('objective')) != self._kw:
             return None
         if (np.asarray(mu, dtype=float).tobytes() != self._mu_bytes
-                or np.asarray(load, dtype=float).tobytes() != self._load_bytes[j]):
+                or np.asarray(load, dtype=float).tobytes() != self._loads[j].tobytes()):
             return None
-        geo = self._geo_id[j]
-        checked_grasp, checked_geo = self._checked
-        if checked_grasp is not grasp or checked_geo != geo:
-            scale = max(float(np.abs(self._points[j]).max()), 1e-300)
-            if not (np.abs(grasp.points - self._points[j]).max() <= GEOMETRY_MATCH * scale
-                    and np.abs(grasp.normals - self._normals[j]).max() <= GEOMETRY_MATCH):
-                return None
-            self._checked = (grasp, geo)
-        return _Answer(self._names, [seq[j] for seq in self._seqs])
+        if not self.matches(grasp, j):
+            return None
+        return self.member(j)
+
+
+class _Placeholder:
+    """What a solve returns while the pipeline is only told the latest messages."""
+
+    status = 'optimal'
+    best_effort = False
+    warm_start = None
+    normal_forces = friction_wrenches = slip_margin = friction_use = np.full(3, np.nan)
 
 
 class _AnsweringGrasp:
@@ -568,7 +762,9 @@ class _AnsweringGrasp:
 
     def min_normal_forces(self, load, mu, **kwargs):
         """Return the batched answer if it matches the request, else solve this grasp."""
-        result = self._answers.answer(self._grasp, load, mu, kwargs)
+        if self._answers.context:
+            return _Placeholder()
+        result = self._answers.answer(self, load, mu, kwargs)
         if result is None:
             self._answers.single += 1
             # The pipeline passes the warm start of the previous answer, which is the
@@ -605,19 +801,35 @@ class _ReplayPipeline(Pipeline):
     """
     The node's :class:`~grasp_friction_node.pipeline.Pipeline`, answering from a batch.
 
-    Every rule is the base class's; the only change is that the grasp it builds
-    is wrapped in :class:`_AnsweringGrasp`.
+    Every rule is the base class's; the changes are that the grasp it builds is
+    wrapped in :class:`_AnsweringGrasp`, and that after each contacts message it
+    records whether those contacts are usable (:attr:`contacts_usable`) and the grasp
+    built for them (:attr:`grasp`), which the replay's fast path relies on.
     """
 
     def __init__(self, settings, answers):
         super().__init__(_ReplaySettings.of(settings))
         self._answers = answers
+        self.contacts_usable = False
+        self.grasp = None
 
     def _set_contacts(self, contacts):
         super()._set_contacts(contacts)
         grasp = getattr(self, '_grasp', None)
         if grasp is not None and not isinstance(grasp, _AnsweringGrasp):
             self._grasp = _AnsweringGrasp(grasp, self._answers)
+
+    def on_contacts(self, msg):
+        """Take one contacts message; note whether the contacts are usable."""
+        outcome = super().on_contacts(msg)
+        latest = getattr(self, '_contacts', None)
+        grasp = getattr(self, '_grasp', None)
+        # Unknown internals read as unusable: the replay then feeds every message here.
+        self.contacts_usable = (getattr(latest, 'error_kind', None) == ''
+                                and getattr(latest, 'data', None) is not None
+                                and isinstance(grasp, _AnsweringGrasp))
+        self.grasp = grasp if self.contacts_usable else None
+        return outcome
 
 
 # -- outputs ----------------------------------------------------------------------------
@@ -872,6 +1084,268 @@ def replay(in_bag, out_bag=None, *, settings=None, topics=Topics(), storage=None
     return summary
 
 
+class _SeriesResult:
+    """The fields of a :class:`~grasp_friction_node.pipeline.PairResult` the table uses."""
+
+    __slots__ = ('stamp_ns', 'status', 'best_effort', 'policy', 'required_mu',
+                 'normal_forces', 'friction_wrenches', 'friction_use', 'slip_margin')
+
+    def __init__(self, stamp_ns, member):
+        self.stamp_ns = stamp_ns
+        self.status = str(member.status)
+        self.best_effort = bool(member.best_effort)
+        self.policy = 'solver'
+        self.required_mu = float(member.required_mu)
+        self.normal_forces = np.asarray(member.normal_forces, dtype=float)
+        self.friction_wrenches = np.asarray(member.friction_wrenches, dtype=float)
+        self.friction_use = np.asarray(member.friction_use, dtype=float)
+        self.slip_margin = np.asarray(member.slip_margin, dtype=float)
+
+
+class _Replayer:
+    """
+    Feed a bag's messages, chunk by chunk, to the node's pipeline, or past it.
+
+    The fast path: a message whose outcome under the pipeline's rules is certain
+    from its bytes and the latest message of each kind is not fed to the pipeline.
+    That is a wrench (or contacts that repeat the latest contacts but for the stamp)
+    that the node accepts, in the latest contacts' frame, with usable contacts and
+    wrench on the other side: it is ``stale`` or, if paired, ``answered`` with the
+    batched solve when that is optimal and its geometry is the pipeline's grasp's.
+    Every other message is fed to the pipeline (which applies the node's rules and
+    counts it); before that the pipeline is told the latest message of the other
+    kind if that went past it (:attr:`_BatchAnswers.context`: no solve, and its
+    counters are put back), so it sees the same latest-of-each as the node. The
+    pipeline's state is a function of the latest message of each kind (the grasp of
+    the latest contacts, reused while they repeat), so this is the node's outcome.
+    """
+
+    def __init__(self, settings, pipeline, answers, typestore, summary, series, batch):
+        self.settings = settings
+        self.pipeline = pipeline
+        self.answers = answers
+        self.ts = typestore
+        self.summary = summary
+        self.series = series
+        self.batch = batch
+        self.tol = settings.stamp_tolerance_ns
+        self.counts = dict.fromkeys(('received_contacts', 'received_wrench', ANSWERED, STALE),
+                                    0)
+        self.fast_answered = 0
+        # the replay's view of the latest message of each kind
+        self.c_usable = False      # the pipeline accepted the latest contacts
+        self.c_frame = None
+        self.c_payload = None      # their bytes after the stamp
+        self.c_pending = None      # (topic, msgtype, raw) if they went past the pipeline
+        self.w_usable = False
+        self.w_frame = None
+        self.w_pending = None
+        self.last_c = None         # (stamp, geometry entry) for the next chunk's pairing
+        self.last_w = None         # (stamp, load values or None)
+        self.done = 0
+
+    # -- decoding ---------------------------------------------------------------------
+
+    def _deserialize(self, k, conn, raw):
+        try:
+            return self.ts.deserialize_cdr(raw, conn.msgtype)
+        except Exception as exc:
+            raise ReplayError(
+                f'input bag {self.summary.in_bag}: message {self.done + k + 1} on '
+                f'{conn.topic} cannot be decoded as {conn.msgtype} (corrupt?): '
+                f'{_why(exc)}') from None
+
+    def process(self, is_c, conns, times, raws):
+        """Replay one chunk; return its answers ``[(receive ns, source)]`` in order."""
+        n = len(raws)
+        is_c = np.array(is_c, bool)
+        msgs = [None] * n
+        frames = [None] * n
+        stamps = np.zeros(n, np.int64)
+        valid = np.zeros(n, bool)      # the node accepts the message on its own
+        same = np.zeros(n, bool)       # contacts repeating the previous contacts' bytes
+        # wrenches: the fixed layout, read together
+        w_idx = np.flatnonzero(~is_c)
+        w_list = w_idx.tolist()
+        dec = decode_wrench_stamped([raws[k] for k in w_list])
+        stamps[w_idx] = dec.stamp_ns
+        w_valid = dec.valid
+        valid[w_idx] = w_valid
+        for k, frame in zip(w_list, dec.frames):
+            frames[k] = frame
+        for pos in np.flatnonzero(~dec.decoded).tolist():
+            k = w_list[pos]
+            msg = msgs[k] = self._deserialize(k, conns[k], raws[k])
+            stamps[k] = int(msg.header.stamp.sec) * 1_000_000_000 + int(
+                msg.header.stamp.nanosec)
+        # the loads the batch may use: valid wrenches, then the latest of the last chunk
+        table = np.where(w_valid[:, None], dec.values, np.nan)
+        carry_w = self.last_w[1] if self.last_w is not None else None
+        table = np.concatenate([table, [carry_w if carry_w is not None
+                                        else np.full(6, np.nan)]])
+        load_of = np.full(n, len(w_list), np.int64)
+        load_of[w_idx] = np.arange(len(w_list))
+        # contacts: one parse per distinct geometry
+        entries = [self.last_c[1] if self.last_c is not None else None]
+        geo_of = np.full(n, -1, np.int64)
+        payload = self.c_payload
+        current = 0 if entries[0] is not None else -1
+        for k in np.flatnonzero(is_c).tolist():
+            raw = raws[k]
+            head = header_stamp(raw)
+            body = bytes(raw[12:])
+            if head is not None and body == payload:
+                same[k] = True
+                stamps[k] = head[0] * 1_000_000_000 + head[1]
+                valid[k] = head[1] < 1_000_000_000
+            else:
+                msg = msgs[k] = self._deserialize(k, conns[k], raw)
+                stamps[k] = int(msg.header.stamp.sec) * 1_000_000_000 + int(
+                    msg.header.stamp.nanosec)
+                entry = self.answers.geometry(msg, body) if head is not None else None
+                current = -1
+                if entry is not None:
+                    current = len(entries)
+                    entries.append(entry)
+            payload = body if head is not None else None
+            geo_of[k] = current
+
+        ci, wi, answered, waiting, out_stamp = pair_chunk(
+            is_c, stamps, self.tol, None if self.last_c is None else self.last_c[0],
+            None if self.last_w is None else self.last_w[0])
+        # the pairs to batch-solve: paired, with contacts the pipeline may accept
+        gsel = np.where(ci >= 0, geo_of[np.maximum(ci, 0)], 0 if entries[0] else -1)
+        lsel = load_of[np.maximum(wi, 0)]
+        lsel = np.where(wi >= 0, lsel, len(w_list))
+        want = np.flatnonzero(answered & (gsel >= 0)) if self.batch else np.zeros(0, int)
+        candidate = np.full(n, -1, np.int64)
+        candidate[want] = np.arange(len(want))
+        g = gsel[want]
+        good = [e if e is not None else (-1, np.full((3, 3), np.nan), np.full((3, 3), np.nan))
+                for e in entries]
+        geo_ids = np.array([e[0] for e in good], np.int64)[g]
+        points = np.array([e[1] for e in good]).reshape(-1, 3, 3)[g]
+        normals = np.array([e[2] for e in good]).reshape(-1, 3, 3)[g]
+        self.answers.solve(candidate, geo_ids, points, normals, table[lsel[want]])
+        if n and ci[-1] >= 0:
+            self.last_c = (int(stamps[ci[-1]]), entries[geo_of[ci[-1]]]
+                           if geo_of[ci[-1]] >= 0 else None)
+        if n and wi[-1] >= 0:
+            row = table[load_of[wi[-1]]]
+            self.last_w = (int(stamps[wi[-1]]), row if np.isfinite(row).all() else None)
+        return self._feed(is_c.tolist(), conns, times, raws, msgs, valid.tolist(), frames,
+                          same.tolist(), answered, waiting, out_stamp)
+
+    # -- the fast path and the pipeline -----------------------------------------------
+
+    def _feed(self, is_c, conns, times, raws, msgs, valid, frames, same, answered, waiting,
+              out_stamp):
+        answers = self.answers
+        pipeline = self.pipeline
+        series = self.series
+        counts = self.counts
+        out = []
+        answered = answered.tolist()
+        waiting = waiting.tolist()
+        fast_ok = self.batch
+        candidates = answers.candidates
+        geo_ids = answers.geo_ids
+        matched = (None, -1, False)     # the last geometry check: (grasp, geometry, result)
+        for k in range(len(raws)):
+            if is_c[k]:
+                counts_key = 'received_contacts'
+                fast = (fast_ok and same[k] and valid[k] and self.c_usable and self.w_usable
+                        and self.w_frame == self.c_frame and not waiting[k])
+            else:
+                counts_key = 'received_wrench'
+                fast = fast_ok and valid[k] and self.c_usable and frames[k] == self.c_frame
+            j = -1
+            if fast and answered[k]:
+                j = candidates[k]
+                if j < 0:
+                    fast = False
+                else:
+                    gid = geo_ids[j]
+                    if matched[0] is not pipeline.grasp or matched[1] != gid:
+                        matched = (pipeline.grasp, gid, answers.matches(pipeline.grasp, j))
+                    fast = matched[2]
+            if fast:
+                counts[counts_key] += 1
+                trigger = CONTACTS if is_c[k] else EXTERNAL_WRENCH
+                if j >= 0:
+                    counts[ANSWERED] += 1
+                    self.fast_answered += 1
+                    stamp = int(out_stamp[k])
+                    out.append((times[k], (j, stamp, self.c_frame)))
+                    if series is not None:
+                        series.rows.append((times[k], ANSWERED, trigger,
+                                            _SeriesResult(stamp, answers.member(j))))
+                else:
+                    counts[STALE] += 1
+                    if series is not None:
+                        series.rows.append((times[k], STALE, trigger, None))
+                if is_c[k]:
+                    self.c_pending = (conns[k], raws[k])
+                else:
+                    self.w_usable = True
+                    self.w_frame = frames[k]
+                    self.w_pending = (conns[k], raws[k])
+                continue
+            # the pipeline: first the latest message of the other kind, if it went past
+            other = self.w_pending if is_c[k] else self.c_pending
+            if other is not None:
+                self._tell(other)
+            msg = msgs[k]
+            if msg is None:
+                msg = self._deserialize(k, conns[k], raws[k])
+            answers.current = k
+            if is_c[k]:
+                outcome = pipeline.on_contacts(msg)
+                self.c_usable = self.batch and pipeline.contacts_usable
+                self.c_frame = msg.header.frame_id
+                self.c_payload = bytes(raws[k][12:]) if header_stamp(raws[k]) else None
+                self.c_pending = None
+                self.w_pending = None
+            else:
+                outcome = pipeline.on_wrench(msg)
+                self.w_usable = valid[k]
+                self.w_frame = msg.header.frame_id
+                self.w_pending = None
+                self.c_pending = None
+            answers.current = -1
+            if series is not None and outcome.kind != 'waiting':
+                series.add(times[k], outcome)
+            if outcome.publish:
+                out.append((times[k], outcome.result))
+        self.done += len(raws)
+        return out
+
+    def _tell(self, pending):
+        """Give the pipeline a message that went past it; undo the counting."""
+        conn, raw = pending
+        pipeline = self.pipeline
+        counters = replace(pipeline.counters)
+        last = pipeline.last_outcome, pipeline.last_result
+        msg = self.ts.deserialize_cdr(raw, conn.msgtype)  # it decoded before
+        self.answers.context = True
+        try:
+            if conn.msgtype == WRENCH_MSGTYPE:
+                pipeline.on_wrench(msg)
+            else:
+                pipeline.on_contacts(msg)
+        finally:
+            self.answers.context = False
+        pipeline.counters = counters
+        pipeline.last_outcome, pipeline.last_result = last
+
+    def counters(self):
+        """Return the pipeline's counters plus those of the fast path."""
+        c = self.pipeline.counters.as_dict()
+        for key, value in self.counts.items():
+            c[key] += value
+        return c
+
+
 def _run(reader, summary, outputs, settings, topics, storage, csv, plot, progress, chunk,
          batch):
     contacts_type = CONTACTS_MSGTYPES[settings.contacts_type]
@@ -906,40 +1380,19 @@ def _run(reader, summary, outputs, settings, topics, storage, csv, plot, progres
         answers = _BatchAnswers(settings, required_mu=csv is not None or plot is not None)
         pipeline = _ReplayPipeline(settings, answers) if batch else Pipeline(settings)
         series = _Series() if (csv is not None or plot is not None) else None
+        replayer = _Replayer(settings, pipeline, answers, ts, summary, series, batch)
         bar = Progress(total, progress)
-        buf_kind, buf_msg, buf_raw, buf_t = [], [], [], []
-        done = 0
+        buf_c, buf_conn, buf_t, buf_raw = [], [], [], []
         t0_ns = None
 
         def flush():
-            nonlocal done
-            if batch:
-                answers.prepare(buf_kind, buf_msg, buf_raw)
-            answered = []
-            for k, (kind, msg) in enumerate(zip(buf_kind, buf_msg)):
-                answers.current = k
-                if kind == CONTACTS:
-                    outcome = pipeline.on_contacts(msg)
-                else:
-                    outcome = pipeline.on_wrench(msg)
-                answers.current = -1
-                if series is not None and outcome.kind != 'waiting':
-                    series.add(buf_t[k], outcome)
-                if outcome.publish:
-                    answered.append((buf_t[k], outcome.result))
-                    if writer is not None and len(answered) >= WRITE_BATCH:
-                        summary.written_messages += writer.write(*_encode(encoder, answered))
-                        answered.clear()
+            answered = replayer.process(buf_c, buf_conn, buf_t, buf_raw)
             if writer is not None and answered:
-                summary.written_messages += writer.write(*_encode(encoder, answered))
-            done += len(buf_kind)
-            bar.update(done)
-            for buf in (buf_kind, buf_msg, buf_raw, buf_t):
+                summary.written_messages += writer.write(*_encode(encoder, answers, answered))
+            bar.update(replayer.done)
+            for buf in (buf_c, buf_conn, buf_t, buf_raw):
                 buf.clear()
 
-        header_type = ts.types['std_msgs/msg/Header']
-        time_type = ts.types['builtin_interfaces/msg/Time']
-        previous = {}   # connection id -> (payload after the stamp, message)
         messages = reader.messages(conns)
         try:
             while True:
@@ -952,43 +1405,25 @@ def _run(reader, summary, outputs, settings, topics, storage, csv, plot, progres
                                       f'{_why(exc)}') from None
                 if t0_ns is None:
                     t0_ns = t_ns
-                try:
-                    # Contacts often repeat but for the stamp: reuse the decoded body.
-                    payload = bytes(raw[12:]) if conn.id in c_ids else None
-                    prev = previous.get(conn.id)
-                    if prev is not None and prev[0] == payload and raw[:4] == b'\x00\x01\x00\x00':
-                        sec = int.from_bytes(raw[4:8], 'little', signed=True)
-                        nanosec = int.from_bytes(raw[8:12], 'little')
-                        msg = replace(prev[1], header=header_type(
-                            stamp=time_type(sec=sec, nanosec=nanosec),
-                            frame_id=prev[1].header.frame_id))
-                    else:
-                        msg = ts.deserialize_cdr(raw, conn.msgtype)
-                        if payload is not None:
-                            previous[conn.id] = (payload, msg)
-                except Exception as exc:
-                    raise ReplayError(
-                        f'input bag {summary.in_bag}: message {done + len(buf_kind) + 1} on '
-                        f'{conn.topic} cannot be decoded as {conn.msgtype} (corrupt?): '
-                        f'{_why(exc)}') from None
-                buf_kind.append(CONTACTS if conn.id in c_ids else EXTERNAL_WRENCH)
-                buf_msg.append(msg)
-                buf_raw.append(raw)
+                buf_c.append(conn.id in c_ids)
+                buf_conn.append(conn)
                 buf_t.append(t_ns)
-                if len(buf_kind) >= chunk:
+                buf_raw.append(raw)
+                if len(buf_raw) >= chunk:
                     flush()
-            if buf_kind:
+            if buf_raw:
                 flush()
         finally:
-            bar.close(done)
-        if done == 0:
+            bar.close(replayer.done)
+        if replayer.done == 0:
             raise ReplayError(f'input bag {summary.in_bag} has no messages on the input topics')
-        counters = pipeline.counters.as_dict()
+        counters = replayer.counters()
         summary.counters = counters
-        summary.messages = done
+        summary.messages = replayer.done
         summary.contacts_messages = counters['received_contacts']
         summary.wrench_messages = counters['received_wrench']
-        summary.batched, summary.single = answers.batched, answers.single
+        summary.batched = answers.batched + replayer.fast_answered
+        summary.single = answers.single
         if not batch:
             summary.single = counters['answered'] + counters['infeasible']
     except BaseException:
@@ -1005,18 +1440,45 @@ def _run(reader, summary, outputs, settings, topics, storage, csv, plot, progres
         series.plot(outputs.path(plot), t0_ns, settings.mu, title)
 
 
-def _encode(encoder, answered):
-    """Return ``(receive times, [normal_forces, finger 1, 2, 3 bytes])`` for the answers."""
+def _encode(encoder, answers, answered):
+    """
+    Return ``(receive times, [normal_forces, finger 1, 2, 3])`` serialised.
+
+    ``answered`` holds ``(receive ns, source)``: a ``PairResult`` of the pipeline, or
+    ``(j, stamp ns, frame)`` for member ``j`` of the chunk's batch. Each column is a
+    ``(n, size)`` byte array (one frame) or a list of bytes.
+    """
+    n = len(answered)
     t = [a[0] for a in answered]
-    forces = np.array([a[1].normal_forces for a in answered], dtype=float)
-    wrenches = np.array([a[1].friction_wrenches for a in answered], dtype=float)
-    stamps = np.array([a[1].stamp_ns for a in answered], dtype=np.int64)
-    frames = [a[1].frame_id for a in answered]
-    per_finger = [[None] * len(answered) for _ in range(3)]
-    for frame in sorted(set(frames)):
+    forces = np.empty((n, 3))
+    wrenches = np.empty((n, 3, 6))
+    stamps = np.empty(n, np.int64)
+    frames = [None] * n
+    fast_k, fast_j = [], []
+    for k, (_, src) in enumerate(answered):
+        if type(src) is tuple:
+            fast_k.append(k)
+            fast_j.append(src[0])
+            stamps[k] = src[1]
+            frames[k] = src[2]
+        else:
+            forces[k] = src.normal_forces
+            wrenches[k] = src.friction_wrenches
+            stamps[k] = src.stamp_ns
+            frames[k] = src.frame_id
+    if fast_k:
+        forces[fast_k] = answers.normal_forces[fast_j]
+        wrenches[fast_k] = answers.friction_wrenches[fast_j]
+    distinct = set(frames)
+    if len(distinct) == 1:
+        frame = frames[0]
+        return t, [encoder.normal_forces(forces)] + [
+            encoder.wrench_stamped(stamps, frame, wrenches[:, i]) for i in range(3)]
+    per_finger = [[None] * n for _ in range(3)]
+    for frame in sorted(distinct):
         sel = [k for k, f in enumerate(frames) if f == frame]
         for i in range(3):
-            raws = encoder.wrench_stamped(stamps[sel], frame, wrenches[sel, i])
+            raws = _split(encoder.wrench_stamped(stamps[sel], frame, wrenches[sel, i]))
             for k, raw in zip(sel, raws):
                 per_finger[i][k] = raw
     return t, [encoder.normal_forces(forces)] + per_finger
@@ -1025,9 +1487,182 @@ def _encode(encoder, answered):
 def _write_records(writer, conns, t, columns):
     """Write ``columns[j][k]`` on ``conns[j]`` at ``t[k]``, message by message."""
     write = writer.write
+    columns = [_split(c) for c in columns]
     for k, t_ns in enumerate(t):
         for conn, column in zip(conns, columns):
             write(conn, t_ns, column[k])
+
+
+#: The message record of an mcap file (opcode 0x05): opcode, record length, channel id,
+#: sequence, log time, publish time, then the data.
+_MCAP_MESSAGE = struct.Struct('<BQHIQQ')
+#: rosbags' mcap writer closes a chunk after the message that takes it past this size.
+_MCAP_CHUNK_SIZE = 2 ** 20
+
+
+def _write_records_mcap(writer, conns, t, columns):
+    """
+    Write like :func:`_write_records` into rosbags' mcap writer, many records at once.
+
+    The records, chunk boundaries, chunk indexes and statistics are those of
+    ``Writer.write`` called message by message (a test compares the files byte for
+    byte); the bytes of many records are built with numpy and appended in one go.
+    """
+    storage = writer.storage
+    n, m = len(t), len(conns)
+    t = np.asarray(t, dtype=np.uint64)
+    if all(isinstance(c, np.ndarray) for c in columns):
+        sizes = [c.shape[1] for c in columns]
+        dtype = []
+        for j, size in enumerate(sizes):
+            dtype += [(f'h{j}', 'V31'), (f'd{j}', f'V{size}')]
+        block = np.empty(n, np.dtype(dtype))
+        head = np.zeros(n, _MCAP_HEAD)
+        head['lt'] = t
+        head['pt'] = t
+        head['op'] = 5
+        for j, (conn, column) in enumerate(zip(conns, columns)):
+            head['len'] = 22 + sizes[j]
+            head['cid'] = conn.id
+            block[f'h{j}'] = head.view('V31')
+            block[f'd{j}'] = np.ascontiguousarray(column).view(f'V{sizes[j]}').ravel()
+        blob = block.tobytes()
+        rec = np.tile(np.array([31 + s for s in sizes], np.int64), n)
+    else:
+        columns = [_split(c) for c in columns]
+        parts, rec = [], []
+        for k in range(n):
+            tk = int(t[k])
+            for conn, column in zip(conns, columns):
+                data = column[k]
+                parts.append(_MCAP_MESSAGE.pack(5, 22 + len(data), conn.id, 0, tk, tk))
+                parts.append(data)
+                rec.append(31 + len(data))
+        blob = b''.join(parts)
+        rec = np.array(rec, np.int64)
+    cids = np.tile(np.array([c.id for c in conns]), n)
+    times = np.repeat(t.astype(np.int64), m)
+    ends = np.cumsum(rec)
+    starts = ends - rec
+    done = 0          # records written
+    while done < len(rec):
+        base = storage.chunk.bio.tell() - int(starts[done])
+        # the first record that ends past the limit closes the chunk
+        past = int(np.searchsorted(ends + base, _MCAP_CHUNK_SIZE, side='right'))
+        stop = min(max(past + 1, done + 1), len(rec))
+        seg = slice(done, stop)
+        chunk = storage.chunk
+        lo, hi = int(times[seg].min()), int(times[seg].max())
+        chunk.message_start_time = min(lo, chunk.message_start_time)
+        chunk.message_end_time = max(hi, chunk.message_end_time)
+        storage.message_start_time = min(lo, storage.message_start_time)
+        storage.message_end_time = max(hi, storage.message_end_time)
+        offsets = (starts[seg] + base).tolist()
+        seg_t = times[seg].tolist()
+        seg_c = cids[seg]
+        # channels in the order of their first record in the chunk (the index's order)
+        first = {}
+        for conn in conns:
+            sel = np.flatnonzero(seg_c == conn.id)
+            if len(sel):
+                first[int(sel[0])] = (conn.id, sel.tolist())
+        for _, (cid, sel) in sorted(first.items()):
+            chunk.msgs[cid].extend(zip([seg_t[i] for i in sel], [offsets[i] for i in sel]))
+            storage.channel_stats[cid] += len(sel)
+        chunk.bio.write(blob[int(starts[done]):int(ends[stop - 1])])
+        if chunk.bio.tell() > _MCAP_CHUNK_SIZE:
+            _mcap_close_chunk(storage)
+        done = stop
+    for conn in conns:
+        writer.counts[conn.id] += n
+    if n:
+        writer.min_timestamp = min(int(times.min()), writer.min_timestamp)
+        writer.max_timestamp = max(int(times.max()), writer.max_timestamp)
+
+
+def _mcap_close_chunk(storage):
+    """
+    Close rosbags' pending mcap chunk, as its ``close_chunk`` does, with numpy.
+
+    Writes the chunk record (0x06) and one message index record (0x07) per channel,
+    keeps the chunk index entry for the summary, and starts a new chunk. The message
+    indexes (16 bytes a message) are what takes rosbags' own version long.
+    """
+    chunk = storage.chunk
+    data = chunk.bio.getvalue()
+    packed = storage.compressor(data)
+    name = storage.compression.encode()
+    out = storage.bio
+    body = struct.pack('<QQQII', chunk.message_start_time, chunk.message_end_time, len(data),
+                       0, len(name)) + name + struct.pack('<Q', len(packed))
+    chunk_start = out.tell()
+    out.write(struct.pack('<BQ', 0x06, len(body) + len(packed)))
+    out.write(body)
+    out.write(packed)
+    chunk_end = out.tell()
+    offsets = []
+    for cid, msgs in chunk.msgs.items():
+        offsets.append(struct.pack('<HQ', cid, out.tell()))
+        index = np.array(msgs, dtype='<u8').reshape(-1, 2).tobytes()
+        out.write(struct.pack('<BQHI', 0x07, 6 + len(index), cid, len(index)))
+        out.write(index)
+    entry = BytesIO()
+    entry.write(struct.pack('<QQQQI', chunk.message_start_time, chunk.message_end_time,
+                            chunk_start, chunk_end - chunk_start, 10 * len(offsets)))
+    entry.write(b''.join(offsets))
+    entry.write(struct.pack('<QI', out.tell() - chunk_end, len(name)) + name)
+    entry.write(struct.pack('<QQ', len(packed), len(data)))
+    storage.chunks.append(entry)
+    storage.chunk = type(chunk)(2 ** 63 - 1, 0, BytesIO(), defaultdict(list))
+
+
+_MCAP_HEAD = np.dtype([('op', 'u1'), ('len', '<u8'), ('cid', '<u2'), ('seq', '<u4'),
+                       ('lt', '<u8'), ('pt', '<u8')])
+
+
+def _write_records_sqlite3(writer, conns, t, columns):
+    """Write like :func:`_write_records` into rosbags' sqlite3 writer, in one statement."""
+    m = len(conns)
+    data = [None] * (m * len(t))
+    for j, column in enumerate(columns):
+        data[j::m] = _split(column)
+    rows = zip([conn.id for conn in conns] * len(t), np.repeat(np.asarray(t, np.int64),
+                                                                m).tolist(), data)
+    writer.storage.cursor.executemany(
+        'INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)', rows)
+    for conn in conns:
+        writer.counts[conn.id] += len(t)
+    if len(t):
+        writer.min_timestamp = min(min(t), writer.min_timestamp)
+        writer.max_timestamp = max(max(t), writer.max_timestamp)
+
+
+def _batch_writer(writer):
+    """
+    Return the batched record writer for a rosbags ``Writer``, or the message-by-message one.
+
+    The batched ones append to rosbags' storage objects directly (the per-message
+    ``Writer.write`` costs ~10 us): used only for uncompressed bags whose storage has
+    exactly the attributes they update.
+    """
+    from rosbags.rosbag2.enums import CompressionMode
+    storage = getattr(writer, 'storage', None)
+    plain = getattr(writer, 'compression_mode', None) == CompressionMode.NONE
+    common = all(hasattr(writer, a) for a in ('counts', 'min_timestamp', 'max_timestamp'))
+    if plain and common and type(storage).__name__ == 'McapWriter' and all(
+            hasattr(storage, a) for a in ('bio', 'chunk', 'chunks', 'channel_stats',
+                                          'compression', 'compressor', 'message_start_time',
+                                          'message_end_time')) and all(
+            hasattr(storage.chunk, a) for a in ('bio', 'msgs', 'message_start_time',
+                                                'message_end_time')):
+        return _write_records_mcap
+    if plain and common and type(storage).__name__ == 'Sqlite3Writer' and hasattr(
+            getattr(storage, 'cursor', None), 'executemany'):
+        # a larger page cache for the inserts (the index on timestamp); the file is the
+        # same
+        storage.cursor.execute('PRAGMA cache_size=-65536')
+        return _write_records_sqlite3
+    return _write_records
 
 
 def _open_writer(path, storage, topics):
@@ -1043,16 +1678,19 @@ def _open_writer(path, storage, topics):
 class _OutputBag:
     """The output bag: a rosbags Writer with the node's output connections."""
 
-    def __init__(self, path, storage, topics):
+    def __init__(self, path, storage, topics, batched=True):
         self._writer, self._conns = _open_writer(path, storage, topics)
+        self._write = _batch_writer(self._writer) if batched else _write_records
 
     def write(self, t, columns):
         """Write one batch (see :func:`_write_records`); return the number of messages."""
-        _write_records(self._writer, self._conns, t, columns)
+        self._write(self._writer, self._conns, t, columns)
         return len(t) * len(columns)
 
     def close(self):
         """Finish the bag (writes metadata.yaml)."""
+        if self._write is _write_records_mcap and self._writer.storage.chunk.bio.tell():
+            _mcap_close_chunk(self._writer.storage)
         self._writer.close()
 
     def abort(self):

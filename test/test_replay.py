@@ -15,6 +15,8 @@ import uuid
 from geometry_msgs.msg import PoseArray, WrenchStamped
 from grasp_friction_node import cli, Grasp, SingularGraspError
 from grasp_friction_node import messages as gm
+from grasp_friction_node import pipeline
+from grasp_friction_node import replay as replay_module
 from grasp_friction_node.node import GraspFrictionNode
 from grasp_friction_node.replay import read_outputs, replay, ReplayError, Topics
 from grasp_friction_node.scenario import generate, quaternion_from_z_axis, write_bag
@@ -24,7 +26,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 from sensor_msgs.msg import PointCloud2
@@ -518,3 +520,241 @@ def test_bad_parameters_and_nothing_to_write(scenario_bags, tmp_path, capsys):
     msg = run_bad(['replay', str(scenario_bags / 'mcap')], capsys)
     assert 'nothing to write' in msg
     assert_nothing_left(tmp_path, 'out')
+
+
+# -- the fast paths: the same as rosbags, the same as the pipeline ------------------------
+
+def wrench_variants():
+    """Return rosbags WrenchStamped messages of every frame length and odd values."""
+    rng = np.random.default_rng(7)
+    out = []
+    for n in range(0, 13):
+        frame = 'abcdefghijklm'[:n]
+        stamp = int(rng.integers(0, 2 ** 31)) * 1_000_000_000 + int(rng.integers(0, 10 ** 9))
+        out.append(wrench(rng.normal(size=6) * 10.0 ** rng.integers(-3, 4), stamp, frame))
+    out.append(wrench([float('nan'), 1, 2, 3, 4, float('inf')], 5, 'object'))
+    out.append(wrench([-0.0, 1e-310, -1e308, 3, 4, 5], 0, 'wörld/ünïcode'))
+    m = wrench([1, 2, 3, 4, 5, 6], 0, 'object')
+    m.header.stamp.sec, m.header.stamp.nanosec = -7, 1_999_999_999   # not a valid stamp
+    out.append(m)
+    return out
+
+
+def test_wrench_decoder_equals_rosbags():
+    msgs = wrench_variants()
+    raws = [bytes(TS.serialize_cdr(m, WRENCH)) for m in msgs]
+    # Fast-CDR's bytes (its alignment padding is not zero) decode the same
+    raws += [bytes(serialize_message(deserialize_message(r, WrenchStamped))) for r in raws[:13]]
+    # other layouts are left to rosbags: big-endian, trailing bytes, truncated, garbage
+    other = [bytes(TS.serialize_cdr(msgs[3], WRENCH, little_endian=False)),
+             raws[3] + b'\0\0\0', raws[4][:-8], raws[5][:15], b'\x00\x01\x00\x00' * 20]
+    dec = replay_module.decode_wrench_stamped(raws + other)
+    assert dec.decoded.tolist() == [True] * len(raws) + [False] * len(other)
+    for k, raw in enumerate(raws):
+        m = TS.deserialize_cdr(raw, WRENCH)
+        f, q = m.wrench.force, m.wrench.torque
+        np.testing.assert_array_equal(dec.values[k], [f.x, f.y, f.z, q.x, q.y, q.z])
+        assert (dec.sec[k], dec.nanosec[k]) == (m.header.stamp.sec, m.header.stamp.nanosec)
+        assert dec.frames[k] == m.header.frame_id
+        accepted = True
+        try:
+            gm.wrench_from_msg(m)
+        except gm.MessageError:
+            accepted = False
+        assert dec.valid[k] == accepted     # what the pipeline accepts
+        if accepted:
+            assert dec.stamp_ns[k] == gm.wrench_from_msg(m).stamp_ns
+    assert np.isnan(dec.values[len(raws):]).all()
+
+
+@pytest.mark.parametrize('contacts_type', ['pose_array', 'point_cloud2'])
+def test_header_stamp_of_contacts_equals_rosbags(contacts_type):
+    make = point_cloud if contacts_type == 'point_cloud2' else pose_array
+    msgtype = CLOUD if contacts_type == 'point_cloud2' else POSE_ARRAY
+    sc = generate(**GENTLE)
+    for stamp, frame in ((0, 'object'), (1_234_567_890_987_654_321, ''), (5, 'a/b/c/d')):
+        msg = make(sc.points, sc.normals, stamp, frame)
+        raw = bytes(TS.serialize_cdr(msg, msgtype))
+        assert replay_module.header_stamp(raw) == (msg.header.stamp.sec,
+                                                   msg.header.stamp.nanosec)
+        assert replay_module.header_stamp(bytes(TS.serialize_cdr(
+            msg, msgtype, little_endian=False))) is None
+
+
+def test_output_encoder_is_byte_exact_with_rosbags():
+    rng = np.random.default_rng(3)
+    for joints in (('finger_1', 'finger_2', 'finger_3'), ('t', 'index', 'a_long_joint_name')):
+        enc = replay_module._Encoder(TS, joints)
+        layout = gm.normal_forces_layout(TYPES, joints)
+        forces = rng.normal(size=(50, 3)) * 30
+        forces[0] = [-0.0, float('inf'), 5e-324]
+        rows = replay_module._split(enc.normal_forces(forces))
+        for f, raw in zip(forces, rows):
+            assert raw == bytes(TS.serialize_cdr(gm.build_normal_forces(TYPES, layout, f),
+                                                 'std_msgs/msg/Float64MultiArray'))
+    for frame in ('', 'o', 'object', 'seven77', 'eight888', 'a/much/longer/frame_id'):
+        stamps = rng.integers(0, 2 ** 31 * 10 ** 9, size=20)
+        w = rng.normal(size=(20, 6))
+        rows = replay_module._split(enc.wrench_stamped(stamps, frame, w))
+        for s, v, raw in zip(stamps, w, rows):
+            assert raw == bytes(TS.serialize_cdr(wrench(v, int(s), frame), WRENCH))
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_batched_bag_writer_equals_rosbags_message_by_message(tmp_path, storage):
+    """The batched writer's files equal rosbags' ``Writer.write`` ones, byte for byte."""
+    enc = replay_module._Encoder(TS, ('a', 'b', 'c'))
+    rng = np.random.default_rng(1)
+    topics = [('/normal_forces', 'std_msgs/msg/Float64MultiArray')] + [
+        (f'/friction_wrench/finger_{i}', WRENCH) for i in (1, 2, 3)]
+    batches, k = [], 0
+    for size in (1, 7, 4000, 1, 2500, 3000):     # ~3.9 MB: several mcap chunks
+        t = (1_700_000_000_000_000_000 + 1000 * np.arange(k, k + size)).tolist()
+        k += size
+        stamps = np.array(t) - 5
+        w = rng.normal(size=(size, 3, 6))
+        columns = [enc.normal_forces(rng.normal(size=(size, 3)))]
+        columns += [enc.wrench_stamped(stamps, 'object', w[:, i]) for i in range(3)]
+        if size == 2500:     # two frames: columns of bytes
+            columns[1:] = [replay_module._split(c) for c in columns[1:]]
+            for i in range(3):
+                columns[i + 1][::3] = replay_module._split(
+                    enc.wrench_stamped(stamps[::3], 'tool0_other', w[::3, i]))
+        batches.append((t, columns))
+    for batched in (False, True):
+        bag = replay_module._OutputBag(tmp_path / str(batched) / 'bag', storage, topics,
+                                       batched=batched)
+        assert (bag._write is replay_module._write_records) == (not batched)
+        for t, columns in batches:
+            bag.write(t, columns)
+        bag.close()
+    a, b = tmp_path / 'False' / 'bag', tmp_path / 'True' / 'bag'
+    names = sorted(p.name for p in a.iterdir())
+    assert names == sorted(p.name for p in b.iterdir())
+    for name in names:
+        if name.endswith('.db3'):
+            import sqlite3
+            rows = [sqlite3.connect(d / name).execute(
+                'SELECT id, topic_id, timestamp, data FROM messages ORDER BY id').fetchall()
+                for d in (a, b)]
+            assert rows[0] == rows[1] and len(rows[0]) == 4 * k
+        else:
+            assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    got = read_outputs(b, Topics(friction_wrench='/friction_wrench/finger_'))
+    assert len(got['normal_forces']) == k
+
+
+def test_pair_chunk_equals_pair_events():
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        n = int(rng.integers(1, 40))
+        is_c = rng.random(n) < rng.random()
+        stamps = rng.integers(0, 5, size=n) * 10 - rng.integers(0, 2, size=n) * 7
+        stamps[rng.random(n) < 0.2] = 0
+        tol = int(rng.integers(0, 25))
+        kinds = [pipeline.CONTACTS if c else pipeline.EXTERNAL_WRENCH for c in is_c]
+        want = pipeline.pair_events(zip(kinds, stamps.tolist()), tol)
+        cut = int(rng.integers(0, n + 1))     # as two chunks, the state carried over
+        last = {}
+        for part in (slice(0, cut), slice(cut, n)):
+            ci, wi, answered, waiting, stamp = replay_module.pair_chunk(
+                is_c[part], stamps[part], tol, last.get(True), last.get(False))
+            off = part.start
+            for k in range(len(ci)):
+                p = want[off + k]
+                assert answered[k] == (p.outcome == pipeline.ANSWERED)
+                assert waiting[k] == (p.outcome == pipeline.WAITING)
+                for got, ref in ((ci[k], p.contacts_index), (wi[k], p.wrench_index)):
+                    assert (got == -2) == (ref is None)
+                    assert got < 0 or got + off == ref
+                    assert got != -1 or ref < off
+                if not waiting[k]:
+                    assert stamp[k] == p.stamp_ns
+            for c in (True, False):
+                sel = np.flatnonzero(is_c[part] == c)
+                if len(sel):
+                    last[c] = int(stamps[part][sel[-1]])
+
+
+def random_items(seed, contacts_type='pose_array', n=160):
+    """
+    Return a random stream of every kind of message and event the pipeline knows.
+
+    Repeated, moved, collinear, singular and static (stamp 0) contacts; NaN, stale,
+    other-frame and badly stamped wrenches; other frames for contacts; messages in
+    big-endian CDR or with trailing bytes (not the replay's fixed layout); loads
+    beyond the force limit. Each is a raw CDR message, in arrival order.
+    """
+    rng = np.random.default_rng(seed)
+    sc = generate(duration=0.4, rate=100.0, contacts_rate=25.0, seed=seed, tilt_deg=20.0,
+                  shake_accel=3.0)
+    make = point_cloud if contacts_type == 'point_cloud2' else pose_array
+    msgtype = CLOUD if contacts_type == 'point_cloud2' else POSE_ARRAY
+    line = np.array([[0.0, 0, 0], [0.01, 0, 0], [0.02, 0, 0]])
+    geometries = [(sc.points, sc.normals), (sc.points * 1.01, sc.normals),
+                  (line, sc.normals), singular_geometry()]
+    stamp = 1_000_000_000
+    items, g, t, n_contacts = [], 0, 0, 0
+    for k in range(n):
+        t += int(rng.integers(1, 3_000_000))
+        stamp += int(rng.integers(0, 20_000_000))
+        r = rng.random()
+        frame = 'object' if rng.random() > 0.04 else 'tool0'
+        little = rng.random() > 0.05
+        if r < 0.25:
+            if rng.random() < 0.3:
+                g = int(rng.choice(4, p=[0.4, 0.3, 0.15, 0.15]))
+            n_contacts += 1
+            g = {10: 3, 13: 0}.get(n_contacts, g)     # contacts 10 to 12 are singular
+            s = 0 if rng.random() < 0.05 else stamp - int(rng.integers(0, 10_000_000))
+            msg = make(*geometries[g], s, frame)
+            if rng.random() < 0.03:
+                msg.header.stamp.nanosec = 1_500_000_000
+            raw = bytes(TS.serialize_cdr(msg, msgtype, little_endian=little))
+            items.append(('/contacts', msgtype, t, raw))
+        else:
+            load = sc.wrenches[k % len(sc.wrenches)].copy()
+            x = rng.random()
+            if x < 0.03:
+                load[1] = float('nan')
+            elif x < 0.06:
+                load *= 60.0                     # beyond max_normal_force
+            s = stamp - int(rng.integers(0, 10_000_000 if rng.random() > 0.05 else 90_000_000))
+            msg = wrench(load, s, frame)
+            if rng.random() < 0.02:
+                msg.header.stamp.nanosec = 2_000_000_000
+            raw = bytes(TS.serialize_cdr(msg, WRENCH, little_endian=little))
+            if rng.random() < 0.03:
+                raw += b'\0\0'                   # what rosbags accepts, the replay does not
+            items.append(('/external_wrench', WRENCH, t, raw))
+    return items
+
+
+@pytest.mark.parametrize('seed,contacts_type', [(1, 'pose_array'), (2, 'pose_array'),
+                                                (3, 'point_cloud2')])
+def test_fast_path_equals_the_pipeline_alone(tmp_path, seed, contacts_type):
+    """
+    The replay's fast path gives what feeding every message to the pipeline gives.
+
+    ``batch=False`` is the node's own logic (test_replay_equals_live_node_* check it
+    against the live node); infeasible pairs publish ``max_force``, which is unique.
+    """
+    items = random_items(seed, contacts_type)
+    bag = write_messages(tmp_path / 'in', items)
+    settings = cli_settings(['--on-infeasible', 'max_force', '--contacts-type', contacts_type,
+                             '--stamp-tolerance', '0.03'])
+    ref = replay(bag, tmp_path / 'ref', settings=settings, batch=False)
+    want = read_outputs(tmp_path / 'ref')
+    c = ref.counters
+    assert min(c['answered'], c['stale'], c['invalid'], c['frame_mismatch'],
+               c['singular'], c['infeasible_solves']) >= 1, c
+    for chunk in (5, 8192):
+        s = replay(bag, tmp_path / f'fast{chunk}', settings=settings, chunk=chunk)
+        got = read_outputs(tmp_path / f'fast{chunk}')
+        assert s.counters == c
+        assert s.batched > s.single
+        for key in ('time_ns', 'friction_stamp_ns'):
+            assert got[key].tolist() == want[key].tolist()
+        for key in ('normal_forces', 'friction_wrenches'):
+            np.testing.assert_allclose(got[key], want[key], rtol=0, atol=1e-9)
+        assert got['frame_id'] == want['frame_id']
