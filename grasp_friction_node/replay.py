@@ -1626,8 +1626,8 @@ def _write_records_sqlite3(writer, conns, t, columns):
     data = [None] * (m * len(t))
     for j, column in enumerate(columns):
         data[j::m] = _split(column)
-    rows = zip([conn.id for conn in conns] * len(t), np.repeat(np.asarray(t, np.int64),
-                                                                m).tolist(), data)
+    times = np.repeat(np.asarray(t, np.int64), m).tolist()
+    rows = zip([conn.id for conn in conns] * len(t), times, data)
     writer.storage.cursor.executemany(
         'INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)', rows)
     for conn in conns:
