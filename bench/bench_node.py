@@ -7,7 +7,7 @@ localhost discovery:
 - the system under test: either a bare *echo* node (subscribes
   ``external_wrench``, publishes ``normal_forces = [f_x, f_y, f_z]``, the same
   executor and QoS as the real node) or the installed ``grasp_friction_node``
-  executable started with ``--params-file config/params.yaml``;
+  executable started with ``--executor KIND --params-file config/params.yaml``;
 - a *publisher* process: fixed contacts (the paper's Example 2, stamped 0:
   static), then the wrench at 1 kHz for ``--seconds`` (after one second of
   warm-up that is not counted), each stamped with its publication time;
@@ -19,7 +19,12 @@ answers are matched to wrenches by value: message ``k`` carries the weight
 ``5 + 0.0004 k`` N, and the answer's forces identify it (for the node, by
 nearest neighbour among the library's answers to every ``k``).
 
-Run: ``.venv/bin/python bench/bench_node.py [--seconds 10] [--rounds 1]``.
+Every process spins the same kind of executor (``--executor``: ``events``,
+``single`` or ``both``, the default, which measures each kind in turn, round
+by round), built by the node's own ``make_executor``.
+
+Run: ``.venv/bin/python bench/bench_node.py [--seconds 10] [--rounds 1]
+[--executor both]``.
 """
 
 import argparse
@@ -46,6 +51,8 @@ WARMUP = 1.0
 BASE, STEP = 5.0, 0.0004
 #: The node's own diagnostics counters printed after each run.
 COUNTERS = ('received_wrench', 'answered', 'dropped_wrench', 'stale', 'invalid', 'error')
+#: The issue's targets: answered [%], median and p99 latency [ms], median above echo [ms].
+TARGETS = {'answered_pct': 99.9, 'median_ms': 1.0, 'p99_ms': 3.0, 'above_echo_ms': 0.3}
 
 
 def load(k):
@@ -111,11 +118,12 @@ def run_publisher(seconds, out, contacts):
     rclpy.try_shutdown()
 
 
-def run_echo():
+def run_echo(executor):
     """Run the bare echo node: ``external_wrench`` -> ``normal_forces`` = force part."""
-    import rclpy
     from geometry_msgs.msg import WrenchStamped
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from grasp_friction_node.node import make_executor, spin
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
     from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64MultiArray
     rclpy.init()
@@ -130,18 +138,19 @@ def run_echo():
         pub.publish(out)
 
     node.create_subscription(WrenchStamped, 'external_wrench', echo, qos)
-    ex = SingleThreadedExecutor()
+    ex = make_executor(executor)
     ex.add_node(node)
     try:
-        ex.spin()
+        spin(ex)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
 
 
-def node_command():
+def node_command(executor):
     """Return the command starting the installed node with the params file."""
     exe = Path(sys.executable).parent / 'grasp_friction_node'
     if not exe.exists():
@@ -149,20 +158,20 @@ def node_command():
         if found is None:
             raise SystemExit('grasp_friction_node is not installed (scripts/setup_venv.sh)')
         exe = Path(found)
-    return [str(exe), '--ros-args', '--params-file', str(PARAMS)]
+    return [str(exe), '--executor', executor, '--ros-args', '--params-file', str(PARAMS)]
 
 
-def measure(sut, seconds, env):
+def measure(sut, seconds, env, executor):
     """Run one measurement; return sent ``(k, t_ns)``, answers, CPU [s], last diagnostics."""
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.executors import SingleThreadedExecutor
+    from grasp_friction_node.node import make_executor
+    import rclpy
     from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64MultiArray
     if sut == 'echo':
-        cmd = [sys.executable, __file__, '--role', 'echo']
+        cmd = [sys.executable, __file__, '--role', 'echo', '--executor', executor]
     else:
-        cmd = node_command()
+        cmd = node_command(executor)
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, 'sent.npy')
         sut_proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL,
@@ -181,20 +190,24 @@ def measure(sut, seconds, env):
                     diag.update({kv.key: kv.value for kv in st.values})
 
         node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
-        # wakes spin_once() at 10 Hz: a spin_once(timeout) builds a timer on every call
-        node.create_timer(0.1, lambda: None)
-        ex = SingleThreadedExecutor(context=context)
+        if executor == 'single':
+            # wakes spin_once() at 10 Hz: its spin_once(timeout) builds a timer on every call
+            node.create_timer(0.1, lambda: None)
+            timeout = None
+        else:
+            timeout = 0.1   # the EventsExecutor waits for this without a timer
+        ex = make_executor(executor, context)
         ex.add_node(node)
         pub_cmd = [sys.executable, __file__, '--role', 'publisher', '--seconds', str(seconds),
                    '--out', out] + (['--contacts'] if sut == 'node' else [])
         pub_proc = subprocess.Popen(pub_cmd, env=env)
         try:
             while pub_proc.poll() is None:
-                ex.spin_once()
+                ex.spin_once(timeout_sec=timeout)
             cpu = _cpu_seconds(sut_proc.pid)
             end = time.monotonic() + 1.5   # the last answers and one more diagnostics report
             while time.monotonic() < end:
-                ex.spin_once()
+                ex.spin_once(timeout_sec=timeout)
         finally:
             sut_proc.send_signal(signal.SIGINT)
             try:
@@ -259,7 +272,9 @@ def main(argv=None):
     """Parse the arguments; run a role, or the whole benchmark and print its table."""
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--seconds', type=float, default=10.0, help='measured seconds per run')
-    ap.add_argument('--rounds', type=int, default=1, help='echo/node pairs to run')
+    ap.add_argument('--rounds', type=int, default=1, help='echo/node pairs to run per executor')
+    ap.add_argument('--executor', choices=['events', 'single', 'both'], default='both',
+                    help='executor of every process (both: each in turn; default)')
     ap.add_argument('--role', choices=['bench', 'publisher', 'echo'], default='bench')
     ap.add_argument('--out', help=argparse.SUPPRESS)
     ap.add_argument('--contacts', action='store_true', help=argparse.SUPPRESS)
@@ -268,49 +283,72 @@ def main(argv=None):
     if args.role == 'publisher':
         return run_publisher(args.seconds, args.out, args.contacts)
     if args.role == 'echo':
-        return run_echo()
+        return run_echo('events' if args.executor == 'both' else args.executor)
+    executors = ['events', 'single'] if args.executor == 'both' else [args.executor]
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                ROS_DOMAIN_ID=os.environ.get('BENCH_DOMAIN_ID', str(random.randint(120, 200))))
     os.environ.update(env)
     rows = []
-    load_before = os.getloadavg()[0]
+    load_before = os.getloadavg()
     for _ in range(args.rounds):
-        for sut in ('echo', 'node'):
-            sent, got, cpu, diag = measure(sut, args.seconds, env)
-            recv, rel_err = match(sut, sent, got)
-            answered = recv >= 0
-            lat = (recv[answered] - sent[answered, 1]) * 1e-6
-            rows.append({
-                'sut': sut, 'sent': int(len(sent)), 'answered': int(answered.sum()),
-                'answered_pct': 100.0 * answered.mean(),
-                'median_ms': float(np.median(lat)) if lat.size else float('nan'),
-                'p90_ms': float(np.percentile(lat, 90)) if lat.size else float('nan'),
-                'p99_ms': float(np.percentile(lat, 99)) if lat.size else float('nan'),
-                'max_ms': float(lat.max()) if lat.size else float('nan'),
-                'match_error': rel_err,
-                # CPU of the node under test over its whole life, per measured message
-                'cpu_ms_per_msg': 1e3 * cpu / len(sent),
-                'node_counters': {k: diag[k] for k in COUNTERS if k in diag}})
-    echo_median = np.median([r['median_ms'] for r in rows if r['sut'] == 'echo'])
-    print(f'{args.seconds:g} s at {RATE:g} Hz per run, ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}, '
-          f'{os.cpu_count()} CPUs, load average {load_before:.2f} before and '
-          f'{os.getloadavg()[0]:.2f} after (1 min)')
-    print('| node | sent | answered | median ms | p90 ms | p99 ms | max ms | median above echo '
-          '| CPU ms/msg |')
-    print('|---|---|---|---|---|---|---|---|---|')
+        for executor in executors:
+            for sut in ('echo', 'node'):
+                rows.append(_row(sut, executor, *measure(sut, args.seconds, env, executor)))
+    load_after = os.getloadavg()
+    echo_median = {e: float(np.median([r['median_ms'] for r in rows
+                                       if r['sut'] == 'echo' and r['executor'] == e]))
+                   for e in executors}
     for r in rows:
-        above = r['median_ms'] - echo_median
-        print(f"| {r['sut']} | {r['sent']} | {r['answered_pct']:.2f} % | {r['median_ms']:.3f} | "
-              f"{r['p90_ms']:.3f} | {r['p99_ms']:.3f} | {r['max_ms']:.3f} | "
-              f"{'' if r['sut'] == 'echo' else f'{above:+.3f} ms'} | "
-              f"{r['cpu_ms_per_msg']:.3f} |")
+        if r['sut'] == 'node':
+            r['above_echo_ms'] = r['median_ms'] - echo_median[r['executor']]
+    print(f'{args.seconds:g} s at {RATE:g} Hz per run, ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}, '
+          f'{os.cpu_count()} CPUs, load average (1/5/15 min) '
+          f'{"/".join(f"{x:.2f}" for x in load_before)} before and '
+          f'{"/".join(f"{x:.2f}" for x in load_after)} after')
+    print('| executor | node | sent | answered | median ms | p90 ms | p99 ms | max ms '
+          '| median above echo | CPU ms/msg |')
+    print('|---|---|---|---|---|---|---|---|---|---|')
+    for r in rows:
+        above = f"{r['above_echo_ms']:+.3f} ms" if 'above_echo_ms' in r else ''
+        print(f"| {r['executor']} | {r['sut']} | {r['sent']} | {r['answered_pct']:.2f} % | "
+              f"{r['median_ms']:.3f} | {r['p90_ms']:.3f} | {r['p99_ms']:.3f} | "
+              f"{r['max_ms']:.3f} | {above} | {r['cpu_ms_per_msg']:.3f} |")
+    print('("median above echo": against the median of the echo medians of the same executor)')
     for r in rows:
         if r['node_counters']:
-            print(f"node's own counters ({r['sut']}):",
+            print(f"node's own counters ({r['executor']}):",
                   ', '.join(f'{k} {v}' for k, v in r['node_counters'].items()))
+    for r in rows:
+        if r['sut'] == 'node':
+            missed = [k for k, limit in TARGETS.items()
+                      if (r[k] < limit if k == 'answered_pct' else r[k] > limit)]
+            print(f"targets ({r['executor']}): "
+                  + ('met' if not missed else 'not met: ' + ', '.join(missed)))
     if args.json:
-        Path(args.json).write_text(json.dumps(rows, indent=2))
+        Path(args.json).write_text(json.dumps(
+            {'load_average_before': load_before, 'load_average_after': load_after,
+             'rows': rows}, indent=2))
     return 0
+
+
+def _row(sut, executor, sent, got, cpu, diag):
+    """Return one table row from :func:`measure`'s results."""
+    recv, rel_err = match(sut, sent, got)
+    answered = recv >= 0
+    lat = (recv[answered] - sent[answered, 1]) * 1e-6
+
+    def stat(f):
+        return float(f(lat)) if lat.size else float('nan')
+
+    return {
+        'executor': executor, 'sut': sut, 'sent': int(len(sent)),
+        'answered': int(answered.sum()), 'answered_pct': 100.0 * answered.mean(),
+        'median_ms': stat(np.median), 'p90_ms': stat(lambda x: np.percentile(x, 90)),
+        'p99_ms': stat(lambda x: np.percentile(x, 99)), 'max_ms': stat(np.max),
+        'match_error': rel_err,
+        # CPU of the process under test over its whole life, per measured message
+        'cpu_ms_per_msg': 1e3 * cpu / len(sent),
+        'node_counters': {k: diag[k] for k in COUNTERS if k in diag}}
 
 
 if __name__ == '__main__':

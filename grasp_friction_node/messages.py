@@ -357,7 +357,8 @@ def wrench_from_msg(msg):
     """
     f, m = msg.wrench.force, msg.wrench.torque
     values = (f.x, f.y, f.z, m.x, m.y, m.z)
-    if not all(math.isfinite(v) for v in values):
+    # map, not a generator: this runs for every wrench, at up to 1 kHz in the node
+    if not all(map(math.isfinite, values)):
         raise MessageError(f'WrenchStamped: wrench {list(values)} is not finite')
     return Wrench(np.array(values, dtype=float), msg.header.frame_id,
                   stamp_to_ns(msg.header.stamp))

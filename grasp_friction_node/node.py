@@ -17,8 +17,15 @@ publishes. Topics (relative, so they remap; see ``docs/node.md``):
 No callback raises and nothing non-finite is published: bad input is logged
 (throttled, one throttle per kind of problem), counted and reported on
 ``/diagnostics``.
+
+The executable spins the node in rclpy's ``EventsExecutor`` by default
+(``--executor single`` picks the ``SingleThreadedExecutor``), see
+:func:`make_executor`.
 """
 
+import argparse
+import gc
+import inspect
 from pathlib import Path
 import sys
 import threading
@@ -40,6 +47,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
@@ -49,6 +57,10 @@ NODE_NAME = 'grasp_friction_node'
 LOG_THROTTLE = 2.0
 #: Facets of a drawn friction cone.
 CONE_FACETS = 8
+#: Executors :func:`make_executor` builds; the first is the executable's default.
+EXECUTORS = ('events', 'single')
+#: Longest wait of one ``spin_once`` in :func:`spin` [s].
+SPIN_TIMEOUT = 0.1
 
 _ROS_TYPES = {
     'double': ParameterType.PARAMETER_DOUBLE,
@@ -88,6 +100,82 @@ def parameter_descriptor(spec):
         d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
                                         step=1)]
     return d
+
+
+def make_executor(kind='events', context=None):
+    """
+    Return an rclpy executor: ``'events'`` or ``'single'`` (see :data:`EXECUTORS`).
+
+    ``events`` is ``rclpy.experimental.EventsExecutor``: it dispatches from
+    the middleware's callbacks in C++ instead of rebuilding a wait set in
+    Python for every message, which at 1 kHz is most of the CPU a message
+    costs. Spin it with :func:`spin`, not its own ``spin()``. An rclpy
+    without it (Jazzy before 7.1.4) gets the ``SingleThreadedExecutor``,
+    with a warning.
+
+    Raises
+    ------
+    ValueError
+        For another ``kind``.
+
+    """
+    if kind not in EXECUTORS:
+        raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}, got {kind!r}")
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            print(f'{NODE_NAME}: this rclpy has no EventsExecutor; using the '
+                  'SingleThreadedExecutor', file=sys.stderr)
+        else:
+            return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def spin(executor, context=None):
+    """
+    Spin ``executor`` until ``context`` (default: rclpy's) shuts down.
+
+    The ``EventsExecutor`` of rclpy 7.1.6 (the Jazzy wheels) never
+    dispatches anything from its ``spin()`` and ignores SIGINT there, so it
+    is spun with ``spin_once(timeout)``; the timeout only bounds how soon
+    a shutdown is noticed.
+
+    Raises
+    ------
+    KeyboardInterrupt, rclpy.executors.ExternalShutdownException
+        As the executor's own ``spin()`` does, on SIGINT / SIGTERM.
+
+    """
+    if isinstance(executor, SingleThreadedExecutor):
+        executor.spin()
+        return
+    context = rclpy.get_default_context() if context is None else context
+    while context.ok():
+        executor.spin_once(timeout_sec=SPIN_TIMEOUT)
+
+
+class _WithInfo:
+    """
+    Give a ``(msg, info)`` subscription callback to either executor.
+
+    rclpy passes the message info when the callback's signature takes two
+    arguments. The ``SingleThreadedExecutor`` then calls ``cb(msg, info)``,
+    but the ``EventsExecutor`` (rclpy 7.1.6) calls ``cb((msg, info))``;
+    this accepts both.
+    """
+
+    __signature__ = inspect.Signature([
+        inspect.Parameter('msg', inspect.Parameter.POSITIONAL_ONLY),
+        inspect.Parameter('info', inspect.Parameter.POSITIONAL_ONLY)])
+
+    def __init__(self, callback):
+        self._callback = callback
+
+    def __call__(self, msg, info=None):
+        if info is None:
+            msg, info = msg
+        self._callback(msg, info)
 
 
 def _ros_value(spec, value):
@@ -159,10 +247,10 @@ class GraspFrictionNode(Node):
                                                event_callbacks=quiet)
         contacts_type = PointCloud2 if settings.contacts_type == 'point_cloud2' else PoseArray
         self._subs = {
-            CONTACTS: self.create_subscription(contacts_type, 'contacts', self._on_contacts,
-                                               qos_in),
+            CONTACTS: self.create_subscription(contacts_type, 'contacts',
+                                               _WithInfo(self._on_contacts), qos_in),
             EXTERNAL_WRENCH: self.create_subscription(WrenchStamped, 'external_wrench',
-                                                      self._on_wrench, qos_in)}
+                                                      _WithInfo(self._on_wrench), qos_in)}
         self._last_seq = {CONTACTS: None, EXTERNAL_WRENCH: None}
         #: Messages lost before the node read them (queue overflow), per input.
         self.dropped = {CONTACTS: 0, EXTERNAL_WRENCH: 0}
@@ -282,21 +370,24 @@ class GraspFrictionNode(Node):
         msg = self._forces_msg
         msg.data = result.normal_forces.tolist()
         self._pub_forces.publish(msg)
-        sec, nanosec = ns_to_sec_nanosec(result.stamp_ns)
-        for pub, msg, w in zip(self._pub_friction, self._friction_msgs,
-                               result.friction_wrenches.tolist()):
+        stamp = None
+        for pub, msg, i in zip(self._pub_friction, self._friction_msgs, range(3)):
             if not pub.get_subscription_count():
                 continue
-            stamp = msg.header.stamp
-            stamp.sec, stamp.nanosec = sec, nanosec
+            if stamp is None:
+                stamp = ns_to_sec_nanosec(result.stamp_ns)
+                wrenches = result.friction_wrenches.tolist()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
             msg.header.frame_id = result.frame_id
             f, m = msg.wrench.force, msg.wrench.torque
-            f.x, f.y, f.z, m.x, m.y, m.z = w
+            f.x, f.y, f.z, m.x, m.y, m.z = wrenches[i]
             pub.publish(msg)
         settings = self._pipeline.settings
-        if settings.publish_markers and self._pub_markers.get_subscription_count():
+        if settings.publish_markers:
+            # the clock before the subscriber count: it is the cheaper check
             now = time.monotonic()
-            if now - self._last_markers >= 1.0 / settings.markers_rate:
+            if (now - self._last_markers >= 1.0 / settings.markers_rate
+                    and self._pub_markers.get_subscription_count()):
                 self._last_markers = now
                 header = build_header(self._types, result.stamp_ns, result.frame_id)
                 self._pub_markers.publish(self.markers(result, header))
@@ -393,21 +484,46 @@ def _fill(points, values):
         pt.x, pt.y, pt.z = x, y, z
 
 
+def parse_options(args=None):
+    """
+    Return the executable's own options from ``args`` (default ``sys.argv``).
+
+    ROS arguments (``--ros-args ...``) are left to rclpy; the rest is
+    ``[--executor {events,single}]``. A bad option exits with code 2 and
+    the usage.
+    """
+    argv = remove_ros_args(sys.argv if args is None else list(args))
+    parser = argparse.ArgumentParser(
+        prog=NODE_NAME, description='Minimum normal forces of a three-finger grasp '
+        '(parameters and topics: docs/node.md).')
+    parser.add_argument('--executor', choices=EXECUTORS, default=EXECUTORS[0],
+                        help='rclpy executor to spin in (default: %(default)s)')
+    return parser.parse_args(argv[1:])
+
+
 def main(args=None):
     """Run the node until shutdown (Ctrl-C / SIGTERM); return the exit code."""
+    options = parse_options(args)
     rclpy.init(args=args)
-    node = None
+    node = executor = None
     try:
         node = GraspFrictionNode()
-        executor = SingleThreadedExecutor()
+        executor = make_executor(options.executor)
         executor.add_node(node)
-        executor.spin()
+        node.get_logger().info(f'spinning in the {type(executor).__name__}')
+        # the start-up objects (modules, messages, the solver's tables) are permanent:
+        # keep the collector from rescanning them, a pause of ~1 ms at 1 kHz
+        gc.freeze()
+        spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as exc:  # bad start-up parameters: say why, stop
         print(f'{NODE_NAME}: {exc}', file=sys.stderr)
         return 1
     finally:
+        # the executor first: the EventsExecutor holds callbacks into the node's handles
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -21,13 +21,14 @@ from geometry_msgs.msg import Pose, PoseArray, WrenchStamped
 from grasp_friction_node import Grasp
 from grasp_friction_node.messages import contacts_from_pose_array, point_cloud2_data
 from grasp_friction_node.messages import point_cloud2_fields, slip_colour
-from grasp_friction_node.node import GraspFrictionNode
+from grasp_friction_node.node import _WithInfo, EXECUTORS, GraspFrictionNode, make_executor
+from grasp_friction_node.node import parse_options, spin
 from grasp_friction_node.pipeline import Settings
 from grasp_friction_node.scenario import quaternion_from_z_axis
 import numpy as np
 import pytest
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
@@ -116,7 +117,8 @@ def wrench_array(msg):
 class Client:
     """Publishers of the node's inputs and recorders of all its outputs, in one namespace."""
 
-    def __init__(self, context, namespace, contacts_type=PoseArray, qos=None):
+    def __init__(self, context, namespace, contacts_type=PoseArray, qos=None,
+                 executor='events'):
         qos = QoSProfile(depth=100) if qos is None else qos
         self.node = rclpy.create_node(f'client_{uuid.uuid4().hex[:8]}', namespace=namespace,
                                       context=context)
@@ -134,7 +136,7 @@ class Client:
         self.hardware_id = f'{namespace}/grasp_friction_node'
         self.subs.append(self.node.create_subscription(
             DiagnosticArray, '/diagnostics', self._on_diag, deep))
-        self.executor = SingleThreadedExecutor(context=context)
+        self.executor = make_executor(executor, context)
         self.executor.add_node(self.node)
 
     def _on_diag(self, msg):
@@ -198,19 +200,26 @@ def context():
     rclpy.try_shutdown(context=ctx)
 
 
+@pytest.fixture(params=EXECUTORS)
+def executor(request):
+    """Run a test under each executor the node offers."""
+    return request.param
+
+
 @pytest.fixture
 def namespace():
     """Give a test a namespace of its own."""
     return f'/t{uuid.uuid4().hex[:10]}'
 
 
-def start(context, namespace, msg_type=PoseArray, client_qos=None, **params):
+def start(context, namespace, msg_type=PoseArray, client_qos=None, executor='events',
+          **params):
     """Create the node under test and a client in one executor; wait for discovery."""
     params.setdefault('diagnostics_rate', 20.0)
     overrides = [Parameter(k, value=v) for k, v in params.items()]
     node = GraspFrictionNode(context=context, namespace=namespace,
                              parameter_overrides=overrides)
-    client = Client(context, namespace, msg_type, client_qos)
+    client = Client(context, namespace, msg_type, client_qos, executor)
     client.executor.add_node(node)
     client.wait_for_graph()
     # the node publishes friction wrenches and markers only to matched subscribers
@@ -232,8 +241,9 @@ def values(status):
 
 # -- in-process -----------------------------------------------------------------------------
 
-def test_example2_every_output(context, namespace):
-    node, client = start(context, namespace, joint_names=['thumb', 'index', 'middle'])
+def test_example2_every_output(context, namespace, executor):
+    node, client = start(context, namespace, executor=executor,
+                         joint_names=['thumb', 'index', 'middle'])
     try:
         client.pub_contacts.publish(pose_array(P2, N2, 5_000_000_000))
         forces, friction, header = client.answer(wrench=wrench_msg(X2, 5_002_000_000))
@@ -297,8 +307,8 @@ def test_point_cloud_contacts_and_sensor_data_qos(context, namespace):
         node.destroy_node()
 
 
-def test_bad_input_is_counted_and_the_next_good_pair_answered(context, namespace):
-    node, client = start(context, namespace)
+def test_bad_input_is_counted_and_the_next_good_pair_answered(context, namespace, executor):
+    node, client = start(context, namespace, executor=executor)
     c = node.pipeline.counters
     load = np.array([0.0, 0.3, -2.0, 0.0, 0.0, 0.01])
     try:
@@ -346,8 +356,8 @@ def test_bad_input_is_counted_and_the_next_good_pair_answered(context, namespace
         node.destroy_node()
 
 
-def test_parameter_changes_take_effect_on_the_next_solve(context, namespace):
-    node, client = start(context, namespace)
+def test_parameter_changes_take_effect_on_the_next_solve(context, namespace, executor):
+    node, client = start(context, namespace, executor=executor)
     load = np.array([0.0, 0.5, -3.0, 0.0, 0.0, 0.01])
     try:
         client.pub_contacts.publish(pose_array(PG, NG))
@@ -392,6 +402,19 @@ def test_parameter_changes_take_effect_on_the_next_solve(context, namespace):
         assert node._diag_timer.timer_period_ns == 20_000_000
         n = len(client.diagnostics)
         assert client.spin_until(lambda: len(client.diagnostics) > n)   # still reporting
+
+        # through the parameter services, in this executor (clients created while spinning)
+        params_client = AsyncParameterClient(client.node, f'{namespace}/grasp_friction_node')
+        assert params_client.wait_for_services(timeout_sec=TIMEOUT)
+        fut = params_client.set_parameters([Parameter('safety_factor', value=2.0),
+                                            Parameter('max_normal_force', value=0.5)])
+        assert client.spin_until(fut.done)
+        ok, bad = fut.result().results
+        assert ok.successful and not bad.successful and 'must exceed' in bad.reason
+        assert node.pipeline.settings.safety_factor == 2.0
+        forces, friction, _ = client.answer(wrench=wrench_msg(load))
+        assert_answer(forces, friction, expected(PG, NG, load, new.with_changes(
+            {'friction_coefficient': 0.7, 'safety_factor': 2.0})))
     finally:
         client.destroy()
         node.destroy_node()
@@ -459,14 +482,18 @@ def launch(kind, request):
     """
     Return ``(command, params file, environment, package dir)`` of an installed executable.
 
-    ``venv``: the console script on the venv's PATH with ``config/params.yaml``;
+    ``venv``: the console script on the venv's PATH with ``config/params.yaml``
+    (``venv-single``: the same, spinning the ``SingleThreadedExecutor``);
     ``colcon``: ``lib/grasp_friction_node/grasp_friction_node`` of a colcon
     install with the installed ``share/.../config/params.yaml``, importing the
     installed copy of the package (as ``. install/setup.bash`` arranges).
     """
     env = ros_env()
     if kind == 'venv':
-        return venv_executable(), PARAMS, env, ROOT / 'grasp_friction_node'
+        return [venv_executable()], PARAMS, env, ROOT / 'grasp_friction_node'
+    if kind == 'venv-single':
+        return [venv_executable(), '--executor', 'single'], PARAMS, env, \
+            ROOT / 'grasp_friction_node'
     prefix = request.getfixturevalue('colcon_install')
     site = sorted((prefix / 'lib').glob('python3*/site-packages'))[0]
     env['PYTHONPATH'] = os.pathsep.join([str(site)] + [p for p in [
@@ -475,20 +502,20 @@ def launch(kind, request):
         os.environ.get('AMENT_PREFIX_PATH')] if p])
     exe = prefix / 'lib' / 'grasp_friction_node' / 'grasp_friction_node'
     params = prefix / 'share' / 'grasp_friction_node' / 'config' / 'params.yaml'
-    return str(exe), params, env, site / 'grasp_friction_node'
+    return [str(exe)], params, env, site / 'grasp_friction_node'
 
 
-@pytest.fixture(params=['venv', 'colcon'])
+@pytest.fixture(params=['venv', 'venv-single', 'colcon'])
 def node_process(request, tmp_path, namespace):
     """Start an installed executable with its params file in ``namespace``; stop it after."""
     exe, params, env, package = launch(request.param, request)
     log = open(tmp_path / 'node.log', 'w+')
+    logger = f"{namespace.strip('/').replace('/', '.')}.grasp_friction_node"
     proc = subprocess.Popen(
-        [exe, '--ros-args', '--params-file', str(params), '-r', f'__ns:={namespace}',
-         '-p', 'diagnostics_rate:=20.0',
-         '--log-level', f"{namespace.strip('/').replace('/', '.')}.grasp_friction_node:=debug"],
+        exe + ['--ros-args', '--params-file', str(params), '-r', f'__ns:={namespace}',
+               '-p', 'diagnostics_rate:=20.0', '--log-level', f'{logger}:=debug'],
         env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
-    yield proc, log, package
+    yield proc, log, package, request.param
     if proc.poll() is None:
         proc.send_signal(signal.SIGINT)
         try:
@@ -500,7 +527,7 @@ def node_process(request, tmp_path, namespace):
 
 
 def test_installed_executable_with_params_file(context, namespace, node_process):
-    proc, log, package = node_process
+    proc, log, package, kind = node_process
     client = Client(context, namespace)
     params = yaml.safe_load(PARAMS.read_text())['grasp_friction_node']['ros__parameters']
     s = Settings.from_mapping(params)
@@ -558,7 +585,84 @@ def test_installed_executable_with_params_file(context, namespace, node_process)
     text = log.read()
     assert 'differs from contacts frame' in text      # logged, throttled
     assert f'grasp_friction_node package at {package}' in text   # the installed copy
+    single = kind == 'venv-single'
+    assert f"spinning in the {'SingleThreadedExecutor' if single else 'EventsExecutor'}" in text
     assert 'Traceback' not in text
+
+
+@pytest.mark.parametrize('executor', EXECUTORS)
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_installed_executable_stops_cleanly_on_a_signal(context, namespace, executor, sig):
+    proc = subprocess.Popen(
+        [venv_executable(), '--executor', executor, '--ros-args', '-r', f'__ns:={namespace}'],
+        env=ros_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        stdin=subprocess.DEVNULL, text=True)
+    client = Client(context, namespace)
+    try:
+        client.wait_for_graph()   # the node is up and spinning
+        proc.send_signal(sig)
+        assert proc.wait(timeout=20) == 0
+    finally:
+        client.destroy()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = proc.stdout.read()
+    proc.stdout.close()
+    assert 'Traceback' not in text and 'spinning in the' in text
+
+
+def test_executable_options():
+    assert parse_options(['exe']).executor == EXECUTORS[0] == 'events'
+    assert parse_options(['exe', '--executor', 'single', '--ros-args', '-p',
+                          'mu:=0.7', '-r', '__ns:=/x']).executor == 'single'
+    with pytest.raises(SystemExit) as exc:
+        parse_options(['exe', '--executor', 'multi'])
+    assert exc.value.code == 2
+
+
+def test_make_executor_kinds(context):
+    events = make_executor('events', context)
+    single = make_executor('single', context)
+    try:
+        assert type(events).__name__ == 'EventsExecutor'   # this rclpy has it
+        assert isinstance(single, SingleThreadedExecutor)
+    finally:
+        events.shutdown()
+        single.shutdown()
+    with pytest.raises(ValueError, match='executor must be one of events, single'):
+        make_executor('multi', context)
+
+
+def test_message_info_reaches_the_callback_in_either_convention():
+    got = []
+    cb = _WithInfo(lambda msg, info: got.append((msg, info)))
+    cb('m1', {'publication_sequence_number': 1})   # SingleThreadedExecutor
+    cb(('m2', {'publication_sequence_number': 2}))   # EventsExecutor of rclpy 7.1.6
+    assert got == [('m1', {'publication_sequence_number': 1}),
+                   ('m2', {'publication_sequence_number': 2})]
+
+
+def test_spin_returns_when_the_context_shuts_down(context, executor):
+    node = rclpy.create_node('spinner', context=context)
+    ex = make_executor(executor, context)
+    ex.add_node(node)
+    ticks = []
+
+    def tick():
+        ticks.append(1)
+        if len(ticks) == 3:
+            rclpy.try_shutdown(context=context)
+
+    node.create_timer(0.01, tick)
+    try:
+        spin(ex, context)
+    except ExternalShutdownException:
+        pass
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+    assert len(ticks) == 3 and not context.ok()
 
 
 def test_installed_executable_rejects_bad_params_file(tmp_path):
@@ -571,9 +675,10 @@ def test_installed_executable_rejects_bad_params_file(tmp_path):
     assert 'max_normal_force (10 N) must exceed min_normal_force (50 N)' in proc.stderr
 
 
-def test_messages_dropped_in_the_queue_are_counted(context, namespace):
+def test_messages_dropped_in_the_queue_are_counted(context, namespace, executor):
     """A burst into a depth-1 queue: every message is either processed or counted dropped."""
-    node, client = start(context, namespace, qos_depth=1, publish_markers=False)
+    node, client = start(context, namespace, executor=executor, qos_depth=1,
+                         publish_markers=False)
     c = node.pipeline.counters
     try:
         client.pub_contacts.publish(pose_array(PG, NG, 0))

@@ -16,7 +16,7 @@ import uuid
 
 from geometry_msgs.msg import Pose, PoseArray
 from grasp_friction_node.messages import point_cloud2_data, point_cloud2_fields
-from grasp_friction_node.node import GraspFrictionNode
+from grasp_friction_node.node import EXECUTORS, GraspFrictionNode
 from grasp_friction_node.pipeline import OUTCOMES
 import numpy as np
 import pytest
@@ -123,8 +123,9 @@ def context():
     rclpy.try_shutdown(context=ctx)
 
 
+@pytest.mark.parametrize('executor', EXECUTORS)
 @pytest.mark.parametrize('contacts_type', ['pose_array', 'point_cloud2'])
-def test_fuzz_then_a_good_pair(context, contacts_type):
+def test_fuzz_then_a_good_pair(context, contacts_type, executor):
     namespace = f'/f{uuid.uuid4().hex[:10]}'
     cls = PointCloud2 if contacts_type == 'point_cloud2' else PoseArray
     node = GraspFrictionNode(context=context, namespace=namespace, parameter_overrides=[
@@ -132,7 +133,7 @@ def test_fuzz_then_a_good_pair(context, contacts_type):
         Parameter('stamp_tolerance', value=0.5),
         Parameter('markers_rate', value=1000.0),
         Parameter('diagnostics_rate', value=50.0)])
-    client = Client(context, namespace, cls)
+    client = Client(context, namespace, cls, executor=executor)
     client.executor.add_node(node)
     c = node.pipeline.counters
     rng = np.random.default_rng(20240 + len(contacts_type))
