@@ -17,6 +17,8 @@ Everything is computed about the centroid ``c`` of the contacts (better conditio
 invariant under rigid motions); see :mod:`grasp_friction_node.screws` for conventions.
 """
 
+import numpy as np
+
 THIRD = 1.0 / 3.0
 SEVEN_THIRDS = 7.0 / 3.0
 
@@ -245,3 +247,165 @@ def apply(op, W):
     return (fx - g1x - g2x, fy - g1y - g2y, fz - g1z - g2z,
             mx - h1x - h2x, my - h1y - h2y, mz - h1z - h2z,
             g1x, g1y, g1z, h1x, h1y, h1z, g2x, g2y, g2z, h2x, h2y, h2z)
+
+
+# -- batch forms: the same arithmetic as operator() and apply(), every result written
+# into preallocated rows (``out=``), so that a chunk's temporaries stay in cache and no
+# memory is allocated per operation.
+
+_mul, _add, _sub = np.multiply, np.add, np.subtract
+
+#: Rows of scratch that :func:`operator_into` needs.
+OPERATOR_ROWS = 42
+#: Rows of scratch that :func:`apply_into` needs.
+APPLY_ROWS = 9
+
+
+def _cross(a, b, out, t):
+    """``out = a x b`` (3-tuples of rows); ``t`` is a scratch row."""
+    ax, ay, az = a
+    bx, by, bz = b
+    ox, oy, oz = out
+    _mul(ay, bz, ox)
+    _mul(az, by, t)
+    _sub(ox, t, ox)
+    _mul(az, bx, oy)
+    _mul(ax, bz, t)
+    _sub(oy, t, oy)
+    _mul(ax, by, oz)
+    _mul(ay, bx, t)
+    _sub(oz, t, oz)
+
+
+def _dot(a, b, out, t):
+    """``out = a . b`` (3-tuples of rows); ``t`` is a scratch row."""
+    _mul(a[0], b[0], out)
+    _mul(a[1], b[1], t)
+    _add(out, t, out)
+    _mul(a[2], b[2], t)
+    _add(out, t, out)
+
+
+def operator_into(P, N, S):
+    """
+    Batch form of :func:`operator`, written into the rows of ``S``.
+
+    Parameters
+    ----------
+    P, N : ndarray, shape (9, m)
+        Points and normals as components.
+    S : ndarray, shape (OPERATOR_ROWS, m)
+        Scratch; the returned rows are views of it (and of ``P``, ``N``).
+
+    Returns
+    -------
+    The same as :func:`operator`.
+
+    """
+    p0, p1, p2 = tuple(P[0:3]), tuple(P[3:6]), tuple(P[6:9])
+    n0, n1, n2 = tuple(N[0:3]), tuple(N[3:6]), tuple(N[6:9])
+    rows = tuple(S)
+    q1, q2, l1, l2 = rows[0:3], rows[3:6], rows[6:9], rows[9:12]
+    d1, d2 = rows[12], rows[13]
+    U1, E1, U2, E2 = rows[14:17], rows[17:20], rows[20:23], rows[23:26]
+    t, x = rows[26:29], rows[29:32]
+    w, D, Q, nT2, N2, rhs, a, b = rows[32:40]
+    for o, u, v in zip(q1 + q2, p1 + p2, p0 + p0):
+        _sub(u, v, o)
+    _cross(q1, q2, t, a)
+    _cross(n2, n0, l1, a)
+    _cross(n0, n1, l2, a)
+    _dot(n1, l1, w, a)
+    _dot(n1, q1, d1, a)
+    _dot(n2, q2, d2, a)
+    for o, u, v in zip(x, l1, l2):
+        _mul(d1, u, o)
+        _mul(d2, v, a)
+        _add(o, a, o)
+    _dot(x, t, D, a)
+    _dot(q1, q1, Q, a)
+    _dot(q2, q2, b, a)
+    _add(Q, b, Q)
+    _dot(t, t, nT2, a)
+    _dot(n0, n0, N2, a)
+    _dot(n1, n1, b, a)
+    _mul(N2, b, N2)
+    _dot(n2, n2, b, a)
+    _mul(N2, b, N2)
+    # rhs = nT2 (2 (|x|^2 + w^2 Q) + 7/3 Q N2) / D^2
+    _dot(x, x, rhs, a)
+    _mul(w, w, b)
+    _mul(b, Q, b)
+    _add(rhs, b, rhs)
+    _mul(rhs, 2.0, rhs)
+    _mul(Q, N2, b)
+    _mul(b, SEVEN_THIRDS, b)
+    _add(rhs, b, rhs)
+    _mul(rhs, nT2, rhs)
+    r = D
+    np.divide(1.0, D, out=r)
+    _mul(r, r, b)
+    _mul(rhs, b, rhs)
+    for v in x + t + (w,):
+        _mul(v, r, v)
+    for o, qa, qb, xc in zip(zip(U1, U2), q1, q2, x):
+        _mul(w, qa, o[0])
+        _sub(o[0], xc, o[0])
+        _mul(w, qb, o[1])
+        _sub(xc, o[1], o[1])
+    _cross(t, n1, E1, a)
+    _cross(t, n2, E2, a)
+    op = p0 + p1 + p2 + n0 + q1 + q2 + l1 + l2 + (d1, d2) + U1 + E1 + U2 + E2
+    return op, rhs, nT2, Q, N2
+
+
+def apply_into(op, W, out, T):
+    """
+    Batch form of :func:`apply`, written into ``out``.
+
+    Parameters
+    ----------
+    op : tuple
+        From :func:`operator_into` (or :func:`operator`).
+    W : ndarray, shape (6, m)
+        The wrench as components.
+    out : ndarray, shape (18, m)
+        Receives the 18 components of :func:`apply`.
+    T : ndarray, shape (APPLY_ROWS, m)
+        Scratch.
+
+    """
+    (p0x, p0y, p0z, p1x, p1y, p1z, p2x, p2y, p2z, n0x, n0y, n0z,
+     q1x, q1y, q1z, q2x, q2y, q2z, l1x, l1y, l1z, l2x, l2y, l2z, d1, d2,
+     U1x, U1y, U1z, E1x, E1y, E1z, U2x, U2y, U2z, E2x, E2y, E2z) = op
+    fx, fy, fz, mx, my, mz = W
+    f = (fx, fy, fz)
+    a = ax, ay, az = T[0], T[1], T[2]
+    fn, x1, x2, y1, y2, t = T[3], T[4], T[5], T[6], T[7], T[8]
+    _cross(f, (p0x, p0y, p0z), a, t)
+    _add(ax, mx, ax)
+    _add(ay, my, ay)
+    _add(az, mz, az)
+    _dot(f, (n0x, n0y, n0z), fn, t)
+    _dot((q2x, q2y, q2z), a, x1, t)
+    _dot((q1x, q1y, q1z), a, x2, t)
+    _dot((l1x, l1y, l1z), a, y1, t)
+    _mul(d2, fn, t)
+    _sub(y1, t, y1)
+    _dot((l2x, l2y, l2z), a, y2, t)
+    _mul(d1, fn, t)
+    _add(y2, t, y2)
+    g1, h1, g2, h2 = out[6:9], out[9:12], out[12:15], out[15:18]
+    for g, U, E in zip(g1, (U1x, U1y, U1z), (E1x, E1y, E1z)):
+        _mul(x1, U, g)
+        _mul(y1, E, t)
+        _add(g, t, g)
+    for g, U, E in zip(g2, (U2x, U2y, U2z), (E2x, E2y, E2z)):
+        _mul(x2, U, g)
+        _mul(y2, E, t)
+        _add(g, t, g)
+    _cross((p1x, p1y, p1z), g1, h1, t)
+    _cross((p2x, p2y, p2z), g2, h2, t)
+    for k, (v, b, c) in enumerate(zip(W, tuple(g1) + tuple(h1), tuple(g2) + tuple(h2))):
+        _sub(v, b, out[k])
+        _sub(out[k], c, out[k])

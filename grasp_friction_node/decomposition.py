@@ -22,6 +22,7 @@ from .errors import GraspError, SingularGraspError
 from .screws import cross, FORCE
 
 _operator, _apply = _kernel.operator, _kernel.apply
+_operator_into, _apply_into = _kernel.operator_into, _kernel.apply_into
 
 #: Threshold on the singularity margin (and on the relative size of contact
 #: separations and of the contact triangle): below it a grasp is singular or degenerate.
@@ -273,22 +274,28 @@ class Grasp:
         Yield ``(slice, operator)`` over chunks of a batch.
 
         Members that fail the fast certificate get the exact checks (and, when regular,
-        an operator built from unit normals); the first pass fills the status.
+        an operator built from unit normals); the first pass fills the status. The
+        operator's rows are scratch, overwritten by the next chunk.
         """
         P, N = self._P, self._N
         B = P.shape[0]
+        C = min(B, _CHUNK)
         first = self._status is None
         if first:
             status = np.zeros(B, dtype=np.int8)
             exact = []
         else:
             exact = self._cache['exact']
-        for lo in range(0, B, _CHUNK):
-            sl = slice(lo, min(lo + _CHUNK, B))
+        pbuf, nbuf = np.empty((9, C)), np.empty((9, C))
+        S = np.empty((_kernel.OPERATOR_ROWS, C))
+        for lo in range(0, B, C):
+            sl = slice(lo, min(lo + C, B))
+            m = sl.stop - lo
+            p, n = pbuf[:, :m], nbuf[:, :m]
+            np.copyto(p, P[sl].T)                          # (9, m) components
+            np.copyto(n, N[sl].T)
             with np.errstate(all='ignore'):
-                p = np.ascontiguousarray(P[sl].T)             # (9, m) components
-                n = np.ascontiguousarray(N[sl].T)
-                op, *checks = _kernel.operator(p, n)
+                op, *checks = _operator_into(p, n, S[:, :m])
                 if first:
                     idx = np.flatnonzero(~_regular(*checks))
                     if idx.size:
@@ -299,14 +306,12 @@ class Grasp:
                         idx, nu = idx[keep], nu[:, keep]
                         exact.append(lo + idx)
                 else:
-                    a, b = np.searchsorted(exact, [sl.start, sl.stop])
+                    a, b = np.searchsorted(exact, [lo, sl.stop])
                     idx = exact[a:b] - lo
                     nu = _unit_normals_array(n[:, idx]) if idx.size else None
                 if idx.size:
-                    sub = _kernel.operator(p[:, idx], nu)[0]
-                    op = [np.array(c) for c in op]
-                    for c, s in zip(op, sub):
-                        c[idx] = s
+                    for row, s in zip(op, _operator(p[:, idx], nu)[0]):
+                        row[idx] = s
             yield sl, op
         if first:
             self._cache['exact'] = np.concatenate(exact) if exact else np.empty(0, int)
@@ -384,9 +389,9 @@ class Grasp:
         except ValueError:
             raise GraspError(f'Expected `{name}` to have shape (6,) or {self._shape + (6,)}, '
                              f'got {w.shape}.') from None
-        if not np.isfinite(w).all():
+        if not (math.isfinite(w.sum()) or np.isfinite(w).all()):    # the sum may overflow
             raise GraspError(f'`{name}` must be finite.')
-        return np.ascontiguousarray(w.reshape(-1, 6).T)
+        return w.reshape(-1, 6)                # (B, 6), maybe a broadcast view
 
     def _apply(self, *Ws):
         """
@@ -400,15 +405,16 @@ class Grasp:
             outs = [np.fromiter(_apply(op, W), _F).reshape(3, 6) for W in Ws]
             return outs[0] if len(Ws) == 1 else outs
         B = self._P.shape[0]
+        C = min(B, _CHUNK)
         outs = [np.empty((B, 18)) for _ in Ws]
-        buf = np.empty((18, _CHUNK))
+        buf, T, wbuf = np.empty((18, C)), np.empty((_kernel.APPLY_ROWS, C)), np.empty((6, C))
         for sl, op in self._chunks():
-            dst = buf[:, :sl.stop - sl.start]
+            m = sl.stop - sl.start
+            dst, t, w = buf[:, :m], T[:, :m], wbuf[:, :m]
             for W, out in zip(Ws, outs):
+                np.copyto(w, W[sl].T)
                 with np.errstate(all='ignore'):          # bad members are NaN, masked below
-                    parts = _kernel.apply(op, W[:, sl])
-                for k, v in enumerate(parts):
-                    dst[k] = v
+                    _apply_into(op, w, dst, t)
                 out[sl] = dst.T
         bad = self._batch_status() != GraspStatus.OK
         for out in outs:
@@ -464,14 +470,14 @@ class Grasp:
             return [W[a] + nl[0] * nu[a] + nl[1] * nu[6 + a] + nl[2] * nu[12 + a]
                     for a in range(6)]
         try:
-            Nf = np.broadcast_to(Nf, self._shape + (3,)).reshape(-1, 3).T
+            Nf = np.broadcast_to(Nf, self._shape + (3,)).reshape(-1, 3)
         except ValueError:
             raise GraspError(f'Expected `normal_forces` to have shape (3,) or '
                              f'{self._shape + (3,)}, got {Nf.shape}.') from None
         if not np.isfinite(Nf).all():
             raise GraspError('`normal_forces` must be finite.')
         nu = self.nu.reshape(-1, 3, 6)
-        return W + np.einsum('bij,ib->jb', nu, Nf)
+        return W + np.einsum('bij,bi->bj', nu, Nf)
 
     def friction_wrenches(self, load, normal_forces):
         """
@@ -655,8 +661,8 @@ class Grasp:
         if G is None:
             # column j: -P_i(nu_j), projected on the tangent frame of finger i
             nu = self.nu
-            if self._shape:       # components (6, B); NaN rows of bad members are masked
-                nus = [np.ascontiguousarray(nu[..., j, :].reshape(-1, 6).T) for j in range(3)]
+            if self._shape:       # (B, 6); NaN rows of bad members are masked
+                nus = [nu[..., j, :].reshape(-1, 6) for j in range(3)]
             else:
                 nus = [nu[j].tolist() for j in range(3)]
             *cols, f = self._apply(*nus, W)
