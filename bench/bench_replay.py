@@ -1,12 +1,17 @@
 """
 Benchmark the bag replay end to end (read, solve, write) against per-message loops.
 
-Usage: ``.venv/bin/python bench/bench_replay.py [--seconds S] [--wrench-rate HZ]
-[--contacts-rate HZ] [--tilt DEG] [--shake A] [--repeat N] [--slow-seconds S]``
+Usage: ``.venv/bin/python bench/bench_replay.py [--scenario gentle|demo|both]
+[--seconds S] [--demo-seconds S] [--wrench-rate HZ] [--contacts-rate HZ] [--repeat N]
+[--slow-seconds S]`` (about 1 to 2 minutes at the defaults on a 2-core machine).
 
-The bag is the demo scenario (lift, shake, tilt) recorded with a 1 kHz wrench and
-100 Hz contacts by default: every message answers one pair under the node's rule,
-so 20 s give 22 000 pairs. Rows, each the best of ``--repeat`` runs, wall time:
+Two recordings of the demo's motion (lift, shake, tilt) with a 1 kHz wrench and
+100 Hz contacts, where every message answers one pair under the node's rule (so
+10 s give 11 000 pairs): ``gentle`` (tilt 20 deg, shake 3 m/s^2: every pair
+feasible) and ``demo`` (the demo's tilt 50 deg, shake 8 m/s^2: about one pair in ten
+infeasible, each solved one by one as the node does, ~65 ms each). ``--tilt`` and
+``--shake`` replace both with one custom scenario. Rows, wall time, the best of
+``--repeat`` runs (the demo scenario's slow replay rows run once):
 
 - ``replay`` (mcap and sqlite3): ``grasp_friction_node.replay.replay``, the node's
   pipeline with batched solves, writing the node's four outputs per pair;
@@ -18,11 +23,15 @@ so 20 s give 22 000 pairs. Rows, each the best of ``--repeat`` runs, wall time:
   outputs with messages.py and rosbags, write;
 - ``batched solve only``: ``Grasp(...).min_normal_forces`` on every wrench of the bag in
   one batch (the solver's share of the replay);
-- ``read only`` and ``write only``: the floor set by rosbags for the same bag.
+- ``read only`` and ``write only``: rosbags' own per-message floor for the same bag
+  (``Reader.messages`` + ``deserialize_cdr``; ``Writer.write`` of pre-serialised
+  messages), which the replay avoids with fixed-layout decoding and batched writes.
 """
 
 import argparse
 from dataclasses import replace
+import datetime
+import os
 from pathlib import Path
 import shutil
 import sys
@@ -139,77 +148,114 @@ def best_of(repeat, fn):
     return best, result
 
 
-def main(argv=None):
-    """Run the benchmark and print one table."""
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--seconds', type=float, default=20.0, help='recording length [s]')
-    parser.add_argument('--wrench-rate', type=float, default=1000.0, help='[Hz]')
-    parser.add_argument('--contacts-rate', type=float, default=100.0, help='[Hz]')
-    parser.add_argument('--tilt', type=float, default=50.0,
-                        help='scenario tilt [deg] (default 50, the demo)')
-    parser.add_argument('--shake', type=float, default=8.0,
-                        help='scenario shake peak [m/s^2] (default 8, the demo)')
-    parser.add_argument('--repeat', type=int, default=3, help='runs per row (best kept)')
-    parser.add_argument('--slow-seconds', type=float, default=0.0,
-                        help='run the two one-by-one rows on the first S seconds of the '
-                             'recording only (0: all of it); for a slow solver')
-    args = parser.parse_args(argv)
+def run_scenario(name, args, tilt, shake, seconds, repeat_replay, settings, tmp):
+    """Return the table rows ``(path, messages, pairs, seconds)`` of one scenario."""
+    sc = generate(duration=seconds, rate=args.wrench_rate, contacts_rate=args.contacts_rate,
+                  tilt_deg=tilt, shake_accel=shake)
+    bags = {}
+    for storage in ('mcap', 'sqlite3'):
+        bags[storage] = tmp / f'{name}_in_{storage}'
+        write_bag(sc, bags[storage], storage=storage)
 
-    settings = Settings()
-    tmp = Path(tempfile.mkdtemp(prefix='bench_replay_'))
-    try:
-        sc = generate(duration=args.seconds, rate=args.wrench_rate,
-                      contacts_rate=args.contacts_rate, tilt_deg=args.tilt,
-                      shake_accel=args.shake)
-        bags = {}
-        for storage in ('mcap', 'sqlite3'):
-            bags[storage] = tmp / f'in_{storage}'
-            write_bag(sc, bags[storage], storage=storage)
+    def out(label, k):
+        path = tmp / f'{name}_{label}_{k}'
+        shutil.rmtree(path, ignore_errors=True)
+        return path
 
-        def out(name, k):
-            path = tmp / f'{name}_{k}'
-            shutil.rmtree(path, ignore_errors=True)
-            return path
+    rows = []
+    info = {}
+    for storage in ('mcap', 'sqlite3'):
+        sec, s = best_of(repeat_replay, lambda k, st=storage: replay(
+            bags[st], out(f'replay_{st}', k)))
+        assert s.batched > 0, 'the batched path was not used'
+        rows.append((f'replay, batched solves ({storage})', s.messages, s.pairs, sec))
+        info = {'pairs': s.pairs, 'single': s.single, 'infeasible': s.infeasible}
+    slow = bags['mcap']
+    slow_s = seconds
+    if 0 < args.slow_seconds < seconds:
+        slow = tmp / f'{name}_in_slow'
+        slow_s = args.slow_seconds
+        write_bag(head(sc, args.slow_seconds), slow)
+    part = f'first {slow_s:g} s' if slow_s < seconds else 'all'
+    sec, s = best_of(repeat_replay, lambda k: replay(slow, out('pipe', k), batch=False))
+    rows.append((f'replay, pipeline one by one ({part})', s.messages, s.pairs, sec))
+    sec, pairs = best_of(repeat_replay, lambda k: per_message_loop(slow, out('loop', k),
+                                                                   settings))
+    rows.append((f'per-message loop, single-grasp API ({part})', s.messages, pairs, sec))
+    sec, n = best_of(args.repeat, lambda k: solve_only(sc, settings))
+    rows.append(('batched solve only, one per wrench (library)', 0, n, sec))
+    sec, n = best_of(args.repeat, lambda k: read_only(bags['mcap']))
+    rows.append(('rosbags read + deserialise only (mcap)', n, 0, sec))
+    sec, p = best_of(args.repeat, lambda k: write_only(out('write', k), rows[0][2]))
+    rows.append(('rosbags write, 4 outputs per pair, only (mcap)', 0, p, sec))
+    return rows, info
 
-        rows = []
-        for storage in ('mcap', 'sqlite3'):
-            sec, s = best_of(args.repeat, lambda k, st=storage: replay(
-                bags[st], out(f'replay_{st}', k)))
-            assert s.batched > 0, 'the batched path was not used'
-            rows.append((f'replay, batched solves ({storage})', s.messages, s.pairs, sec))
-            singles = s.single
-        slow = bags['mcap']
-        if 0 < args.slow_seconds < args.seconds:
-            slow = tmp / 'in_slow'
-            write_bag(head(sc, args.slow_seconds), slow)
-        sec, s = best_of(args.repeat, lambda k: replay(slow, out('pipe', k), batch=False))
-        rows.append(('replay, pipeline solves one by one (mcap)', s.messages, s.pairs, sec))
-        sec, pairs = best_of(args.repeat, lambda k: per_message_loop(
-            slow, out('loop', k), settings))
-        rows.append(('per-message loop, single-grasp API (mcap)', s.messages, pairs, sec))
-        sec, n = best_of(args.repeat, lambda k: solve_only(sc, settings))
-        rows.append(('batched solve only, one per wrench (library)', 0, n, sec))
-        sec, n = best_of(args.repeat, lambda k: read_only(bags['mcap']))
-        rows.append(('read + deserialise only (mcap)', n, 0, sec))
-        sec, p = best_of(args.repeat, lambda k: write_only(out('write', k), rows[0][2]))
-        rows.append(('write 4 outputs per pair only (mcap)', 0, p, sec))
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
 
-    print(f'bag: {args.seconds:g} s, wrench {args.wrench_rate:g} Hz, contacts '
-          f'{args.contacts_rate:g} Hz, tilt {args.tilt:g} deg, shake {args.shake:g} m/s^2; '
-          f'best of {args.repeat}; Python {sys.version.split()[0]}, numpy {np.__version__}')
-    print(f'replay: {rows[0][2] - singles} pairs answered from the batch, {singles} infeasible '
-          'ones solved by the pipeline one by one (best effort, as the node)')
-    print()
-    print(f"| {'path':<44} | {'messages':>8} | {'pairs':>6} | {'time [s]':>8} | "
+def print_rows(rows):
+    """Print one markdown table."""
+    print(f"| {'path':<48} | {'messages':>8} | {'pairs':>6} | {'time [s]':>8} | "
           f"{'pairs/s':>8} | {'messages/s':>10} |")
-    print(f"|{'-' * 46}|{'-' * 10}:|{'-' * 8}:|{'-' * 10}:|{'-' * 10}:|{'-' * 12}:|")
+    print(f"|{'-' * 50}|{'-' * 9}:|{'-' * 7}:|{'-' * 9}:|{'-' * 9}:|{'-' * 11}:|")
     for name, msgs, pairs, sec in rows:
         pps = f'{pairs / sec:,.0f}' if pairs else ''
         mps = f'{msgs / sec:,.0f}' if msgs else ''
-        print(f'| {name:<44} | {msgs or "":>8} | {pairs or "":>6} | {sec:8.3f} | {pps:>8} | '
+        print(f'| {name:<48} | {msgs or "":>8} | {pairs or "":>6} | {sec:8.3f} | {pps:>8} | '
               f'{mps:>10} |')
+
+
+def main(argv=None):
+    """Run the benchmark and print one table per scenario."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--scenario', choices=('gentle', 'demo', 'both'), default='both')
+    parser.add_argument('--seconds', type=float, default=10.0,
+                        help='gentle recording length [s] (default 10)')
+    parser.add_argument('--demo-seconds', type=float, default=1.5,
+                        help='demo recording length [s] (default 1.5: its infeasible '
+                             'pairs are solved one by one)')
+    parser.add_argument('--wrench-rate', type=float, default=1000.0, help='[Hz]')
+    parser.add_argument('--contacts-rate', type=float, default=100.0, help='[Hz]')
+    parser.add_argument('--tilt', type=float, default=None,
+                        help='custom scenario: tilt [deg] (replaces the two above)')
+    parser.add_argument('--shake', type=float, default=None,
+                        help='custom scenario: shake peak [m/s^2]')
+    parser.add_argument('--repeat', type=int, default=3, help='runs per row (best kept)')
+    parser.add_argument('--slow-seconds', type=float, default=1.0,
+                        help='run the two one-by-one rows on the first S seconds of the '
+                             'recording only (default 1; 0: all of it)')
+    args = parser.parse_args(argv)
+
+    if args.tilt is not None or args.shake is not None:
+        scenarios = [('custom', 50.0 if args.tilt is None else args.tilt,
+                      8.0 if args.shake is None else args.shake, args.seconds, args.repeat)]
+    else:
+        scenarios = []
+        if args.scenario in ('gentle', 'both'):
+            scenarios.append(('gentle', 20.0, 3.0, args.seconds, args.repeat))
+        if args.scenario in ('demo', 'both'):
+            scenarios.append(('demo', 50.0, 8.0, args.demo_seconds, 1))
+    settings = Settings()
+    now = datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')
+    load = os.getloadavg()
+    print(f'{now}; load average before {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; Python '
+          f'{sys.version.split()[0]}, numpy {np.__version__}; wrench {args.wrench_rate:g} Hz, '
+          f'contacts {args.contacts_rate:g} Hz; best of {args.repeat} (replay rows of the '
+          'demo scenario: 1 run)')
+    tmp = Path(tempfile.mkdtemp(prefix='bench_replay_'))
+    try:
+        for name, tilt, shake, seconds, repeat in scenarios:
+            rows, info = run_scenario(name, args, tilt, shake, seconds, repeat, settings, tmp)
+            print()
+            print(f'{name}: {seconds:g} s, tilt {tilt:g} deg, shake {shake:g} m/s^2; '
+                  f"{info['pairs']} pairs, {info['infeasible']} infeasible; "
+                  f"{info['pairs'] - info['single']} answered from the batch, "
+                  f"{info['single']} solved by the pipeline one by one (best effort, as the "
+                  'node)')
+            print()
+            print_rows(rows)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    load = os.getloadavg()
+    print(f'\nload average after {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}')
     return 0
 
 

@@ -7,21 +7,44 @@ calls :func:`replay`. The bag is read and written with the pure-Python
 
 How the replay stays equal to the live node
 -------------------------------------------
-The input messages are fed, in the bag's receive-time order, to the node's own
-:class:`~grasp_friction_node.pipeline.Pipeline`, which applies every rule
+The input messages are taken in the bag's receive-time order and handled by
+the node's own rules, the :class:`~grasp_friction_node.pipeline.Pipeline`
 (parsing by :mod:`~grasp_friction_node.messages`, latest-of-each pairing, stamp
-tolerance, frame check, basis reuse, infeasible policy, never-NaN) exactly as
-the node does. Only the *solve* differs: before a chunk of messages is fed, the
-pairs the pipeline will ask for are predicted with the pipeline's own pairing
-rule (:func:`~grasp_friction_node.pipeline.pair_events`) and solved in one
-batched call of ``Grasp.min_normal_forces``. When the pipeline then asks for a
-solve, the answer is taken from the batch **only if** the grasp and the load
-it asks about match the predicted ones (bit-equal load and settings, geometry
-equal to 1e-12) and the batched solve found it feasible; otherwise the
-pipeline's own single-grasp solve runs (an infeasible pair's best effort is not
-unique, and the batched solver may pick another one). A wrong prediction
-therefore costs speed, never correctness; :class:`ReplaySummary` counts both
-paths.
+tolerance, frame check, basis reuse, infeasible policy, never-NaN). Three
+things are done in bulk, chunk by chunk (:data:`CHUNK` messages):
+
+- **Decoding.** The header (stamp, frame) of every message and the six doubles
+  of a ``WrenchStamped`` are read from the CDR bytes with numpy
+  (:func:`decode_wrench_stamped`, :func:`header_stamp`); contacts that repeat
+  the previous contacts but for the stamp are compared as bytes and not parsed
+  again. A message without exactly the expected little-endian layout is
+  deserialised by rosbags and handled by the pipeline.
+- **Solving.** The pairs are predicted with the pipeline's pairing rule
+  (:func:`pair_chunk`, equal to :func:`~grasp_friction_node.pipeline.pair_events`)
+  and solved in one batched call of ``Grasp.min_normal_forces``. Only optimal
+  batched answers are used; an infeasible pair's best effort is not unique and
+  the batched solver may return another one than the single-grasp solve, so the
+  pipeline solves those pairs itself, as the node.
+- **The fast path** (:class:`_Replayer`). A message whose outcome is certain
+  from its bytes and the latest message of each kind does not go through the
+  pipeline: a wrench the node accepts (finite, valid stamp) in the frame of
+  usable latest contacts, or contacts repeating the latest usable ones (same
+  bytes after the stamp) with a usable wrench in their frame. It is ``stale``, or
+  ``answered`` with the optimal batched answer when its geometry is the grasp
+  the pipeline built for those contacts (to 1e-12). Every other message goes to
+  the pipeline, which is first told the latest message of the other kind if
+  that went past it (no solve, counters restored). The pipeline's state is a
+  function of the latest message of each kind, so its outcomes are the node's.
+
+A wrong prediction therefore costs speed, never correctness; the tests compare
+the replay with the live node (real rclpy) and with the pipeline fed every
+message, on streams with every kind of event. :class:`ReplaySummary` counts
+answers from the batch and the pipeline's own solves.
+
+Outputs are serialised by patching a template serialised by rosbags (checked
+byte for byte at start-up) and appended to rosbags' mcap or sqlite3 writer in
+batches, with the same records, chunks and indexes as ``Writer.write`` message
+by message (tested byte for byte).
 
 Outputs are the node's: ``normal_forces`` (``std_msgs/Float64MultiArray``,
 labelled with ``joint_names``) and ``friction_wrench/finger_{1,2,3}``
@@ -66,9 +89,7 @@ NORMAL_FORCES_MSGTYPE = 'std_msgs/msg/Float64MultiArray'
 #: Bag storage plugins, by the name used on the command line.
 STORAGES = ('mcap', 'sqlite3')
 #: Messages fed to the pipeline per batched solve.
-CHUNK = 8192
-#: Answers serialised and handed to the bag writer at a time.
-WRITE_BATCH = 1024
+CHUNK = 32768
 #: Largest difference (in units of the contact radius) between the predicted and
 #: the actual unit normals / points for a batched answer to be used.
 GEOMETRY_MATCH = 1e-12
@@ -767,10 +788,14 @@ class _AnsweringGrasp:
         result = self._answers.answer(self, load, mu, kwargs)
         if result is None:
             self._answers.single += 1
-            # The pipeline passes the warm start of the previous answer, which is the
-            # batch's when that came from the batch; then start from this grasp's last
-            # own solve instead (the answer does not depend on it, only the speed).
-            if getattr(kwargs.get('warm_start'), 'shape', ()) != ():
+            # The pipeline passes the warm start of the previous answer: the batch's
+            # when that came from the batch, None after a placeholder. Start from this
+            # grasp's last own solve instead, as the node would have: an optimal answer
+            # does not depend on it, but an infeasible pair's best effort may (the
+            # minimiser of the worst ratio is not unique; the node's solver goes to the
+            # one nearest its previous ratio solve, which is this grasp's last own one).
+            warm = kwargs.get('warm_start')
+            if warm is None or getattr(warm, 'shape', ()) != ():
                 kwargs['warm_start'] = self._values.get('_warm')
             result = self._grasp.min_normal_forces(load, mu, **kwargs)
             self._values['_warm'] = getattr(result, 'warm_start', None)

@@ -758,3 +758,29 @@ def test_fast_path_equals_the_pipeline_alone(tmp_path, seed, contacts_type):
         for key in ('normal_forces', 'friction_wrenches'):
             np.testing.assert_allclose(got[key], want[key], rtol=0, atol=1e-9)
         assert got['frame_id'] == want['frame_id']
+
+
+def test_best_effort_answers_equal_the_pipeline_alone(tmp_path):
+    """
+    Infeasible pairs (best effort, solved one by one) amid batched ones: as the pipeline.
+
+    The demo's motion at 1 kHz where the shake first needs more than mu 0.5; the best
+    effort is not unique, so the pipeline's solve must start where the node's would.
+    """
+    from dataclasses import replace as dc_replace
+    sc = generate(duration=1.5, rate=1000.0, contacts_rate=100.0, tilt_deg=50.0,
+                  shake_accel=8.0)
+    lo, hi = sc.stamps_ns[0] + 620_000_000, sc.stamps_ns[0] + 675_000_000
+    keep = (sc.stamps_ns >= lo) & (sc.stamps_ns < hi)
+    cs = sc.contacts_stamps_ns
+    window = dc_replace(sc, stamps_ns=sc.stamps_ns[keep], wrenches=sc.wrenches[keep],
+                        tilt=sc.tilt[keep], contacts_stamps_ns=cs[(cs >= lo) & (cs < hi)])
+    write_bag(window, tmp_path / 'in')
+    ref = replay(tmp_path / 'in', tmp_path / 'ref', batch=False)
+    s = replay(tmp_path / 'in', tmp_path / 'out', chunk=40)
+    assert s.counters == ref.counters
+    assert ref.infeasible >= 10 and s.batched >= 10 and s.single == ref.infeasible
+    a, b = read_outputs(tmp_path / 'ref'), read_outputs(tmp_path / 'out')
+    np.testing.assert_allclose(b['normal_forces'], a['normal_forces'], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b['friction_wrenches'], a['friction_wrenches'], rtol=0,
+                               atol=1e-9)
