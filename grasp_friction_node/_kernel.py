@@ -4,17 +4,20 @@ The paper's construction, written once for Python floats and numpy arrays alike.
 Every quantity is a component: a ``float`` for one grasp (numpy's per-call overhead would
 dominate a three-finger problem) or an array of shape ``(B,)`` for a batch. The code is
 straight-line arithmetic (``+ - * /``) so that one code path serves both; it is
-unrolled by hand because each Python function call costs as much as ten flops.
+unrolled by hand because each Python function call costs as much as ten flops. The
+batch forms (:func:`operator_into`, :func:`apply_into`) do the same arithmetic with
+``out=`` into preallocated rows, which keeps a chunk in cache.
 
 Projective form: the point ``p`` where the tangent planes meet is kept homogeneous,
 ``(x; w)`` with ``w = det(n_1, n_2, n_3)``, and the intersection line of two planes is
 ``S_i = (n_j x n_k; d_k n_j - d_j n_k)``. Parallel planes then give ``S_i`` a zero
 direction (the couple ``Omega nu_j``, up to scale), and planes meeting at infinity give
-``w = 0``, so ``u_i = x`` for every ``i``: the paper's special cases need no branch. Scale
-factors cancel in eq. (11), so nothing is normalised except the normals.
+``w = 0``, so ``u_i = x`` for every ``i``: the paper's special cases need no branch.
 
-Everything is computed about the centroid ``c`` of the contacts (better conditioned, and
-invariant under rigid motions); see :mod:`grasp_friction_node.screws` for conventions.
+:func:`basis` builds every screw about the centroid ``c`` of the contacts (for the
+screws themselves and the exact singularity margin); :func:`operator` builds only what
+eq. (11) needs, about the first contact, with unnormalised normals (scale factors cancel
+in eq. 11). See :mod:`grasp_friction_node.screws` for conventions.
 """
 
 import numpy as np

@@ -533,7 +533,8 @@ class Grasp:
         bad = self._batch_status() != GraspStatus.OK
         with np.errstate(all='ignore'):
             n = self._N.reshape(-1, 3, 3)
-            n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+            n = n / np.abs(n).max(axis=-1, keepdims=True)      # tiny normals: rescale first
+            n /= np.sqrt((n * n).sum(axis=-1, keepdims=True))
         p, n = self._P.copy(), n.reshape(-1, 9)
         p[bad] = np.nan
         n[bad] = np.nan
