@@ -63,6 +63,7 @@ output path is refused before anything is read.
 from collections import defaultdict
 from dataclasses import dataclass, field, fields, replace
 from io import BytesIO
+from itertools import islice
 import math
 import os
 from pathlib import Path
@@ -1407,37 +1408,26 @@ def _run(reader, summary, outputs, settings, topics, storage, csv, plot, progres
         series = _Series() if (csv is not None or plot is not None) else None
         replayer = _Replayer(settings, pipeline, answers, ts, summary, series, batch)
         bar = Progress(total, progress)
-        buf_c, buf_conn, buf_t, buf_raw = [], [], [], []
         t0_ns = None
-
-        def flush():
-            answered = replayer.process(buf_c, buf_conn, buf_t, buf_raw)
-            if writer is not None and answered:
-                summary.written_messages += writer.write(*_encode(encoder, answers, answered))
-            bar.update(replayer.done)
-            for buf in (buf_c, buf_conn, buf_t, buf_raw):
-                buf.clear()
-
-        messages = reader.messages(conns)
+        messages = iter(reader.messages(conns))
         try:
             while True:
                 try:
-                    conn, t_ns, raw = next(messages)
-                except StopIteration:
-                    break
+                    records = list(islice(messages, chunk))
                 except Exception as exc:  # storage-level corruption found while reading
                     raise ReplayError(f'input bag {summary.in_bag} cannot be read (corrupt?): '
                                       f'{_why(exc)}') from None
+                if not records:
+                    break
+                chunk_conns, chunk_t, chunk_raws = zip(*records)
                 if t0_ns is None:
-                    t0_ns = t_ns
-                buf_c.append(conn.id in c_ids)
-                buf_conn.append(conn)
-                buf_t.append(t_ns)
-                buf_raw.append(raw)
-                if len(buf_raw) >= chunk:
-                    flush()
-            if buf_raw:
-                flush()
+                    t0_ns = chunk_t[0]
+                answered = replayer.process([c.id in c_ids for c in chunk_conns],
+                                            chunk_conns, chunk_t, chunk_raws)
+                if writer is not None and answered:
+                    summary.written_messages += writer.write(
+                        *_encode(encoder, answers, answered))
+                bar.update(replayer.done)
         finally:
             bar.close(replayer.done)
         if replayer.done == 0:
@@ -1662,7 +1652,7 @@ def _write_records_sqlite3(writer, conns, t, columns):
         writer.max_timestamp = max(max(t), writer.max_timestamp)
 
 
-def _batch_writer(writer):
+def _recordswriter(writer):
     """
     Return the batched record writer for a rosbags ``Writer``, or the message-by-message one.
 
@@ -1705,7 +1695,7 @@ class _OutputBag:
 
     def __init__(self, path, storage, topics, batched=True):
         self._writer, self._conns = _open_writer(path, storage, topics)
-        self._write = _batch_writer(self._writer) if batched else _write_records
+        self._write = _recordswriter(self._writer) if batched else _write_records
 
     def write(self, t, columns):
         """Write one batch (see :func:`_write_records`); return the number of messages."""
