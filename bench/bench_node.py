@@ -162,7 +162,7 @@ def node_command(executor):
 
 
 def measure(sut, seconds, env, executor):
-    """Run one measurement; return sent ``(k, t_ns)``, answers, CPU [s], last diagnostics."""
+    """Run one measurement; return sent ``(k, t_ns)``, answers, CPU per answer [s], diagnostics."""
     from diagnostic_msgs.msg import DiagnosticArray
     from grasp_friction_node.node import make_executor
     import rclpy
@@ -202,9 +202,14 @@ def measure(sut, seconds, env, executor):
                    '--out', out] + (['--contacts'] if sut == 'node' else [])
         pub_proc = subprocess.Popen(pub_cmd, env=env)
         try:
+            cpu0 = None
             while pub_proc.poll() is None:
                 ex.spin_once(timeout_sec=timeout)
-            cpu = _cpu_seconds(sut_proc.pid)
+                if cpu0 is None and got:   # start-up done: the answers have begun
+                    cpu0, n0 = _cpu_seconds(sut_proc.pid), len(got)
+            # CPU per answer while answering (start-up and discovery left out)
+            cpu = (_cpu_seconds(sut_proc.pid) - cpu0) / max(1, len(got) - n0) \
+                if cpu0 is not None else float('nan')
             end = time.monotonic() + 1.5   # the last answers and one more diagnostics report
             while time.monotonic() < end:
                 ex.spin_once(timeout_sec=timeout)
@@ -346,8 +351,8 @@ def _row(sut, executor, sent, got, cpu, diag):
         'median_ms': stat(np.median), 'p90_ms': stat(lambda x: np.percentile(x, 90)),
         'p99_ms': stat(lambda x: np.percentile(x, 99)), 'max_ms': stat(np.max),
         'match_error': rel_err,
-        # CPU of the process under test over its whole life, per measured message
-        'cpu_ms_per_msg': 1e3 * cpu / len(sent),
+        # CPU of the process under test per answer, from its first answer to the last wrench
+        'cpu_ms_per_msg': 1e3 * cpu,
         'node_counters': {k: diag[k] for k in COUNTERS if k in diag}}
 
 

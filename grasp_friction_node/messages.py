@@ -19,6 +19,8 @@ into the object; SI units (m, N, N m, s).
 
 from dataclasses import dataclass
 import math
+import struct
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -362,6 +364,78 @@ def wrench_from_msg(msg):
         raise MessageError(f'WrenchStamped: wrench {list(values)} is not finite')
     return Wrench(np.array(values, dtype=float), msg.header.frame_id,
                   stamp_to_ns(msg.header.stamp))
+
+
+#: CDR encapsulation ids (the first two bytes of a serialized message) -> byte order.
+_CDR_BYTE_ORDER = {b'\x00\x00': '>', b'\x00\x01': '<'}   # CDR_BE, CDR_LE (XCDR1)
+_STAMP_AND_LENGTH = {order: struct.Struct(order + 'iII') for order in '<>'}
+_SIX_DOUBLES = {order: struct.Struct(order + '6d') for order in '<>'}
+
+
+def wrench_stamped_from_cdr(data):
+    """
+    Read a serialized ``geometry_msgs/WrenchStamped`` into a duck-typed message.
+
+    A subscription with ``raw=True`` hands over the CDR bytes; reading the
+    few fields here costs about a microsecond, where rclpy's deserialisation
+    into message objects costs tens. The result has the fields
+    :func:`wrench_from_msg` reads (``header.stamp.sec`` / ``.nanosec``,
+    ``header.frame_id``, ``wrench.force.x`` ... ``wrench.torque.z``).
+
+    Only classic CDR (XCDR1, either byte order) is read, which is what the
+    ROS 2 middlewares send for this type; the caller falls back to the
+    middleware's own deserialiser when this raises.
+
+    Raises
+    ------
+    MessageError
+        Another encapsulation, data too short, a bad string.
+
+    """
+    data = bytes(data)
+    order = _CDR_BYTE_ORDER.get(data[:2])
+    if order is None:
+        raise MessageError(f'WrenchStamped: CDR encapsulation {data[:2].hex()} not read here')
+    try:
+        sec, nanosec, length = _STAMP_AND_LENGTH[order].unpack_from(data, 4)
+        end = 16 + length   # the string's bytes, its NUL terminator included
+        if length < 1 or data[end - 1] != 0:
+            raise MessageError('WrenchStamped: frame_id is not a NUL-terminated CDR string')
+        frame_id = data[16:end - 1].decode('utf-8')
+        # doubles align to 8 bytes, counted from the end of the 4-byte encapsulation
+        values = _SIX_DOUBLES[order].unpack_from(data, end + (4 - end) % 8)
+    except (struct.error, IndexError, UnicodeDecodeError) as exc:
+        raise MessageError(f'WrenchStamped: unreadable CDR: {exc}') from None
+    ns = SimpleNamespace
+    return ns(header=ns(stamp=ns(sec=sec, nanosec=nanosec), frame_id=frame_id),
+              wrench=ns(force=ns(x=values[0], y=values[1], z=values[2]),
+                        torque=ns(x=values[3], y=values[4], z=values[5])))
+
+
+def float64_multi_array_cdr_prefix(layout, count):
+    """
+    Return the little-endian CDR of a ``std_msgs/Float64MultiArray`` up to its doubles.
+
+    ``layout`` is a ``MultiArrayLayout`` (rclpy or rosbags), ``count`` the
+    length of ``data``. Appending ``count`` little-endian doubles
+    (``numpy.float64.tobytes()``) gives the whole serialized message, so a
+    node can publish a fixed layout with new values for the cost of a
+    concatenation. Padding bytes are zero.
+    """
+    out = bytearray(b'\x00\x01\x00\x00')   # CDR_LE; alignment counts from after this
+
+    def align(n):
+        out.extend(bytes(-(len(out) - 4) % n))
+
+    out += struct.pack('<I', len(layout.dim))
+    for d in layout.dim:
+        label = d.label.encode('utf-8') + b'\x00'
+        out += struct.pack('<I', len(label)) + label
+        align(4)
+        out += struct.pack('<II', d.size, d.stride)
+    out += struct.pack('<II', layout.data_offset, count)
+    align(8)
+    return bytes(out)
 
 
 @dataclass(frozen=True)

@@ -36,9 +36,12 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseArray, WrenchStamped
 from grasp_friction_node.messages import build_header, friction_cone_triangles
 from grasp_friction_node.messages import MessageTypes, normal_forces_layout
+from grasp_friction_node.messages import float64_multi_array_cdr_prefix
+from grasp_friction_node.messages import MessageError, wrench_stamped_from_cdr
 from grasp_friction_node.messages import ns_to_sec_nanosec, slip_colour
 from grasp_friction_node.pipeline import CONTACTS, EXTERNAL_WRENCH, OK, PARAMETER_SPECS
 from grasp_friction_node.pipeline import PARAMETERS, Pipeline, Settings, WAITING, WARN
+import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import ParameterType, SetParametersResult
 import rclpy
@@ -47,6 +50,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64MultiArray
@@ -220,8 +224,7 @@ class GraspFrictionNode(Node):
         self.node_errors = 0
         self._last_markers = -float('inf')
         self._markers_msg = None
-        self._forces_msg = Float64MultiArray(
-            layout=normal_forces_layout(self._types, settings.joint_names))
+        self._set_forces_layout(settings.joint_names)
 
         if settings.qos == 'sensor_data':
             qos_in = qos_profile_sensor_data
@@ -249,8 +252,10 @@ class GraspFrictionNode(Node):
         self._subs = {
             CONTACTS: self.create_subscription(contacts_type, 'contacts',
                                                _WithInfo(self._on_contacts), qos_in),
+            # raw: the wrench's CDR is read directly, at a tenth of rclpy's cost
             EXTERNAL_WRENCH: self.create_subscription(WrenchStamped, 'external_wrench',
-                                                      _WithInfo(self._on_wrench), qos_in)}
+                                                      _WithInfo(self._on_wrench), qos_in,
+                                                      raw=True)}
         self._last_seq = {CONTACTS: None, EXTERNAL_WRENCH: None}
         #: Messages lost before the node read them (queue overflow), per input.
         self.dropped = {CONTACTS: 0, EXTERNAL_WRENCH: 0}
@@ -282,13 +287,32 @@ class GraspFrictionNode(Node):
                 self._log('parameters', f'rejected parameter change: {reason}')
                 return SetParametersResult(successful=False, reason=reason)
             if 'joint_names' in changes:
-                self._forces_msg = Float64MultiArray(
-                    layout=normal_forces_layout(self._types, settings.joint_names))
+                self._set_forces_layout(settings.joint_names)
             if 'diagnostics_rate' in changes:
                 self._diag_timer.timer_period_ns = round(1e9 / settings.diagnostics_rate)
             return SetParametersResult(successful=True)
         except Exception as exc:  # a malformed value must not escape into rclpy
             return SetParametersResult(successful=False, reason=f'rejected: {exc!r}')
+
+    def _set_forces_layout(self, joint_names):
+        """
+        Prepare ``normal_forces``: the message, and its serialized form up to the data.
+
+        Publishing the serialized bytes skips rclpy's conversion of the
+        message, half the cost of the publish. The bytes are checked against
+        rclpy's deserialiser once; if they do not match, the message is used.
+        """
+        layout = normal_forces_layout(self._types, joint_names)
+        self._forces_msg = Float64MultiArray(layout=layout)
+        prefix = float64_multi_array_cdr_prefix(layout, 3)
+        probe = np.array([1.5, -2.25, 1e300])
+        try:
+            check = deserialize_message(prefix + probe.tobytes(), Float64MultiArray)
+            ok = (sys.byteorder == 'little' and check.layout == layout
+                  and list(check.data) == probe.tolist())
+        except Exception:
+            ok = False
+        self._forces_prefix = prefix if ok else None
 
     # Inputs -----------------------------------------------------------------
 
@@ -301,9 +325,10 @@ class GraspFrictionNode(Node):
         except Exception as exc:  # never raise out of a callback
             self._node_error(exc)
 
-    def _on_wrench(self, msg, info):
+    def _on_wrench(self, data, info):
         try:
             self._count_lost(EXTERNAL_WRENCH, info)
+            msg = _wrench_from_raw(data)
             with self._lock:
                 outcome = self._pipeline.on_wrench(msg)
             self._handle(outcome)
@@ -363,13 +388,20 @@ class GraspFrictionNode(Node):
         """
         Publish one answer: normal forces first (latency), then the rest.
 
-        The output messages are allocated once and refilled: constructing
-        rclpy messages costs more than the solve. Friction wrenches and
-        markers are only built and sent while someone subscribes to them.
+        ``normal_forces`` goes out as serialized bytes (a fixed prefix and the
+        three doubles); the other messages are allocated once and refilled:
+        constructing rclpy messages costs more than the solve. Friction
+        wrenches and markers are only built and sent while someone
+        subscribes to them.
         """
-        msg = self._forces_msg
-        msg.data = result.normal_forces.tolist()
-        self._pub_forces.publish(msg)
+        forces = result.normal_forces
+        if self._forces_prefix is not None and forces.shape == (3,) \
+                and forces.dtype == np.float64:
+            self._pub_forces.publish(self._forces_prefix + forces.tobytes())
+        else:
+            msg = self._forces_msg
+            msg.data = forces.tolist()
+            self._pub_forces.publish(msg)
         stamp = None
         for pub, msg, i in zip(self._pub_friction, self._friction_msgs, range(3)):
             if not pub.get_subscription_count():
@@ -461,6 +493,23 @@ class GraspFrictionNode(Node):
             self._pub_diag.publish(array)
         except Exception as exc:  # never raise out of a callback
             self._node_error(exc)
+
+
+def _wrench_from_raw(data):
+    """
+    Return the serialized ``WrenchStamped`` ``data`` as a message the pipeline reads.
+
+    Classic CDR is read directly; anything else goes through rclpy's
+    deserialiser. Bytes that neither can read are returned as they are, and
+    the pipeline counts them ``invalid`` (unreadable message).
+    """
+    try:
+        return wrench_stamped_from_cdr(data)
+    except MessageError:
+        try:
+            return deserialize_message(bytes(data), WrenchStamped)
+        except Exception:
+            return data
 
 
 def _empty_markers():

@@ -11,6 +11,7 @@ import os
 from pathlib import Path
 import shutil
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -19,9 +20,11 @@ import uuid
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Pose, PoseArray, WrenchStamped
 from grasp_friction_node import Grasp
-from grasp_friction_node.messages import contacts_from_pose_array, point_cloud2_data
+from grasp_friction_node.messages import contacts_from_pose_array, MessageError
+from grasp_friction_node.messages import point_cloud2_data, wrench_stamped_from_cdr
 from grasp_friction_node.messages import point_cloud2_fields, slip_colour
-from grasp_friction_node.node import _WithInfo, EXECUTORS, GraspFrictionNode, make_executor
+from grasp_friction_node.node import _WithInfo, _wrench_from_raw, EXECUTORS, GraspFrictionNode
+from grasp_friction_node.node import make_executor
 from grasp_friction_node.node import parse_options, spin
 from grasp_friction_node.pipeline import Settings
 from grasp_friction_node.scenario import quaternion_from_z_axis
@@ -32,6 +35,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
@@ -325,10 +329,12 @@ def test_bad_input_is_counted_and_the_next_good_pair_answered(context, namespace
                ('invalid', pose_array(nan, NG)),
                ('invalid', pose_array(same, NG)),
                ('singular', pose_array(*singular)),
-               ('invalid', wrench_msg([math.inf, 0, 0, 0, 0, 0]))]
+               ('invalid', wrench_msg([math.inf, 0, 0, 0, 0, 0])),
+               ('invalid', b'\x00\x01\x00\x00\x07')]   # a raw wrench, cut short
         for kind, msg in bad:
             before = getattr(c, kind)
-            pub = client.pub_wrench if isinstance(msg, WrenchStamped) else client.pub_contacts
+            pub = client.pub_wrench if isinstance(msg, (WrenchStamped, bytes)) \
+                else client.pub_contacts
             pub.publish(msg)
             assert client.spin_until(lambda: getattr(c, kind) == before + 1), kind
             status = client.last_status(lambda s: s.level == DiagnosticStatus.ERROR
@@ -347,7 +353,7 @@ def test_bad_input_is_counted_and_the_next_good_pair_answered(context, namespace
         forces, friction, _ = client.answer(wrench=wrench_msg(load))
         assert_answer(forces, friction, expected(PG, NG, load))
         received = c.received_contacts + c.received_wrench
-        assert received == 11 and received == (c.answered + c.waiting + c.invalid + c.stale
+        assert received == 12 and received == (c.answered + c.waiting + c.invalid + c.stale
                                                + c.frame_mismatch + c.singular + c.infeasible
                                                + c.error)
         assert c.answered == len(client.forces) == 2 and node.node_errors == 0
@@ -632,6 +638,36 @@ def test_make_executor_kinds(context):
         single.shutdown()
     with pytest.raises(ValueError, match='executor must be one of events, single'):
         make_executor('multi', context)
+
+
+def _wrench_fields(msg):
+    h, f, m = msg.header, msg.wrench.force, msg.wrench.torque
+    return repr((h.stamp.sec, h.stamp.nanosec, h.frame_id, f.x, f.y, f.z, m.x, m.y, m.z))
+
+
+@pytest.mark.parametrize('frame', ['', 'object', 'ö/x', 'a' * 7, 'a' * 8, 'a' * 11])
+def test_raw_wrench_is_read_as_rclpy_deserialises_it(frame):
+    msg = wrench_msg([math.nan, -math.inf, -0.0, 1e308, 5e-324, -2.5], 0, frame)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = -7, 2**32 - 1   # bad stamps pass through
+    raw = serialize_message(msg)
+    assert _wrench_fields(wrench_stamped_from_cdr(raw)) == _wrench_fields(msg) \
+        == _wrench_fields(deserialize_message(raw, WrenchStamped))
+    # the same message in big-endian CDR, as another middleware may send it
+    name = frame.encode() + b'\x00'
+    end = 16 + len(name)
+    big = (b'\x00\x00\x00\x00' + struct.pack('>iII', -7, 2**32 - 1, len(name)) + name
+           + bytes((4 - end) % 8) + struct.pack('>6d', *wrench_array(msg)))
+    assert _wrench_fields(wrench_stamped_from_cdr(big)) == _wrench_fields(msg)
+
+
+def test_unreadable_raw_wrench_falls_back_and_never_raises():
+    raw = serialize_message(wrench_msg([1.0, 2, 3, 4, 5, 6]))
+    for bad in (raw[:20], b'\x00\x07' + raw[2:], b'', raw[:16] + b'\xff' * 60):
+        with pytest.raises(MessageError):
+            wrench_stamped_from_cdr(bad)
+    assert _wrench_fields(_wrench_from_raw(raw)) == _wrench_fields(deserialize_message(
+        raw, WrenchStamped))
+    assert _wrench_from_raw(raw[:20]) == raw[:20]   # left for the pipeline to count invalid
 
 
 def test_message_info_reaches_the_callback_in_either_convention():
