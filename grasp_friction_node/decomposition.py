@@ -164,7 +164,7 @@ class Grasp:
 
     """
 
-    __slots__ = ('_P', '_N', '_op', '_shape', '_status', '_margin', '_cache')
+    __slots__ = ('_P', '_N', '_B', '_op', '_shape', '_status', '_margin', '_cache')
 
     def __init__(self, points, normals):
         try:
@@ -197,8 +197,7 @@ class Grasp:
             raise GraspError(f'Expected `points` and `normals` to have the same shape, got '
                              f'{pts.shape} and {nrm.shape}.')
         self._shape = pts.shape[:-2]
-        # copies: a Grasp must not change when the caller's arrays do
-        self._init_batch(np.array(pts.reshape(-1, 9)), np.array(nrm.reshape(-1, 9)))
+        self._init_batch(pts.reshape(-1, 9), nrm.reshape(-1, 9))
 
     # -- construction ------------------------------------------------------------------
     def _init_single_exact(self, P, N):
@@ -244,11 +243,31 @@ class Grasp:
                                  f'{margin:.3g} < {SINGULARITY_TOLERANCE:g}).')
 
     def _init_batch(self, P, N):
-        # Only the inputs are stored. The operator is recomputed chunk by chunk when
-        # needed (cheaper than writing and re-reading ~40 doubles per grasp through
-        # memory); status comes from the first pass over the batch, margin when read.
-        self._P, self._N, self._op = P, N, None
+        # Only the inputs are stored: copies (a Grasp must not change when the caller's
+        # arrays do), made in the layout of the chunks, blocks of (9, C) components. The
+        # operator is recomputed chunk by chunk when needed (cheaper than writing and
+        # re-reading ~40 doubles per grasp through memory); status comes from the first
+        # pass over the batch, margin when read.
+        B = P.shape[0]
+        C = max(1, min(B, _CHUNK))
+        Pb, Nb = np.empty((-(-B // C), 9, C)), np.empty((-(-B // C), 9, C))
+        for k, lo in enumerate(range(0, B, C)):
+            m = min(C, B - lo)
+            np.copyto(Pb[k, :, :m], P[lo:lo + m].T)
+            np.copyto(Nb[k, :, :m], N[lo:lo + m].T)
+        self._P, self._N, self._B, self._op = Pb, Nb, B, None
         self._status = self._margin = None
+
+    def _blocks(self):
+        """Yield ``(lo, points, normals)``: ``(9, m)`` components of each chunk."""
+        C = self._P.shape[2]
+        for k, lo in enumerate(range(0, self._B, C)):
+            m = min(C, self._B - lo)
+            yield lo, self._P[k, :, :m], self._N[k, :, :m]
+
+    def _flat(self, blocks):
+        """Blocks of components -> ``(B, 9)`` (a copy)."""
+        return np.array(blocks.transpose(0, 2, 1).reshape(-1, 9)[:self._B])
 
     def _batch_status(self):
         if self._status is None:
@@ -258,14 +277,12 @@ class Grasp:
 
     def _batch_margin(self):
         if self._margin is None:
-            P, N = self._P, self._N
-            margins = np.empty(P.shape[0])
-            for lo in range(0, P.shape[0], _CHUNK):
-                sl = slice(lo, lo + _CHUNK)
+            margins = np.empty(self._B)
+            for lo, p, n in self._blocks():
                 with np.errstate(all='ignore'):
-                    p = np.ascontiguousarray(P[sl].T)
-                    n = _unit_normals_array(np.ascontiguousarray(N[sl].T))
-                    margins[sl] = self._chunk_status(p, n, _kernel.basis(p, n), _TOL2)[1]
+                    n = _unit_normals_array(n)
+                    st, margin = self._chunk_status(p, n, _kernel.basis(p, n), _TOL2)
+                margins[lo:lo + p.shape[1]] = margin
             self._margin = margins
         return self._margin
 
@@ -277,23 +294,16 @@ class Grasp:
         an operator built from unit normals); the first pass fills the status. The
         operator's rows are scratch, overwritten by the next chunk.
         """
-        P, N = self._P, self._N
-        B = P.shape[0]
-        C = min(B, _CHUNK)
+        B = self._B
         first = self._status is None
         if first:
             status = np.zeros(B, dtype=np.int8)
             exact = []
         else:
             exact = self._cache['exact']
-        pbuf, nbuf = np.empty((9, C)), np.empty((9, C))
-        S = np.empty((_kernel.OPERATOR_ROWS, C))
-        for lo in range(0, B, C):
-            sl = slice(lo, min(lo + C, B))
-            m = sl.stop - lo
-            p, n = pbuf[:, :m], nbuf[:, :m]
-            np.copyto(p, P[sl].T)                          # (9, m) components
-            np.copyto(n, N[sl].T)
+        S = np.empty((_kernel.OPERATOR_ROWS, self._P.shape[2]))
+        for lo, p, n in self._blocks():
+            m = p.shape[1]
             with np.errstate(all='ignore'):
                 op, *checks = _operator_into(p, n, S[:, :m])
                 if first:
@@ -306,13 +316,16 @@ class Grasp:
                         idx, nu = idx[keep], nu[:, keep]
                         exact.append(lo + idx)
                 else:
-                    a, b = np.searchsorted(exact, [lo, sl.stop])
+                    a, b = np.searchsorted(exact, [lo, lo + m])
                     idx = exact[a:b] - lo
                     nu = _unit_normals_array(n[:, idx]) if idx.size else None
                 if idx.size:
-                    for row, s in zip(op, _operator(p[:, idx], nu)[0]):
+                    # rebuilt from unit normals; the normals' rows are the stored input
+                    sub = _operator(p[:, idx], nu)[0]
+                    op = op[:9] + tuple(np.array(r) for r in op[9:12]) + op[12:]
+                    for row, s in zip(op[9:], sub[9:]):
                         row[idx] = s
-            yield sl, op
+            yield slice(lo, lo + m), op
         if first:
             self._cache['exact'] = np.concatenate(exact) if exact else np.empty(0, int)
             self._status = status
@@ -404,8 +417,8 @@ class Grasp:
             op = self._op
             outs = [np.fromiter(_apply(op, W), _F).reshape(3, 6) for W in Ws]
             return outs[0] if len(Ws) == 1 else outs
-        B = self._P.shape[0]
-        C = min(B, _CHUNK)
+        B = self._B
+        C = self._P.shape[2]
         outs = [np.empty((B, 18)) for _ in Ws]
         buf, T, wbuf = np.empty((18, C)), np.empty((_kernel.APPLY_ROWS, C)), np.empty((6, C))
         for sl, op in self._chunks():
@@ -532,10 +545,10 @@ class Grasp:
             return cached
         bad = self._batch_status() != GraspStatus.OK
         with np.errstate(all='ignore'):
-            n = self._N.reshape(-1, 3, 3)
-            n = n / np.abs(n).max(axis=-1, keepdims=True)      # tiny normals: rescale first
+            n = self._flat(self._N).reshape(-1, 3, 3)
+            n /= np.abs(n).max(axis=-1, keepdims=True)         # tiny normals: rescale first
             n /= np.sqrt((n * n).sum(axis=-1, keepdims=True))
-        p, n = self._P.copy(), n.reshape(-1, 9)
+        p, n = self._flat(self._P), n.reshape(-1, 9)
         p[bad] = np.nan
         n[bad] = np.nan
         self._cache['components'] = p.T, n.T
