@@ -14,6 +14,7 @@ Conventions are those of :mod:`grasp_friction_node.screws`.
 
 import enum
 import math
+import weakref
 
 import numpy as np
 
@@ -114,6 +115,25 @@ def _margin(terms):
 
 _OK = GraspStatus.OK
 
+#: Blocks of freed batches, kept for the next batch of the same size: fresh memory
+#: costs a page fault per 4 KiB (a third of the time of a 100 000-grasp batch).
+_POOL = {}
+_POOL_MAX = 4
+
+
+def _block(shape):
+    try:
+        return _POOL[shape].pop()
+    except (KeyError, IndexError):
+        return np.empty(shape)
+
+
+def _release(*arrays):
+    for a in arrays:
+        free = _POOL.setdefault(a.shape, [])
+        if len(free) < _POOL_MAX and a.nbytes <= 1 << 28:
+            free.append(a)
+
 
 class Grasp:
     """
@@ -164,7 +184,8 @@ class Grasp:
 
     """
 
-    __slots__ = ('_P', '_N', '_B', '_op', '_shape', '_status', '_margin', '_cache')
+    __slots__ = ('_P', '_N', '_B', '_op', '_shape', '_status', '_margin', '_cache',
+                 '__weakref__')
 
     def __init__(self, points, normals):
         try:
@@ -250,7 +271,8 @@ class Grasp:
         # pass over the batch, margin when read.
         B = P.shape[0]
         C = max(1, min(B, _CHUNK))
-        Pb, Nb = np.empty((-(-B // C), 9, C)), np.empty((-(-B // C), 9, C))
+        Pb, Nb = _block((-(-B // C), 9, C)), _block((-(-B // C), 9, C))
+        weakref.finalize(self, _release, Pb, Nb)
         for k, lo in enumerate(range(0, B, C)):
             m = min(C, B - lo)
             np.copyto(Pb[k, :, :m], P[lo:lo + m].T)
@@ -301,7 +323,7 @@ class Grasp:
             exact = []
         else:
             exact = self._cache['exact']
-        S = np.empty((_kernel.OPERATOR_ROWS, self._P.shape[2]))
+        S = _block((_kernel.OPERATOR_ROWS, self._P.shape[2]))
         for lo, p, n in self._blocks():
             m = p.shape[1]
             with np.errstate(all='ignore'):
@@ -326,6 +348,7 @@ class Grasp:
                     for row, s in zip(op[9:], sub[9:]):
                         row[idx] = s
             yield slice(lo, lo + m), op
+        _release(S)
         if first:
             self._cache['exact'] = np.concatenate(exact) if exact else np.empty(0, int)
             self._status = status
@@ -420,7 +443,7 @@ class Grasp:
         B = self._B
         C = self._P.shape[2]
         outs = [np.empty((B, 18)) for _ in Ws]
-        buf, T, wbuf = np.empty((18, C)), np.empty((_kernel.APPLY_ROWS, C)), np.empty((6, C))
+        buf, T, wbuf = _block((18, C)), _block((_kernel.APPLY_ROWS, C)), _block((6, C))
         for sl, op in self._chunks():
             m = sl.stop - sl.start
             dst, t, w = buf[:, :m], T[:, :m], wbuf[:, :m]
@@ -429,6 +452,7 @@ class Grasp:
                 with np.errstate(all='ignore'):          # bad members are NaN, masked below
                     _apply_into(op, w, dst, t)
                 out[sl] = dst.T
+        _release(buf, T, wbuf)
         bad = self._batch_status() != GraspStatus.OK
         for out in outs:
             out[bad] = np.nan
