@@ -46,6 +46,7 @@ it). Stationarity is ``c + R^T lam = 0``.
 
 import math
 
+from grasp_friction_node import _ipm3, _walk
 import numpy as np
 
 #: Element kinds of an active-set pattern (see the module docstring).
@@ -1110,6 +1111,27 @@ def _update(pattern, violated, negative, n):
     return tuple(pat)
 
 
+#: Try the active-set walk (:mod:`grasp_friction_node._walk`) before the interior point.
+WALK = True
+
+
+def _walk_sum(cones):
+    """Cold ``min sum N`` by the walk, certified by :func:`fast_sum`; ``None`` if unsettled."""
+    g = [cones.g[i][a] for i in range(3) for a in range(2)]
+    G = [cones.G[i][a][j] for i in range(3) for a in range(2) for j in range(3)]
+    k = cones.w
+    t, feas = equal_forces(cones, SCALAR)
+    for n, S in _walk.starts(g, k, t if feas else math.nan):
+        out = _walk.walk(g, G, k, n, S)
+        if out is None:
+            continue
+        N, S, it = out
+        cert = _walk.certify(g, G, k, cones.lo, cones.hi, S, N)
+        if cert is not None:
+            return cert[0], tuple((SURFACE, i) for i in S), it
+    return None
+
+
 def solve_scalar(cones, kind, *, warm=None, polish=True, start=None):
     """
     One grasp: warm Newton if possible, else interior point plus Newton polish.
@@ -1156,6 +1178,11 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None):
             if pattern is None:
                 break
             x = x1
+    if kind == SUM and start is None and WALK:
+        out = _walk_sum(cones)
+        if out is not None:
+            x, pattern, it = out
+            return x, pattern, its + it
     prob = grip_problem(cones, kind, 0.0)
     x0 = start_point(cones, kind, ops) if start is None else list(start)
     if kind == SUM and start is None:
@@ -1168,7 +1195,16 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None):
                 lin.append((i, -1.0, cones.hi[i]))
         gf = [cones.g[i][a] for i in range(3) for a in range(2)]
         Gf = [cones.G[i][a][j] for i in range(3) for a in range(2) for j in range(3)]
-        x, Z, Zl, Sl, err, it = ipm_sum(gf, Gf, cones.w, lin)
+        x, z, _, Zl, Sl, st, it, err = _ipm3.solve(gf, Gf, cones.w, lin, _ipm3.FLOAT)
+        Z = [z[0:3], z[3:6], z[6:9]]
+        if st == -1.0 and not lin:
+            # a Farkas certificate: infeasible, no need to polish (with force limits the
+            # set can be thin, a limit set to the optimum of another stage: no shortcut)
+            return None, None, its + it
+        if st != 1.0:
+            # the lean iteration lost its way (rounding at the boundary): the full one
+            x, Z, Zl, Sl, err, it2 = ipm_sum(gf, Gf, cones.w, lin)
+            it += it2
     else:
         x, Z, Zl, Sl, err, it = ipm(prob, x0, ops, tol=IPM_TOL,
                                     max_iter=40 if start is None else 80)
@@ -1205,9 +1241,15 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None):
         xp = x1
     if err > 1e-10:
         # no certified active set (a degenerate optimum): the interior point alone, pushed
-        # to full accuracy
-        x, Z, Zl, Sl, err, it = ipm(prob, x0, ops, tol=1e-11, max_iter=60)
+        # to full accuracy (the unrolled one for 'sum', whose iterations stay accurate
+        # closer to the boundary than the lean one's)
+        if kind == SUM and start is None:
+            x2, _, _, _, err2, it = ipm_sum(gf, Gf, cones.w, lin, tol=1e-11, max_iter=60)
+        else:
+            x2, _, _, _, err2, it = ipm(prob, x0, ops, tol=1e-11, max_iter=60)
         its += it
+        if err2 < err:
+            x, err = x2, err2
     return (x if err <= 1e-6 else None), None, its
 
 

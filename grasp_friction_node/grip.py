@@ -480,11 +480,15 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm):
             # best effort: weights mu_i (physical friction); the same minimiser, and
             # required_mu for free, when mu is common
             if common:
-                Nb, fin_b = Nr, finite
+                Nb, fin_b, rho_b, w_b = Nr, finite, rho, k
                 r1 = rho * k[0]
                 required = r1 if r1 > _ZERO_MU else 0.0
             else:
-                _, Nb, fin_b, _, it = _ratio(cones, mu, objective, None)
+                rho_b, Nb, fin_b, _, it = _ratio(cones, mu, objective, None)
+                w_b = mu
+                its += it
+            if fin_b and objective == 'sum':
+                Nb, it = _least_total(cones, w_b, rho_b, Nb)
                 its += it
             N = Nb if fin_b else [math.nan] * 3
     token = _Warm((), objective, main_w, ratio_w, grasp, prep)
@@ -492,6 +496,39 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm):
         required = _required_single((gs, Gf, k, los, his), objective, F0, token)
     return _finish_single(grasp, prep, gf, Gf, [v * F0 for v in N], mu, status, best,
                           required, its, objective, token)
+
+
+#: The least-total stage of a best effort allows the worst friction ratio to exceed its
+#: minimum by this much (relative): the set where it is met exactly may have no interior.
+BEST_EFFORT_SLACK = 1e-11
+
+
+def _least_total(cones, w, rho, N):
+    """
+    Least total squeeze among the least-bad commands (single grasp, objective ``sum``).
+
+    The minimisers of the worst ratio ``max_i |f_i| / (w_i N_i)`` are not unique in
+    general (only the worst finger's ratio is pinned), so the best effort is made unique
+    by solving ``min sum N`` with cone slopes ``rho w_i (1 + BEST_EFFORT_SLACK)``; ``N`` is
+    kept where that fails.
+
+    """
+    r = rho * (1.0 + BEST_EFFORT_SLACK)
+    c2 = _socp.Cones(cones.g, cones.G, [r * v for v in w], cones.lo, cones.hi)
+    x, pat, its = _socp.solve_scalar(c2, _socp.SUM)
+    if x is None or (pat is None and not _cones_hold(c2, x)):
+        return N, its
+    return list(x[:3]), its
+
+
+def _least_total_batch(cones, w, rho, N):
+    """:func:`_least_total` for a batch (``N`` an array ``(B, 3)``, ``rho`` ``(B,)``)."""
+    r = rho * (1.0 + BEST_EFFORT_SLACK)
+    c2 = _socp.Cones(cones.g, cones.G, [r * v for v in w], cones.lo, cones.hi)
+    x, solved, _, its = _socp.solve_batch(c2, _socp.SUM)
+    x = np.stack(x[:3], axis=-1)
+    good = solved & _cones_hold_batch(c2, [x[:, 0], x[:, 1], x[:, 2]])
+    return np.where(good[:, None], x, N), its
 
 
 def _cones_of(g, G, k, lo, hi):
@@ -715,13 +752,22 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm):
                 common = mr.max(axis=-1) == mr.min(axis=-1)
                 Nb = Nr.copy()
                 fb = fin.copy()
+                rb_all = rho.copy()
+                wb = np.stack([v[rest] for v in cones.w], axis=-1)
                 other = np.nonzero(inf & ~common)[0]
                 if other.size:
                     sub2 = _socp.cones_subset(sub, other)
                     rb, Nb2, fb2, it = _batch_ratio(sub2, [mr[other, i] for i in range(3)],
                                                     objective)
                     its[work[rest[other]]] += it
-                    Nb[other], fb[other] = Nb2, fb2
+                    Nb[other], fb[other], rb_all[other] = Nb2, fb2, rb
+                    wb[other] = mr[other]
+                lt = np.nonzero(inf & fb)[0]
+                if lt.size and objective == 'sum':
+                    sub3 = _socp.cones_subset(sub, lt)
+                    Nb[lt], it = _least_total_batch(sub3, [wb[lt, i] for i in range(3)],
+                                                    rb_all[lt], Nb[lt])
+                    its[work[rest[lt]]] += it
                 Nw[rest[inf]] = np.where(fb[inf, None], Nb[inf], np.nan)
                 bw[rest[inf]] = True
         N[work] = Nw * F0[work, None]

@@ -1,0 +1,336 @@
+"""
+Cold start of ``min sum N`` by a walk over the vertices and edges of the feasible set.
+
+In the space of the normal forces each friction cone ``|g_i + G_i N| <= k_i N_i`` is a
+convex cone, and the feasible set (their intersection) is bounded by three curved faces
+``phi_i(N) = |g_i + G_i N| - k_i N_i = 0``. As in the simplex method for a linear
+program, the optimum is a *vertex* (three faces meet: three equations in three unknowns)
+or lies on an *edge* (two faces: the curve's lowest point). This module walks there:
+
+1. Newton's method on the three faces from a start point (the one-actuator solution
+   ``N = t 1``, which lies on the boundary, or the friction-free guess) finds a vertex;
+2. its multipliers ``lam`` (``1 + sum lam_i grad phi_i = 0``) tell whether it is optimal;
+   a negative one means that leaving face ``j`` lowers the total, so
+3. Newton's method on the other two faces' KKT system finds the edge's lowest point, and
+   a face that it violates is taken back in (step 1 again).
+
+Each step is ~100 flops in Python floats. The walk is a fast path only: it returns a
+candidate active set and point, which :func:`grasp_friction_node._socp.fast_sum`
+certifies (KKT conditions to 1e-9); anything it cannot settle goes to the interior-point
+method. Force limits are not part of the walk: the certificate rejects a candidate that
+violates them.
+
+"""
+
+import math
+
+#: Largest Newton step, relative to ``max(1, |N|)``: keeps the iteration on the branch of
+#: the faces it started on (a full step can jump to another intersection of the quadrics).
+STEP_CAP = 0.5
+#: Newton iterations per vertex or edge.
+MAX_ITER = 20
+#: Active-set changes per walk.
+MAX_CHANGES = 6
+
+
+def _newton(g, G, k, S, n, lam):
+    """
+    Newton's method on the faces ``S`` (a vertex if 3, an edge if 2).
+
+    Returns ``(N, lam, violated)`` at convergence, else ``None``. ``lam`` are the
+    multipliers of ``S``; ``violated`` is the face outside ``S`` with the largest
+    violation, or ``None``.
+
+    """
+    sqrt = math.sqrt
+    n0, n1, n2 = n
+    m = len(S)
+    la = lam
+    d0 = d1 = d2 = math.inf
+    it = 0
+    for it in range(1, MAX_ITER + 1):
+        rows = []
+        res = []
+        hs = []
+        for i in S:
+            b = 6 * i
+            Ga, Gb, Gc, Gd, Ge, Gf = G[b], G[b + 1], G[b + 2], G[b + 3], G[b + 4], G[b + 5]
+            f0 = g[2 * i] + Ga * n0 + Gb * n1 + Gc * n2
+            f1 = g[2 * i + 1] + Gd * n0 + Ge * n1 + Gf * n2
+            r = sqrt(f0 * f0 + f1 * f1)
+            u0, u1 = f0 / r, f1 / r
+            if i == 0:
+                rows.append((Ga * u0 + Gd * u1 - k[0], Gb * u0 + Ge * u1, Gc * u0 + Gf * u1))
+                res.append(r - k[0] * n0)
+            elif i == 1:
+                rows.append((Ga * u0 + Gd * u1, Gb * u0 + Ge * u1 - k[1], Gc * u0 + Gf * u1))
+                res.append(r - k[1] * n1)
+            else:
+                rows.append((Ga * u0 + Gd * u1, Gb * u0 + Ge * u1, Gc * u0 + Gf * u1 - k[2]))
+                res.append(r - k[2] * n2)
+            if m == 2:
+                # the face's curvature: Hessian of phi_i = q q^T / r
+                hs.append((Gd * u0 - Ga * u1, Ge * u0 - Gb * u1, Gf * u0 - Gc * u1, r))
+        if m == 3:
+            (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rows
+            ra, rb, rc = res
+            m00 = b1 * c2 - b2 * c1
+            m01 = b2 * c0 - b0 * c2
+            m02 = b0 * c1 - b1 * c0
+            m10 = c1 * a2 - c2 * a1
+            m11 = c2 * a0 - c0 * a2
+            m12 = c0 * a1 - c1 * a0
+            m20 = a1 * b2 - a2 * b1
+            m21 = a2 * b0 - a0 * b2
+            m22 = a0 * b1 - a1 * b0
+            idet = 1.0 / (a0 * m00 + a1 * m01 + a2 * m02)
+            d0 = -(m00 * ra + m10 * rb + m20 * rc) * idet
+            d1 = -(m01 * ra + m11 * rb + m21 * rc) * idet
+            d2 = -(m02 * ra + m12 * rb + m22 * rc) * idet
+        else:
+            # edge: least-norm step back to the curve plus a Newton step along it (null
+            # direction z) on the Lagrangian's stationarity
+            (a0, a1, a2), (b0, b1, b2) = rows
+            ra, rb = res
+            gaa = a0 * a0 + a1 * a1 + a2 * a2
+            gab = a0 * b0 + a1 * b1 + a2 * b2
+            gbb = b0 * b0 + b1 * b1 + b2 * b2
+            idet = 1.0 / (gaa * gbb - gab * gab)
+            ya = -(gbb * ra - gab * rb) * idet
+            yb = -(gaa * rb - gab * ra) * idet
+            p0, p1, p2 = a0 * ya + b0 * yb, a1 * ya + b1 * yb, a2 * ya + b2 * yb
+            z0 = a1 * b2 - a2 * b1
+            z1 = a2 * b0 - a0 * b2
+            z2 = a0 * b1 - a1 * b0
+            hz0 = hz1 = hz2 = hp0 = hp1 = hp2 = zhz = zhp = 0.0
+            for (q0, q1, q2, r), lk in zip(hs, la):
+                lk = lk / r
+                qz = q0 * z0 + q1 * z1 + q2 * z2
+                qp = q0 * p0 + q1 * p1 + q2 * p2
+                zhz += lk * qz * qz
+                zhp += lk * qz * qp
+                hz0 += lk * qz * q0
+                hz1 += lk * qz * q1
+                hz2 += lk * qz * q2
+                hp0 += lk * qp * q0
+                hp1 += lk * qp * q1
+                hp2 += lk * qp * q2
+            if not zhz > 0.0:
+                return None
+            alpha = -(z0 + z1 + z2 + zhp) / zhz
+            d0, d1, d2 = p0 + alpha * z0, p1 + alpha * z1, p2 + alpha * z2
+            e0 = 1.0 + hp0 + alpha * hz0
+            e1 = 1.0 + hp1 + alpha * hz1
+            e2 = 1.0 + hp2 + alpha * hz2
+            ca = a0 * e0 + a1 * e1 + a2 * e2
+            cb = b0 * e0 + b1 * e1 + b2 * e2
+            la = (-(gbb * ca - gab * cb) * idet, -(gaa * cb - gab * ca) * idet)
+        size = max(1.0, abs(n0), abs(n1), abs(n2))
+        dm = max(abs(d0), abs(d1), abs(d2))
+        if dm > STEP_CAP * size:
+            sc = STEP_CAP * size / dm
+            d0, d1, d2 = d0 * sc, d1 * sc, d2 * sc
+        n0 += d0
+        n1 += d1
+        n2 += d2
+        if dm <= 1e-12 * size:
+            break
+    else:
+        if not dm <= 1e-8 * max(1.0, abs(n0), abs(n1), abs(n2)):
+            return None
+    if n0 < 0.0 or n1 < 0.0 or n2 < 0.0:
+        return None
+    if m == 3:
+        la = (-(m00 + m01 + m02) * idet, -(m10 + m11 + m12) * idet, -(m20 + m21 + m22) * idet)
+    viol = None
+    worst = 1e-12 * max(1.0, n0, n1, n2)
+    for i in range(3):
+        if i not in S:
+            b = 6 * i
+            f0 = g[2 * i] + G[b] * n0 + G[b + 1] * n1 + G[b + 2] * n2
+            f1 = g[2 * i + 1] + G[b + 3] * n0 + G[b + 4] * n1 + G[b + 5] * n2
+            v = sqrt(f0 * f0 + f1 * f1) - k[i] * (n0, n1, n2)[i]
+            if v > worst:
+                worst, viol = v, i
+    return (n0, n1, n2), la, viol, it
+
+
+def walk(g, G, k, n, S=(0, 1, 2)):
+    """
+    Walk from ``n`` to a candidate optimum of ``min sum N`` (force limits ignored).
+
+    Parameters
+    ----------
+    g : list of 6 floats
+        ``g_ia`` finger-major (scaled).
+    G : list of 18 floats
+        ``G_iaj`` at index ``6 i + 3 a + j``.
+    k : list of 3 floats
+        Cone slopes ``mu_i / s``.
+    n : sequence of 3 floats
+        Start point.
+    S : tuple of int
+        Faces assumed active at the start (3: a vertex, 2: an edge).
+
+    Returns
+    -------
+    (N, S, iterations) or None
+        A point with all multipliers non-negative and no face violated, its faces and the
+        Newton iterations taken; ``None`` where the walk fails (then the interior-point
+        method decides).
+
+    """
+    S = tuple(S)
+    lam = tuple(1.0 / k[i] for i in S)
+    its = 0
+    try:
+        for _ in range(MAX_CHANGES):
+            out = _newton(g, G, k, S, n, lam)
+            if out is None:
+                return None
+            n, lam, viol, it = out
+            its += it
+            neg = min(range(len(S)), key=lam.__getitem__)
+            if lam[neg] < 0.0:
+                if len(S) == 2:
+                    return None
+                S = S[:neg] + S[neg + 1:]
+                lam = lam[:neg] + lam[neg + 1:]
+                continue
+            if viol is not None:
+                if len(S) == 3:
+                    return None
+                S = tuple(sorted(S + (viol,)))
+                continue
+            return n, S, its
+    except (ZeroDivisionError, OverflowError, ValueError):
+        return None
+    return None
+
+
+def starts(g, k, t):
+    """
+    Start points and faces, in the order tried.
+
+    The one-actuator solution ``t 1`` (when finite; it lies on the boundary) with the
+    vertex, then the friction-free guess ``N_i = |g_i| / k_i`` (exact when the fingers do
+    not interact), then ``t 1`` with each edge.
+
+    Parameters
+    ----------
+    g : list of 6 floats
+        ``g_ia`` finger-major (scaled).
+    k : list of 3 floats
+        Cone slopes.
+    t : float
+        The one-actuator force (NaN where that problem is infeasible).
+
+    Returns
+    -------
+    list of (3-tuple, tuple)
+
+    """
+    naive = (math.sqrt(g[0] * g[0] + g[1] * g[1]) / k[0],
+             math.sqrt(g[2] * g[2] + g[3] * g[3]) / k[1],
+             math.sqrt(g[4] * g[4] + g[5] * g[5]) / k[2])
+    out = [(naive, (0, 1, 2))]
+    if t == t and 0.0 < t < math.inf:
+        eq = (t, t, t)
+        out = [(eq, (0, 1, 2))] + out + [(eq, S) for S in EDGES]
+    return out
+
+
+#: The edges (pairs of faces).
+EDGES = ((0, 1), (0, 2), (1, 2))
+
+
+def certify(g, G, k, lo, hi, S, n, tol=1e-9):
+    """
+    Check the KKT conditions of ``min sum N`` at ``n`` with the faces ``S`` active.
+
+    The same certificate as :func:`grasp_friction_node._socp.fast_sum`'s: the faces of
+    ``S`` hold to ``tol`` relative and are off their apex, the multipliers are
+    non-negative and (on an edge) make the objective's gradient stationary, no other face
+    and no force limit is violated.
+
+    Parameters
+    ----------
+    g, G, k : lists of floats
+        As for :func:`walk`.
+    lo, hi : lists of 3 floats
+        Force limits (scaled; ``hi`` may be inf).
+    S : tuple of int
+        The active faces (2 or 3).
+    n : sequence of 3 floats
+        The candidate.
+    tol : float
+        Relative tolerance.
+
+    Returns
+    -------
+    (N, f) or None
+        The certified forces (list) and the friction at them (6 floats), or ``None``.
+
+    """
+    sqrt = math.sqrt
+    n0, n1, n2 = n
+    N = (n0, n1, n2)
+    scale = max(1.0, abs(n0), abs(n1), abs(n2))
+    ptol = tol * scale
+    f = [g[0] + G[0] * n0 + G[1] * n1 + G[2] * n2,
+         g[1] + G[3] * n0 + G[4] * n1 + G[5] * n2,
+         g[2] + G[6] * n0 + G[7] * n1 + G[8] * n2,
+         g[3] + G[9] * n0 + G[10] * n1 + G[11] * n2,
+         g[4] + G[12] * n0 + G[13] * n1 + G[14] * n2,
+         g[5] + G[15] * n0 + G[16] * n1 + G[17] * n2]
+    rows = []
+    for i in range(3):
+        f0, f1 = f[2 * i], f[2 * i + 1]
+        r = sqrt(f0 * f0 + f1 * f1)
+        v = r - k[i] * N[i]
+        if i in S:
+            if abs(v) > ptol or not r > 1e-7 * scale:
+                return None
+            u0, u1 = f0 / r, f1 / r
+            b = 6 * i
+            row = [G[b] * u0 + G[b + 3] * u1, G[b + 1] * u0 + G[b + 4] * u1,
+                   G[b + 2] * u0 + G[b + 5] * u1]
+            row[i] -= k[i]
+            rows.append(row)
+        elif v > ptol:
+            return None
+        if lo[i] - N[i] > ptol or N[i] - hi[i] > ptol:
+            return None
+    if len(rows) == 3:
+        (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rows
+        m00 = b1 * c2 - b2 * c1
+        m01 = b2 * c0 - b0 * c2
+        m02 = b0 * c1 - b1 * c0
+        det = a0 * m00 + a1 * m01 + a2 * m02
+        if det == 0.0:
+            return None
+        idet = 1.0 / det
+        # R^T lam = -1
+        lam = (-(m00 + m01 + m02) * idet,
+               -((c1 * a2 - c2 * a1) + (c2 * a0 - c0 * a2) + (c0 * a1 - c1 * a0)) * idet,
+               -((a1 * b2 - a2 * b1) + (a2 * b0 - a0 * b2) + (a0 * b1 - a1 * b0)) * idet)
+    else:
+        (a0, a1, a2), (b0, b1, b2) = rows
+        gaa = a0 * a0 + a1 * a1 + a2 * a2
+        gab = a0 * b0 + a1 * b1 + a2 * b2
+        gbb = b0 * b0 + b1 * b1 + b2 * b2
+        det = gaa * gbb - gab * gab
+        if det == 0.0:
+            return None
+        idet = 1.0 / det
+        ca, cb = a0 + a1 + a2, b0 + b1 + b2
+        la = -(gbb * ca - gab * cb) * idet
+        lb = -(gaa * cb - gab * ca) * idet
+        if max(abs(1.0 + a0 * la + b0 * lb), abs(1.0 + a1 * la + b1 * lb),
+               abs(1.0 + a2 * la + b2 * lb)) > tol:
+            return None
+        lam = (la, lb)
+    for v in lam:
+        if v < -tol:
+            return None
+    return [n0, n1, n2], f
