@@ -2,14 +2,18 @@
 """
 Benchmark: the paper's decomposition against the Holzmann–McCarthy 6x6 solve.
 
-Prints one table; every ratio compares rows measured in this same run. Single grasps
+Prints one table; every ratio compares rows measured in this same run, interleaved
+(round by round) so that a change of machine load hits every row alike. Single grasps
 are timed from raw points, normals and wrench to the three friction wrenches (median of
-many runs); batches from raw arrays of 100 000 grasps (best of a few runs).
+many samples); batches from raw arrays of 100 000 grasps (best of a few runs). Each
+speed is given in wall-clock time and in the CPU time of the thread (``thread_time``,
+which leaves out the time other processes hold the core: steadier on a loaded machine).
 
 Usage: ``.venv/bin/python bench/bench_decompose.py [--batch 100000] [--quick]``
 """
 
 import argparse
+import os
 import platform
 import statistics
 import time
@@ -18,25 +22,21 @@ from grasp_friction_node import Grasp, reference
 import numpy as np
 
 
-def median_us(fn, repeat, inner=50):
-    """Median over ``repeat`` samples of the mean time of ``inner`` calls [µs]."""
-    samples = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(inner):
-            fn()
-        samples.append((time.perf_counter() - t0) / inner * 1e6)
-    return statistics.median(samples)
-
-
-def best_s(fn, repeat):
-    """Best wall time of ``repeat`` calls [s]."""
-    best = float('inf')
-    for _ in range(repeat):
-        t0 = time.perf_counter()
+def timed(fn, inner):
+    """Wall and thread-CPU time of ``inner`` calls of ``fn`` [s]."""
+    t0, c0 = time.perf_counter(), time.thread_time()
+    for _ in range(inner):
         fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+    return time.perf_counter() - t0, time.thread_time() - c0
+
+
+def interleaved(fns, rounds, inner, reduce):
+    """Per-call ``(wall, cpu)`` of each function, ``reduce`` over interleaved rounds."""
+    samples = [[] for _ in fns]
+    for _ in range(rounds):
+        for s, fn in zip(samples, fns):
+            s.append(timed(fn, inner))
+    return [tuple(reduce(x[k] for x in s) / inner for k in (0, 1)) for s in samples]
 
 
 def random_batch(rng, n):
@@ -54,46 +54,52 @@ def main(argv=None):
     ap.add_argument('--quick', action='store_true', help='fewer repeats (smoke test)')
     args = ap.parse_args(argv)
     rng = np.random.default_rng(7)
-    reps = 20 if args.quick else 200
+    load0 = os.getloadavg()[0]
     P, N, W = random_batch(rng, args.batch)
     p, n, w = P[0], N[0], W[0]
     np.testing.assert_allclose(Grasp(p, n).decompose(w), reference.decompose(p, n, w),
                                atol=1e-9)
+    np.testing.assert_allclose(reference.decompose_one(p, n, w), reference.decompose(p, n, w),
+                               atol=1e-9)
 
-    rows = []
-    t_ours = median_us(lambda: Grasp(p, n).decompose(w), reps)
-    t_hm_np = median_us(lambda: reference.decompose(p, n, w), reps)
-    t_hm_py = median_us(lambda: reference.decompose_one(p, n, w), reps)
     g = Grasp(p, n)
-    t_reuse = median_us(lambda: g.decompose(w), reps)
-    rows.append(('one grasp: Grasp(p, n).decompose(w)', f'{t_ours:.1f} µs', '1.00'))
-    rows.append(('one grasp: HM, numpy-vectorised build + solve', f'{t_hm_np:.1f} µs',
-                 f'{t_hm_np / t_ours:.2f}'))
-    rows.append(('one grasp: HM, Python-float build + solve', f'{t_hm_py:.1f} µs',
-                 f'{t_hm_py / t_ours:.2f}'))
-    rows.append(('one grasp: decompose only (basis reused)', f'{t_reuse:.1f} µs',
-                 f'{t_reuse / t_ours:.2f}'))
-
-    b_ours = best_s(lambda: Grasp(P, N).decompose(W), 2 if args.quick else 5)
-    b_hm = best_s(lambda: reference.decompose(P, N, W), 2 if args.quick else 5)
+    single = interleaved([lambda: Grasp(p, n).decompose(w),
+                          lambda: reference.decompose(p, n, w),
+                          lambda: reference.decompose_one(p, n, w),
+                          lambda: g.decompose(w)],
+                         20 if args.quick else 200, 50, statistics.median)
     G, _ = reference.tangent_force_matrix(P, N)
-    b_solve = best_s(lambda: np.linalg.solve(G, W[..., None]), 2 if args.quick else 5)
+    batch = interleaved([lambda: Grasp(P, N).decompose(W),
+                         lambda: reference.decompose(P, N, W),
+                         lambda: np.linalg.solve(G, W[..., None])],
+                        2 if args.quick else 7, 1, min)
+    load1 = os.getloadavg()[0]
+
     nb = args.batch
-    rows.append((f'batch {nb}: Grasp(P, N).decompose(W)', f'{nb / b_ours / 1e6:.2f} M/s', '1.00'))
-    rows.append((f'batch {nb}: HM build + batched solve', f'{nb / b_hm / 1e6:.2f} M/s',
-                 f'{b_hm / b_ours:.2f}'))
-    rows.append((f'batch {nb}: batched numpy.linalg.solve alone', f'{nb / b_solve / 1e6:.2f} M/s',
-                 f'{b_solve / b_ours:.2f}'))
+    rows = []
+    names = ['one grasp: Grasp(p, n).decompose(w)',
+             'one grasp: HM, numpy-vectorised build + solve',
+             'one grasp: HM, Python-float build + solve',
+             'one grasp: decompose only (basis reused)']
+    for name, t in zip(names, single):
+        rows.append((name, [f'{t[k] * 1e6:.1f} µs' for k in (0, 1)],
+                     [f'{t[k] / single[0][k]:.2f}' for k in (0, 1)]))
+    names = [f'batch {nb}: Grasp(P, N).decompose(W)', f'batch {nb}: HM build + batched solve',
+             f'batch {nb}: batched numpy.linalg.solve alone']
+    for name, t in zip(names, batch):
+        rows.append((name, [f'{nb / t[k] / 1e6:.2f} M/s' for k in (0, 1)],
+                     [f'{t[k] / batch[0][k]:.2f}' for k in (0, 1)]))
 
     print(f'grasp_friction_node decomposition benchmark — {platform.processor() or "cpu"}, '
-          f'Python {platform.python_version()}, numpy {np.__version__}')
-    print('(speed ratio column: time of the row / time of our row in the same group; '
-          '>1 means ours is faster)')
+          f'Python {platform.python_version()}, numpy {np.__version__}, '
+          f'load average {load0:.2f} -> {load1:.2f}')
+    print('(ratio: time of the row / time of our row in the same group; >1 means ours is '
+          'faster; wall clock, then thread CPU time)')
     width = max(len(r[0]) for r in rows)
-    print(f'| {"case":<{width}} | {"speed":>12} | ratio |')
-    print(f'|{"-" * (width + 2)}|{"-" * 14}|-------|')
+    print(f'| {"case":<{width}} | {"wall":>10} | ratio | {"CPU":>10} | ratio |')
+    print(f'|{"-" * (width + 2)}|{"-" * 12}|-------|{"-" * 12}|-------|')
     for name, val, ratio in rows:
-        print(f'| {name:<{width}} | {val:>12} | {ratio:>5} |')
+        print(f'| {name:<{width}} | {val[0]:>10} | {ratio[0]:>5} | {val[1]:>10} | {ratio[1]:>5} |')
 
 
 if __name__ == '__main__':
