@@ -164,7 +164,7 @@ def node_command(executor):
 def measure(sut, seconds, env, executor):
     """Run one measurement; return sent ``(k, t_ns)``, answers, CPU per answer [s], diagnostics."""
     from diagnostic_msgs.msg import DiagnosticArray
-    from grasp_friction_node.node import make_executor
+    from grasp_friction_node.node import _WithInfo, make_executor
     import rclpy
     from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64MultiArray
@@ -180,9 +180,11 @@ def measure(sut, seconds, env, executor):
         rclpy.init(context=context)
         node = rclpy.create_node('bench_receiver', context=context)
         got, diag = [], {}
+        # with the publisher's sequence number: gaps are answers lost before this process
         node.create_subscription(
-            Float64MultiArray, 'normal_forces',
-            lambda m: got.append((time.time_ns(), tuple(m.data))), QoSProfile(depth=100))
+            Float64MultiArray, 'normal_forces', _WithInfo(lambda m, info: got.append(
+                (time.time_ns(), tuple(m.data), info['publication_sequence_number']))),
+            QoSProfile(depth=100))
 
         def on_diag(msg):
             for st in msg.status:
@@ -351,6 +353,9 @@ def _row(sut, executor, sent, got, cpu, diag):
         'median_ms': stat(np.median), 'p90_ms': stat(lambda x: np.percentile(x, 90)),
         'p99_ms': stat(lambda x: np.percentile(x, 99)), 'max_ms': stat(np.max),
         'match_error': rel_err,
+        # answers that reached this process, and those lost on the way (sequence gaps)
+        'answers_received': len(got),
+        'answers_lost': int(sum(max(0, b[2] - a[2] - 1) for a, b in zip(got, got[1:]))),
         # CPU of the process under test per answer, from its first answer to the last wrench
         'cpu_ms_per_msg': 1e3 * cpu,
         'node_counters': {k: diag[k] for k in COUNTERS if k in diag}}
