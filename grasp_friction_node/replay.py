@@ -1146,8 +1146,10 @@ class _Replayer:
     the latest contacts, reused while they repeat), so this is the node's outcome.
     """
 
-    def __init__(self, settings, pipeline, answers, typestore, summary, series, batch):
+    def __init__(self, settings, pipeline, answers, typestore, summary, series, batch,
+                 progress=None):
         self.settings = settings
+        self.progress = progress   # called with the messages done, now and then
         self.pipeline = pipeline
         self.answers = answers
         self.ts = typestore
@@ -1277,7 +1279,10 @@ class _Replayer:
         candidates = answers.candidates
         geo_ids = answers.geo_ids
         matched = (None, -1, False)     # the last geometry check: (grasp, geometry, result)
+        progress = self.progress
         for k in range(len(raws)):
+            if not k & 63 and progress is not None:
+                progress(self.done + k)
             if is_c[k]:
                 counts_key = 'received_contacts'
                 fast = (fast_ok and same[k] and valid[k] and self.c_usable and self.w_usable
@@ -1406,8 +1411,9 @@ def _run(reader, summary, outputs, settings, topics, storage, csv, plot, progres
         answers = _BatchAnswers(settings, required_mu=csv is not None or plot is not None)
         pipeline = _ReplayPipeline(settings, answers) if batch else Pipeline(settings)
         series = _Series() if (csv is not None or plot is not None) else None
-        replayer = _Replayer(settings, pipeline, answers, ts, summary, series, batch)
         bar = Progress(total, progress)
+        replayer = _Replayer(settings, pipeline, answers, ts, summary, series, batch,
+                             bar.update if progress else None)
         t0_ns = None
         messages = iter(reader.messages(conns))
         try:
