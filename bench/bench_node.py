@@ -181,7 +181,7 @@ def measure(sut, seconds, env, executor):
         node = rclpy.create_node('bench_receiver', context=context)
         got, diag = [], {}
         # with the publisher's sequence number: gaps are answers lost before this process
-        node.create_subscription(
+        answers = node.create_subscription(
             Float64MultiArray, 'normal_forces', _WithInfo(lambda m, info: got.append(
                 (time.time_ns(), tuple(m.data), info['publication_sequence_number']))),
             QoSProfile(depth=100))
@@ -200,6 +200,14 @@ def measure(sut, seconds, env, executor):
             timeout = 0.1   # the EventsExecutor waits for this without a timer
         ex = make_executor(executor, context)
         ex.add_node(node)
+        # the answers must be matched before the wrenches start: a late reliable subscriber
+        # misses what was published before it was discovered
+        deadline = time.monotonic() + 60.0
+        while not answers.get_publisher_count() and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        end = time.monotonic() + 0.5   # let the reliable endpoints finish matching
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
         pub_cmd = [sys.executable, __file__, '--role', 'publisher', '--seconds', str(seconds),
                    '--out', out] + (['--contacts'] if sut == 'node' else [])
         pub_proc = subprocess.Popen(pub_cmd, env=env)
