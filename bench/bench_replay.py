@@ -218,7 +218,7 @@ def main(argv=None):
                         help='custom scenario: tilt [deg] (replaces the two above)')
     parser.add_argument('--shake', type=float, default=None,
                         help='custom scenario: shake peak [m/s^2]')
-    parser.add_argument('--repeat', type=int, default=3, help='runs per row (best kept)')
+    parser.add_argument('--repeat', type=int, default=5, help='runs per row (best kept)')
     parser.add_argument('--slow-seconds', type=float, default=1.0,
                         help='run the two one-by-one rows on the first S seconds of the '
                              'recording only (default 1; 0: all of it)')
