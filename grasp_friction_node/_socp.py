@@ -1115,13 +1115,23 @@ def _update(pattern, violated, negative, n):
 WALK = True
 
 
-def _walk_sum(cones):
-    """Cold ``min sum N`` by the walk, certified by :func:`fast_sum`; ``None`` if unsettled."""
+def _walk_sum(cones, start=None):
+    """
+    Cold ``min sum N`` by the walk (:mod:`grasp_friction_node._walk`), certified.
+
+    ``start`` (3 floats) is tried first, with every face active. Returns
+    ``(x, pattern, iterations)``, or ``None`` if the walk does not settle it.
+
+    """
     g = [cones.g[i][a] for i in range(3) for a in range(2)]
     G = [cones.G[i][a][j] for i in range(3) for a in range(2) for j in range(3)]
     k = cones.w
-    t, feas = equal_forces(cones, SCALAR)
-    for n, S in _walk.starts(g, k, t if feas else math.nan):
+    if start is None:
+        t, feas = equal_forces(cones, SCALAR)
+        tries = _walk.starts(g, k, t if feas else math.nan)
+    else:
+        tries = [(tuple(start), (0, 1, 2))] + [(tuple(start), S) for S in _walk.EDGES]
+    for n, S in tries:
         out = _walk.walk(g, G, k, n, S)
         if out is None:
             continue

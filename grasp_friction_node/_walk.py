@@ -133,7 +133,9 @@ def _newton(g, G, k, S, n, lam):
         n0 += d0
         n1 += d1
         n2 += d2
-        if dm <= 1e-12 * size:
+        # quadratic convergence: after a step this small the error is ~1e-11 relative,
+        # which the certificate's residual test confirms
+        if dm <= 3e-6 * size:
             break
     else:
         if not dm <= 1e-8 * max(1.0, abs(n0), abs(n1), abs(n2)):

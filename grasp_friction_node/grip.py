@@ -38,7 +38,10 @@ Definitions (see ``docs/grip.md`` for the reasoning):
 - Best effort: when no forces satisfy every cone (``status == 'infeasible'``), the forces
   returned minimise the worst ratio ``|F_i| / (mu_i N_i)`` within the limits (for
   ``'equal'``, among equal forces); ``best_effort`` is ``True``. The minimum is unique but
-  the minimiser need not be (only the worst fingers are pinned). With ``max_force = inf``
+  the minimiser need not be (only the worst fingers are pinned), so for ``'sum'`` and
+  ``'max'`` the command is the least total squeeze among the minimisers (exact where the
+  active-set walk settles it, else with the ratio widened by ``BEST_EFFORT_SLACK``,
+  1e-11 relative). With ``max_force = inf``
   the minimum may only be approached as the forces grow without bound; then there is no
   finite least-bad command and the forces are NaN (set ``max_force``).
 - Feasibility tolerance: let ``rho*`` be the minimum over the allowed forces of
@@ -53,7 +56,7 @@ import math
 
 import numpy as np
 
-from . import _socp
+from . import _socp, _walk
 from .errors import GraspError
 
 #: The objectives :func:`min_normal_forces` offers.
@@ -426,8 +429,19 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm):
     # the 1 kHz path: warm start of 'sum' on the previous active set, unrolled
     if objective == 'sum' and warm is not None and warm.main is not None:
         pat, xw = warm.main
-        N, f, its = _socp.fast_sum(gs, Gf, k, los, his, pat,
-                                   [xw[0] * sc, xw[1] * sc, xw[2] * sc])
+        N = None
+        S = _faces(pat)
+        if S is not None:
+            # faces only (no force limit active): the walk's Newton step and certificate
+            out = _walk.walk(gs, Gf, k, (xw[0] * sc, xw[1] * sc, xw[2] * sc), S)
+            if out is not None:
+                cert = _walk.certify(gs, Gf, k, los, his, out[1], out[0])
+                if cert is not None:
+                    (N, f), its = cert, out[2]
+                    pat = tuple((_socp.SURFACE, i) for i in out[1])
+        if N is None:
+            N, f, its = _socp.fast_sum(gs, Gf, k, los, his, pat,
+                                       [xw[0] * sc, xw[1] * sc, xw[2] * sc])
         if N is not None:
             Nu = [N[0] * F0, N[1] * F0, N[2] * F0]
             token = _Warm((), objective, (pat, Nu), warm.ratio, grasp, prep)
@@ -487,7 +501,7 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm):
                 rho_b, Nb, fin_b, _, it = _ratio(cones, mu, objective, None)
                 w_b = mu
                 its += it
-            if fin_b and objective == 'sum':
+            if fin_b and objective != 'equal':
                 Nb, it = _least_total(cones, w_b, rho_b, Nb)
                 its += it
             N = Nb if fin_b else [math.nan] * 3
@@ -505,14 +519,21 @@ BEST_EFFORT_SLACK = 1e-11
 
 def _least_total(cones, w, rho, N):
     """
-    Least total squeeze among the least-bad commands (single grasp, objective ``sum``).
+    Least total squeeze among the least-bad commands (one grasp; ``sum`` and ``max``).
 
     The minimisers of the worst ratio ``max_i |f_i| / (w_i N_i)`` are not unique in
     general (only the worst finger's ratio is pinned), so the best effort is made unique
-    by solving ``min sum N`` with cone slopes ``rho w_i (1 + BEST_EFFORT_SLACK)``; ``N`` is
-    kept where that fails.
+    by solving ``min sum N`` with cone slopes ``rho w_i``: by the walk, exactly (the set is
+    often the single vertex where all ratios are equal), else by the interior point with
+    the slopes widened by ``1 + BEST_EFFORT_SLACK``; ``N`` is kept where both fail.
 
     """
+    # at the least-bad ratio itself the set is often a single vertex, which the walk's
+    # Newton steps reach exactly; the interior point needs the slack
+    c0 = _socp.Cones(cones.g, cones.G, [rho * v for v in w], cones.lo, cones.hi)
+    out = _socp._walk_sum(c0, start=N)
+    if out is not None:
+        return list(out[0]), out[2]
     r = rho * (1.0 + BEST_EFFORT_SLACK)
     c2 = _socp.Cones(cones.g, cones.G, [r * v for v in w], cones.lo, cones.hi)
     x, pat, its = _socp.solve_scalar(c2, _socp.SUM)
@@ -529,6 +550,13 @@ def _least_total_batch(cones, w, rho, N):
     x = np.stack(x[:3], axis=-1)
     good = solved & _cones_hold_batch(c2, [x[:, 0], x[:, 1], x[:, 2]])
     return np.where(good[:, None], x, N), its
+
+
+def _faces(pattern):
+    """Return the cone indices of a pattern of 2 or 3 surfaces only, else ``None``."""
+    if len(pattern) in (2, 3) and all(el[0] == _socp.SURFACE for el in pattern):
+        return tuple(el[1] for el in pattern)
+    return None
 
 
 def _cones_of(g, G, k, lo, hi):
@@ -763,7 +791,7 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm):
                     Nb[other], fb[other], rb_all[other] = Nb2, fb2, rb
                     wb[other] = mr[other]
                 lt = np.nonzero(inf & fb)[0]
-                if lt.size and objective == 'sum':
+                if lt.size and objective != 'equal':
                     sub3 = _socp.cones_subset(sub, lt)
                     Nb[lt], it = _least_total_batch(sub3, [wb[lt, i] for i in range(3)],
                                                     rb_all[lt], Nb[lt])
