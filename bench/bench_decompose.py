@@ -2,10 +2,10 @@
 """
 Benchmark: the paper's decomposition against the Holzmann–McCarthy 6x6 solve.
 
-Prints one table; every ratio compares rows measured in this same run, interleaved
-(round by round) so that a change of machine load hits every row alike. Single grasps
+Prints one table; every ratio compares rows measured in this same run. Single grasps
 are timed from raw points, normals and wrench to the three friction wrenches (median of
-many samples); batches from raw arrays of 100 000 grasps (best of a few runs). Each
+many samples, interleaved round by round so that a change of machine load hits every
+row alike); batches from raw arrays of 100 000 grasps (best of a few runs each). Each
 speed is given in wall-clock time and in the CPU time of the thread (``thread_time``,
 which leaves out the time other processes hold the core: steadier on a loaded machine).
 
@@ -52,6 +52,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--batch', type=int, default=100_000)
     ap.add_argument('--quick', action='store_true', help='fewer repeats (smoke test)')
+    ap.add_argument('--interleave-batches', action='store_true',
+                    help='time the batch rows round by round too (each run then follows '
+                         'the others: colder caches and allocator)')
     args = ap.parse_args(argv)
     rng = np.random.default_rng(7)
     load0 = os.getloadavg()[0]
@@ -69,10 +72,15 @@ def main(argv=None):
                           lambda: g.decompose(w)],
                          20 if args.quick else 200, 50, statistics.median)
     G, _ = reference.tangent_force_matrix(P, N)
-    batch = interleaved([lambda: Grasp(P, N).decompose(W),
-                         lambda: reference.decompose(P, N, W),
-                         lambda: np.linalg.solve(G, W[..., None])],
-                        2 if args.quick else 7, 1, min)
+    # batches: each its own best of a few runs, one after the other (each in its steady
+    # state: interleaved, a 30 MB peer run leaves the allocator and caches to the next)
+    fns = [lambda: Grasp(P, N).decompose(W), lambda: reference.decompose(P, N, W),
+           lambda: np.linalg.solve(G, W[..., None])]
+    rounds = 2 if args.quick else 7
+    if args.interleave_batches:
+        batch = interleaved(fns, rounds, 1, min)
+    else:
+        batch = [interleaved([fn], rounds, 1, min)[0] for fn in fns]
     load1 = os.getloadavg()[0]
 
     nb = args.batch

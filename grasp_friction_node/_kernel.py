@@ -289,7 +289,7 @@ def _dot(a, b, out, t):
     _add(out, t, out)
 
 
-def operator_into(P, N, S):
+def operator_into(P, N, S, certify=True):
     """
     Batch form of :func:`operator`, written into the rows of ``S``.
 
@@ -299,6 +299,8 @@ def operator_into(P, N, S):
         Points and normals as components.
     S : ndarray, shape (OPERATOR_ROWS, m)
         Scratch; the returned rows are views of it (and of ``P``, ``N``).
+    certify : bool
+        Compute the certificate (else ``rhs, nT2, Q, N2`` are None).
 
     Returns
     -------
@@ -326,29 +328,33 @@ def operator_into(P, N, S):
         _mul(d2, v, a)
         _add(o, a, o)
     _dot(x, t, D, a)
-    _dot(q1, q1, Q, a)
-    _dot(q2, q2, b, a)
-    _add(Q, b, Q)
-    _dot(t, t, nT2, a)
-    _dot(n0, n0, N2, a)
-    _dot(n1, n1, b, a)
-    _mul(N2, b, N2)
-    _dot(n2, n2, b, a)
-    _mul(N2, b, N2)
-    # rhs = nT2 (2 (|x|^2 + w^2 Q) + 7/3 Q N2) / D^2
-    _dot(x, x, rhs, a)
-    _mul(w, w, b)
-    _mul(b, Q, b)
-    _add(rhs, b, rhs)
-    _mul(rhs, 2.0, rhs)
-    _mul(Q, N2, b)
-    _mul(b, SEVEN_THIRDS, b)
-    _add(rhs, b, rhs)
-    _mul(rhs, nT2, rhs)
     r = D
-    np.divide(1.0, D, out=r)
-    _mul(r, r, b)
-    _mul(rhs, b, rhs)
+    if certify:
+        # rhs = nT2 (2 (|x|^2 + w^2 Q) + 7/3 Q N2) / D^2
+        _dot(q1, q1, Q, a)
+        _dot(q2, q2, b, a)
+        _add(Q, b, Q)
+        _dot(t, t, nT2, a)
+        _dot(n0, n0, N2, a)
+        _dot(n1, n1, b, a)
+        _mul(N2, b, N2)
+        _dot(n2, n2, b, a)
+        _mul(N2, b, N2)
+        _dot(x, x, rhs, a)
+        _mul(w, w, b)
+        _mul(b, Q, b)
+        _add(rhs, b, rhs)
+        _mul(rhs, 2.0, rhs)
+        _mul(Q, N2, b)
+        _mul(b, SEVEN_THIRDS, b)
+        _add(rhs, b, rhs)
+        _mul(rhs, nT2, rhs)
+        np.divide(1.0, D, out=r)
+        _mul(r, r, b)
+        _mul(rhs, b, rhs)
+    else:
+        np.divide(1.0, D, out=r)
+        rhs = nT2 = Q = N2 = None
     for v in x + t + (w,):
         _mul(v, r, v)
     for o, qa, qb, xc in zip(zip(U1, U2), q1, q2, x):

@@ -327,7 +327,7 @@ class Grasp:
         for lo, p, n in self._blocks():
             m = p.shape[1]
             with np.errstate(all='ignore'):
-                op, *checks = _operator_into(p, n, S[:, :m])
+                op, *checks = _operator_into(p, n, S[:, :m], first)
                 if first:
                     idx = np.flatnonzero(~_regular(*checks))
                     if idx.size:

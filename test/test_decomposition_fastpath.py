@@ -134,3 +134,19 @@ def test_the_batch_copies_its_inputs():
     P[:] = 0.0
     N[:] = np.nan
     np.testing.assert_array_equal(g.decompose(W), F)
+
+
+def test_reused_blocks_hold_the_new_batch():
+    # a freed batch's blocks go to the next batch of the same size
+    rng = np.random.default_rng(25)
+    cases = [random_grasp(rng) for _ in range(6)]
+    P1, N1 = (np.array(a) for a in zip(*cases[:3]))
+    P2, N2 = (np.array(a) for a in zip(*cases[3:]))
+    W = rng.normal(size=(3, 6))
+    expect = Grasp(P2, N2).decompose(W)
+    g1 = Grasp(P1, N1)
+    first = g1.decompose(W)
+    del g1
+    g2, g3 = Grasp(P2, N2), Grasp(P1, N1)          # both alive: distinct blocks
+    np.testing.assert_array_equal(g2.decompose(W), expect)
+    np.testing.assert_array_equal(g3.decompose(W), first)
