@@ -620,6 +620,9 @@ class _BatchAnswers:
         self._skip = () if required_mu else ('required_mu',)
         self.current = -1
         self.context = False
+        #: (grasp, load) of the latest pair answered from the batch since that grasp's
+        #: last own solve (see :meth:`_AnsweringGrasp.min_normal_forces`)
+        self.last = None
         self.batched = 0
         self.single = 0
         self._sign = 1.0 if settings.normals_point_into_object else -1.0
@@ -629,6 +632,7 @@ class _BatchAnswers:
         self._next_id = 0
         self._candidate = np.zeros(0, np.int64)
         self.candidates = []
+        self.loads = np.zeros((0, 6))
         self._kw = (settings.safety_factor, settings.min_normal_force,
                     settings.max_normal_force, settings.objective)
         self._mu = settings.mu
@@ -692,8 +696,9 @@ class _BatchAnswers:
             self.usable = np.zeros(0, bool)
             self.candidates = [-1] * len(candidate)
             self.geo_ids = []
+            self.loads = np.zeros((0, 6))
             return
-        self._loads = loads
+        self.loads = loads
         self.geo_ids = geo_ids.tolist()
         self._points = grasp.points
         self._normals = grasp.normals
@@ -744,7 +749,7 @@ class _BatchAnswers:
                 kwargs.get('objective')) != self._kw:
             return None
         if (np.asarray(mu, dtype=float).tobytes() != self._mu_bytes
-                or np.asarray(load, dtype=float).tobytes() != self._loads[j].tobytes()):
+                or np.asarray(load, dtype=float).tobytes() != self.loads[j].tobytes()):
             return None
         if not self.matches(grasp, j):
             return None
@@ -789,19 +794,24 @@ class _AnsweringGrasp:
         result = self._answers.answer(self, load, mu, kwargs)
         if result is None:
             self._answers.single += 1
-            # The pipeline passes the warm start of the previous answer: the batch's
-            # when that came from the batch, None after a placeholder. Start from this
-            # grasp's last own solve instead, as the node would have: an optimal answer
-            # does not depend on it, but an infeasible pair's best effort may (the
-            # minimiser of the worst ratio is not unique; the node's solver goes to the
-            # one nearest its previous ratio solve, which is this grasp's last own one).
-            warm = kwargs.get('warm_start')
-            if warm is None or getattr(warm, 'shape', ()) != ():
-                kwargs['warm_start'] = self._values.get('_warm')
+            # Start where the node's solver would: from the previous pair's single solve
+            # on this grasp. An optimal answer does not depend on it, but an infeasible
+            # pair's best effort does, to about 1e-5 N (the least-bad set is thin). The
+            # pipeline's own warm start is stale when the previous pairs were answered
+            # from the batch; this grasp's last own solve carries the node's ratio warm
+            # start (every infeasible pair is solved here), and the previous pair, if it
+            # came from the batch, is solved again from it, as the node solved it.
+            kwargs['warm_start'] = self._values.get('_warm')
+            last = self._answers.last
+            if last is not None and last[0] is self:
+                prev = self._grasp.min_normal_forces(last[1], mu, **kwargs)
+                kwargs['warm_start'] = getattr(prev, 'warm_start', None)
+            self._answers.last = None
             result = self._grasp.min_normal_forces(load, mu, **kwargs)
             self._values['_warm'] = getattr(result, 'warm_start', None)
             return result
         self._answers.batched += 1
+        self._answers.last = (self, load)
         return result
 
 
@@ -1278,6 +1288,7 @@ class _Replayer:
         fast_ok = self.batch
         candidates = answers.candidates
         geo_ids = answers.geo_ids
+        loads = answers.loads
         matched = (None, -1, False)     # the last geometry check: (grasp, geometry, result)
         progress = self.progress
         for k in range(len(raws)):
@@ -1306,6 +1317,7 @@ class _Replayer:
                 if j >= 0:
                     counts[ANSWERED] += 1
                     self.fast_answered += 1
+                    answers.last = (pipeline.grasp, loads[j])
                     stamp = int(out_stamp[k])
                     out.append((times[k], (j, stamp, self.c_frame)))
                     if series is not None:
