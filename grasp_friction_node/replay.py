@@ -1174,7 +1174,7 @@ class _Replayer:
         self.c_usable = False      # the pipeline accepted the latest contacts
         self.c_frame = None
         self.c_payload = None      # their bytes after the stamp
-        self.c_pending = None      # (topic, msgtype, raw) if they went past the pipeline
+        self.c_pending = None      # (connection, raw) if they went past the pipeline
         self.w_usable = False
         self.w_frame = None
         self.w_pending = None
