@@ -1795,6 +1795,55 @@ def guess_codes_batch(cones, kind, prob, x, Z, Zl, Sl):
     return out
 
 
+#: The vertex and the edges tried first by :func:`_fast_batch`, as pattern codes.
+_FAST_CODES = tuple(encode(tuple((SURFACE, i) for i in S)) for S in ((0, 1, 2),) + _walk.EDGES)
+
+
+def _fast_batch(cones):
+    """
+    Cold batch ``min sum N``: Newton on the vertex, then on each edge, certified.
+
+    The batch counterpart of :func:`_walk_sum` (without its active-set changes): every
+    member starts at the one-actuator point (or the friction-free guess). Whatever is not
+    certified is left to the interior point. (The lean interior point of
+    :mod:`grasp_friction_node._ipm3` was measured slower here than :func:`ipm` on arrays.)
+
+    Returns
+    -------
+    x : list of 3 arrays
+    ok : bool array
+        Certified.
+    codes : int array
+        Their pattern codes.
+    iterations : int array
+
+    """
+    B = np.shape(cones.w[0] + 0.0 * cones.g[0][0])[0]
+    x = [np.full(B, np.nan) for _ in range(3)]
+    ok = np.zeros(B, bool)
+    codes = np.full(B, -1, np.int64)
+    its = np.zeros(B, int)
+    with np.errstate(all='ignore'):
+        t, feas = equal_forces(cones, BATCH)
+        naive = start_point(cones, SUM, BATCH)
+        use = feas & (t > 0) & np.isfinite(t)
+        x0 = [np.where(use, t, naive[i]) for i in range(3)]
+        for code in _FAST_CODES:
+            todo = np.nonzero(~ok)[0]
+            if not todo.size:
+                break
+            xp, good, it = polish_batch(cones_subset(cones, todo), SUM,
+                                        np.full(todo.size, code), [v[todo] for v in x0],
+                                        max_iter=12)
+            its[todo] += it
+            sel = todo[good]
+            for j in range(3):
+                x[j][sel] = xp[j][good]
+            ok[sel] = True
+            codes[sel] = code
+    return x, ok, codes, its
+
+
 def solve_batch(cones, kind, *, warm=None, start=None, max_iter=40):
     """
     Solve a batch: warm Newton where given, else interior point and polish.
@@ -1842,6 +1891,16 @@ def solve_batch(cones, kind, *, warm=None, start=None, max_iter=40):
                 x[j][sel] = xs[j][ok]
             solved[sel] = True
             codes[sel] = wcodes[sel]
+    if kind == SUM and start is None and WALK:
+        rest = np.nonzero(~solved)[0]
+        if rest.size:
+            xf, okf, codef, itf = _fast_batch(cones_subset(cones, rest))
+            its[rest] += itf
+            sel = rest[okf]
+            for j in range(3):
+                x[j][sel] = xf[j][okf]
+            solved[sel] = True
+            codes[sel] = codef[okf]
     rest = np.nonzero(~solved)[0]
     if rest.size:
         sub = cones_subset(cones, rest)

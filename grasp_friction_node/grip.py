@@ -523,11 +523,17 @@ def _least_total(cones, w, rho, N):
 
     The minimisers of the worst ratio ``max_i |f_i| / (w_i N_i)`` are not unique in
     general (only the worst finger's ratio is pinned), so the best effort is made unique
-    by solving ``min sum N`` with cone slopes ``rho w_i``: by the walk, exactly (the set is
-    often the single vertex where all ratios are equal), else by the interior point with
-    the slopes widened by ``1 + BEST_EFFORT_SLACK``; ``N`` is kept where both fail.
+    by solving ``min sum N`` with cone slopes ``rho w_i``: by the walk, exactly, else by the
+    interior point with the slopes widened by ``1 + BEST_EFFORT_SLACK``; ``N`` is kept where
+    both fail, and where all three fingers are at the worst ratio (then the minimiser is
+    the single point where the three cones of slope ``rho w_i`` touch, and the least-total
+    problem is ill-posed there: its answer moves like the square root of the slack).
 
     """
+    if _all_pinned(cones, w, rho, N):
+        # every finger at the worst ratio: the minimiser is (generically) that single
+        # point, and the iteration's value is the accurate one
+        return N, 0
     # at the least-bad ratio itself the set is often a single vertex, which the walk's
     # Newton steps reach exactly; the interior point needs the slack
     c0 = _socp.Cones(cones.g, cones.G, [rho * v for v in w], cones.lo, cones.hi)
@@ -542,13 +548,24 @@ def _least_total(cones, w, rho, N):
     return list(x[:3]), its
 
 
+def _all_pinned(cones, w, rho, N):
+    """Whether all three fingers are at the worst ratio ``rho`` (floats or arrays)."""
+    f = cones.friction(N)
+    out = True
+    for i in range(3):
+        q = np.hypot(f[i][0], f[i][1]) >= (1.0 - 1e-9) * rho * w[i] * N[i]
+        out = out & q
+    return out
+
+
 def _least_total_batch(cones, w, rho, N):
     """:func:`_least_total` for a batch (``N`` an array ``(B, 3)``, ``rho`` ``(B,)``)."""
+    pinned = _all_pinned(cones, w, rho, [N[:, 0], N[:, 1], N[:, 2]])
     r = rho * (1.0 + BEST_EFFORT_SLACK)
     c2 = _socp.Cones(cones.g, cones.G, [r * v for v in w], cones.lo, cones.hi)
     x, solved, _, its = _socp.solve_batch(c2, _socp.SUM)
     x = np.stack(x[:3], axis=-1)
-    good = solved & _cones_hold_batch(c2, [x[:, 0], x[:, 1], x[:, 2]])
+    good = solved & _cones_hold_batch(c2, [x[:, 0], x[:, 1], x[:, 2]]) & ~pinned
     return np.where(good[:, None], x, N), its
 
 
