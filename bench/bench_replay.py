@@ -7,7 +7,7 @@ Usage: ``.venv/bin/python bench/bench_replay.py [--scenario gentle|demo|both]
 
 Two recordings of the demo's motion (lift, shake, tilt) with a 1 kHz wrench and
 100 Hz contacts, where every message answers one pair under the node's rule (so
-10 s give 11 000 pairs): ``gentle`` (tilt 20 deg, shake 3 m/s^2: every pair
+20 s give 22 000 pairs): ``gentle`` (tilt 20 deg, shake 3 m/s^2: every pair
 feasible) and ``demo`` (the demo's tilt 50 deg, shake 8 m/s^2: about one pair in ten
 infeasible, each solved one by one as the node does, ~65 ms each). ``--tilt`` and
 ``--shake`` replace both with one custom scenario. Rows, wall time, the best of
@@ -207,8 +207,8 @@ def main(argv=None):
     """Run the benchmark and print one table per scenario."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--scenario', choices=('gentle', 'demo', 'both'), default='both')
-    parser.add_argument('--seconds', type=float, default=10.0,
-                        help='gentle recording length [s] (default 10)')
+    parser.add_argument('--seconds', type=float, default=20.0,
+                        help='gentle recording length [s] (default 20)')
     parser.add_argument('--demo-seconds', type=float, default=1.5,
                         help='demo recording length [s] (default 1.5: its infeasible '
                              'pairs are solved one by one)')
