@@ -34,11 +34,10 @@ import time
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseArray, WrenchStamped
-from grasp_friction_node.messages import build_header, friction_cone_triangles
-from grasp_friction_node.messages import MessageTypes, normal_forces_layout
-from grasp_friction_node.messages import float64_multi_array_cdr_prefix
-from grasp_friction_node.messages import MessageError, wrench_stamped_from_cdr
-from grasp_friction_node.messages import ns_to_sec_nanosec, slip_colour
+from grasp_friction_node.messages import build_header, float64_multi_array_cdr_prefix
+from grasp_friction_node.messages import friction_cone_triangles, MessageError, MessageTypes
+from grasp_friction_node.messages import normal_forces_layout, ns_to_sec_nanosec, slip_colour
+from grasp_friction_node.messages import wrench_stamped_from_cdr
 from grasp_friction_node.pipeline import CONTACTS, EXTERNAL_WRENCH, OK, PARAMETER_SPECS
 from grasp_friction_node.pipeline import PARAMETERS, Pipeline, Settings, WAITING, WARN
 import numpy as np
