@@ -33,15 +33,16 @@ MAX_ITER = 20
 MAX_CHANGES = 6
 
 
-def _newton(g, G, k, S, n, lam):
+def _newton(g, G, k, S, n, lam, c=(1.0, 1.0, 1.0)):
     """
-    Newton's method on the faces ``S`` (a vertex if 3, an edge if 2).
+    Newton's method on the faces ``S`` (a vertex if 3, an edge if 2) for ``min c.N``.
 
-    Returns ``(N, lam, violated)`` at convergence, else ``None``. ``lam`` are the
-    multipliers of ``S``; ``violated`` is the face outside ``S`` with the largest
+    Returns ``(N, lam, violated, iterations)`` at convergence, else ``None``. ``lam`` are
+    the multipliers of ``S``; ``violated`` is the face outside ``S`` with the largest
     violation, or ``None``.
 
     """
+    cx, cy, cz = c
     sqrt = math.sqrt
     n0, n1, n2 = n
     m = len(S)
@@ -117,11 +118,11 @@ def _newton(g, G, k, S, n, lam):
                 hp2 += lk * qp * q2
             if not zhz > 0.0:
                 return None
-            alpha = -(z0 + z1 + z2 + zhp) / zhz
+            alpha = -(cx * z0 + cy * z1 + cz * z2 + zhp) / zhz
             d0, d1, d2 = p0 + alpha * z0, p1 + alpha * z1, p2 + alpha * z2
-            e0 = 1.0 + hp0 + alpha * hz0
-            e1 = 1.0 + hp1 + alpha * hz1
-            e2 = 1.0 + hp2 + alpha * hz2
+            e0 = cx + hp0 + alpha * hz0
+            e1 = cy + hp1 + alpha * hz1
+            e2 = cz + hp2 + alpha * hz2
             ca = a0 * e0 + a1 * e1 + a2 * e2
             cb = b0 * e0 + b1 * e1 + b2 * e2
             la = (-(gbb * ca - gab * cb) * idet, -(gaa * cb - gab * ca) * idet)
@@ -143,7 +144,8 @@ def _newton(g, G, k, S, n, lam):
     if n0 < 0.0 or n1 < 0.0 or n2 < 0.0:
         return None
     if m == 3:
-        la = (-(m00 + m01 + m02) * idet, -(m10 + m11 + m12) * idet, -(m20 + m21 + m22) * idet)
+        la = (-(m00 * cx + m01 * cy + m02 * cz) * idet, -(m10 * cx + m11 * cy + m12 * cz) * idet,
+              -(m20 * cx + m21 * cy + m22 * cz) * idet)
     viol = None
     worst = 1e-12 * max(1.0, n0, n1, n2)
     for i in range(3):
@@ -246,7 +248,7 @@ def starts(g, k, t):
 EDGES = ((0, 1), (0, 2), (1, 2))
 
 
-def certify(g, G, k, lo, hi, S, n, tol=1e-9):
+def certify(g, G, k, lo, hi, S, n, tol=1e-9, c=(1.0, 1.0, 1.0)):
     """
     Check the KKT conditions of ``min sum N`` at ``n`` with the faces ``S`` active.
 
@@ -267,6 +269,8 @@ def certify(g, G, k, lo, hi, S, n, tol=1e-9):
         The candidate.
     tol : float
         Relative tolerance.
+    c : 3 floats
+        The objective ``c.N`` (default: the total).
 
     Returns
     -------
@@ -275,6 +279,7 @@ def certify(g, G, k, lo, hi, S, n, tol=1e-9):
 
     """
     sqrt = math.sqrt
+    cx, cy, cz = c
     n0, n1, n2 = n
     N = (n0, n1, n2)
     scale = max(1.0, abs(n0), abs(n1), abs(n2))
@@ -312,10 +317,12 @@ def certify(g, G, k, lo, hi, S, n, tol=1e-9):
         if det == 0.0:
             return None
         idet = 1.0 / det
-        # R^T lam = -1
-        lam = (-(m00 + m01 + m02) * idet,
-               -((c1 * a2 - c2 * a1) + (c2 * a0 - c0 * a2) + (c0 * a1 - c1 * a0)) * idet,
-               -((a1 * b2 - a2 * b1) + (a2 * b0 - a0 * b2) + (a0 * b1 - a1 * b0)) * idet)
+        # R^T lam = -c
+        lam = (-(m00 * cx + m01 * cy + m02 * cz) * idet,
+               -((c1 * a2 - c2 * a1) * cx + (c2 * a0 - c0 * a2) * cy
+                 + (c0 * a1 - c1 * a0) * cz) * idet,
+               -((a1 * b2 - a2 * b1) * cx + (a2 * b0 - a0 * b2) * cy
+                 + (a0 * b1 - a1 * b0) * cz) * idet)
     else:
         (a0, a1, a2), (b0, b1, b2) = rows
         gaa = a0 * a0 + a1 * a1 + a2 * a2
@@ -325,14 +332,162 @@ def certify(g, G, k, lo, hi, S, n, tol=1e-9):
         if det == 0.0:
             return None
         idet = 1.0 / det
-        ca, cb = a0 + a1 + a2, b0 + b1 + b2
+        ca, cb = a0 * cx + a1 * cy + a2 * cz, b0 * cx + b1 * cy + b2 * cz
         la = -(gbb * ca - gab * cb) * idet
         lb = -(gaa * cb - gab * ca) * idet
-        if max(abs(1.0 + a0 * la + b0 * lb), abs(1.0 + a1 * la + b1 * lb),
-               abs(1.0 + a2 * la + b2 * lb)) > tol:
+        if max(abs(cx + a0 * la + b0 * lb), abs(cy + a1 * la + b1 * lb),
+               abs(cz + a2 * la + b2 * lb)) > tol:
             return None
         lam = (la, lb)
     for v in lam:
         if v < -tol:
             return None
     return [n0, n1, n2], f
+
+
+def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9):
+    """
+    Solve with all three faces active by Newton's method from ``n``, and certify.
+
+    The warm start of the 1 kHz loop, unrolled: the same iteration as :func:`_newton` for
+    ``S = (0, 1, 2)`` (without the step cap: the start is the previous solution) and the
+    same certificate as :func:`certify`. Tolerances are relative to
+    ``max(unit, |N|)``: pass the load's friction scale to work in newtons unscaled.
+
+    Returns
+    -------
+    (N, f, iterations) or None
+        The certified optimum (list), its friction (6 floats) and the Newton steps.
+
+    """
+    sqrt = math.sqrt
+    n0, n1, n2 = n
+    g0, g1, g2, g3, g4, g5 = g
+    (A0, A1, A2, A3, A4, A5, B0, B1, B2, B3, B4, B5, C0, C1, C2, C3, C4, C5) = G
+    k0, k1, k2 = k
+    it = 0
+    try:
+        while True:
+            it += 1
+            f0 = g0 + A0 * n0 + A1 * n1 + A2 * n2
+            f1 = g1 + A3 * n0 + A4 * n1 + A5 * n2
+            f2 = g2 + B0 * n0 + B1 * n1 + B2 * n2
+            f3 = g3 + B3 * n0 + B4 * n1 + B5 * n2
+            f4 = g4 + C0 * n0 + C1 * n1 + C2 * n2
+            f5 = g5 + C3 * n0 + C4 * n1 + C5 * n2
+            ra = sqrt(f0 * f0 + f1 * f1)
+            rb = sqrt(f2 * f2 + f3 * f3)
+            rc = sqrt(f4 * f4 + f5 * f5)
+            u0, u1 = f0 / ra, f1 / ra
+            v0, v1 = f2 / rb, f3 / rb
+            w0, w1 = f4 / rc, f5 / rc
+            a0, a1, a2 = A0 * u0 + A3 * u1 - k0, A1 * u0 + A4 * u1, A2 * u0 + A5 * u1
+            b0, b1, b2 = B0 * v0 + B3 * v1, B1 * v0 + B4 * v1 - k1, B2 * v0 + B5 * v1
+            c0, c1, c2 = C0 * w0 + C3 * w1, C1 * w0 + C4 * w1, C2 * w0 + C5 * w1 - k2
+            ea, eb, ec = ra - k0 * n0, rb - k1 * n1, rc - k2 * n2
+            m00 = b1 * c2 - b2 * c1
+            m01 = b2 * c0 - b0 * c2
+            m02 = b0 * c1 - b1 * c0
+            m10 = c1 * a2 - c2 * a1
+            m11 = c2 * a0 - c0 * a2
+            m12 = c0 * a1 - c1 * a0
+            m20 = a1 * b2 - a2 * b1
+            m21 = a2 * b0 - a0 * b2
+            m22 = a0 * b1 - a1 * b0
+            idet = 1.0 / (a0 * m00 + a1 * m01 + a2 * m02)
+            size = max(unit, abs(n0), abs(n1), abs(n2))
+            if it > 1 and max(abs(ea), abs(eb), abs(ec)) <= 1e-3 * tol * size:
+                break       # converged: the rows, multipliers and residuals are current
+            if it > max_iter:
+                return None
+            n0 -= (m00 * ea + m10 * eb + m20 * ec) * idet
+            n1 -= (m01 * ea + m11 * eb + m21 * ec) * idet
+            n2 -= (m02 * ea + m12 * eb + m22 * ec) * idet
+    except (ZeroDivisionError, OverflowError, ValueError):
+        return None
+    # certificate: off the apexes, R^T lam = -1 with lam >= 0, within the limits
+    if not (ra > 1e-7 * size and rb > 1e-7 * size and rc > 1e-7 * size):
+        return None
+    if ((m00 + m01 + m02) * idet > tol or (m10 + m11 + m12) * idet > tol
+            or (m20 + m21 + m22) * idet > tol):
+        return None
+    ptol = tol * size
+    if (lo[0] - n0 > ptol or lo[1] - n1 > ptol or lo[2] - n2 > ptol
+            or n0 - hi[0] > ptol or n1 - hi[1] > ptol or n2 - hi[2] > ptol):
+        return None
+    return [n0, n1, n2], [f0, f1, f2, f3, f4, f5], it - 1
+
+
+def least_largest_edge(g, G, k, lo, hi, n, tol=1e-9):
+    """
+    Find the least largest force where one finger alone sets it on an edge, exactly.
+
+    For the objective ``max`` the interior point can leave the first stage uncertified
+    when its optimum is the lowest point of an edge for the largest finger ``j`` (two
+    cones on their surfaces, the curve tangent to the plane ``N_j = t``): the second
+    stage's set ``N <= t`` then has no interior and its answer moves like the square root
+    of ``t``'s error. That point minimises ``N_j`` over the feasible set, a well-posed
+    problem: Newton on the edge with the objective ``e_j`` and the same certificate (the
+    other fingers strictly below ``N_j``). The second stage is certified too:
+    ``1 + mu_a grad phi_a + mu_b grad phi_b + nu e_j = 0`` with ``mu, nu >= 0`` (least total
+    given ``N_j <= t``), so the point is the lexicographic optimum (least largest, then
+    least total).
+
+    Parameters
+    ----------
+    g, G, k, lo, hi : lists of floats
+        As for :func:`certify` (scaled).
+    n : 3 floats
+        The interior point's (approximate) first-stage forces.
+    tol : float
+        Relative tolerance.
+
+    Returns
+    -------
+    list of 3 floats or None
+
+    """
+    j = max(range(3), key=lambda i: n[i])
+    c = tuple(1.0 if i == j else 0.0 for i in range(3))
+    try:
+        for S in EDGES:
+            out = _newton(g, G, k, S, tuple(n), (1.0, 1.0), c)
+            if out is None or out[2] is not None or min(out[1]) < -tol:
+                continue
+            N = out[0]
+            if max(N[i] for i in range(3) if i != j) >= N[j] * (1.0 - 1e-6):
+                continue
+            cert = certify(g, G, k, lo, hi, S, N, tol, c)
+            if cert is not None and _least_total_at(g, G, k, S, j, cert[0], tol):
+                return cert[0]
+    except (ZeroDivisionError, OverflowError, ValueError):
+        return None
+    return None
+
+
+def _least_total_at(g, G, k, S, j, N, tol):
+    """Whether ``N`` (faces ``S`` active, ``N_j = t``) is a KKT point of ``min sum N``."""
+    rows = []
+    for i in S:
+        b = 6 * i
+        f0 = g[2 * i] + G[b] * N[0] + G[b + 1] * N[1] + G[b + 2] * N[2]
+        f1 = g[2 * i + 1] + G[b + 3] * N[0] + G[b + 4] * N[1] + G[b + 5] * N[2]
+        r = math.sqrt(f0 * f0 + f1 * f1)
+        u0, u1 = f0 / r, f1 / r
+        row = [G[b] * u0 + G[b + 3] * u1, G[b + 1] * u0 + G[b + 4] * u1,
+               G[b + 2] * u0 + G[b + 5] * u1]
+        row[i] -= k[i]
+        rows.append(row)
+    rows.append([1.0 if i == j else 0.0 for i in range(3)])
+    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rows
+    m00 = b1 * c2 - b2 * c1
+    m01 = b2 * c0 - b0 * c2
+    m02 = b0 * c1 - b1 * c0
+    det = a0 * m00 + a1 * m01 + a2 * m02
+    if det == 0.0:
+        return False
+    idet = 1.0 / det
+    mu = (-(m00 + m01 + m02) * idet,
+          -((c1 * a2 - c2 * a1) + (c2 * a0 - c0 * a2) + (c0 * a1 - c1 * a0)) * idet,
+          -((a1 * b2 - a2 * b1) + (a2 * b0 - a0 * b2) + (a0 * b1 - a1 * b0)) * idet)
+    return min(mu) >= -tol

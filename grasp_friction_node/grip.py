@@ -422,6 +422,18 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm):
         # no load and no minimum force: nothing to hold
         return _finish_single(grasp, prep, gf, Gf, [0.0, 0.0, 0.0], mu, OPTIMAL, False, 0.0,
                               0, objective, _Warm((), objective, None, None, grasp, prep))
+    if objective == 'sum' and warm is not None and warm.main is not None \
+            and warm.main[0] == _VERTEX:
+        # the 1 kHz path: all three cones were on their surfaces; unrolled Newton from the
+        # previous forces, in newtons (no scaling needed)
+        out = _walk.vertex(gf, Gf, k, lo, hi, warm.main[1], F0)
+        if out is not None:
+            N, f, its = out
+            token = _Warm((), objective, (_VERTEX, N), warm.ratio, grasp, prep)
+            return _finish_single(grasp, prep, gf, Gf, N, mu, OPTIMAL, False,
+                                  _required_single((gf, Gf, k, lo, hi), objective, F0,
+                                                   token, scaled=False),
+                                  its, objective, token, f=f)
     sc = 1.0 / F0
     gs = [v * sc for v in gf]
     los = [lo[0] * sc, lo[1] * sc, lo[2] * sc]
@@ -431,7 +443,7 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm):
         pat, xw = warm.main
         N = None
         S = _faces(pat)
-        if S is not None:
+        if S is not None and S != (0, 1, 2):
             # faces only (no force limit active): the walk's Newton step and certificate
             out = _walk.walk(gs, Gf, k, (xw[0] * sc, xw[1] * sc, xw[2] * sc), S)
             if out is not None:
@@ -517,6 +529,10 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm):
 BEST_EFFORT_SLACK = 1e-11
 
 
+#: Relaxations of ``N_i <= t`` tried in turn when the second stage of ``max`` fails.
+STAGE2_RELAX = (1e-12, 1e-10, 1e-8)
+
+
 def _least_total(cones, w, rho, N):
     """
     Least total squeeze among the least-bad commands (one grasp; ``sum`` and ``max``).
@@ -569,6 +585,10 @@ def _least_total_batch(cones, w, rho, N):
     return np.where(good[:, None], x, N), its
 
 
+#: The vertex pattern: every cone on its surface.
+_VERTEX = ((_socp.SURFACE, 0), (_socp.SURFACE, 1), (_socp.SURFACE, 2))
+
+
 def _faces(pattern):
     """Return the cone indices of a pattern of 2 or 3 surfaces only, else ``None``."""
     if len(pattern) in (2, 3) and all(el[0] == _socp.SURFACE for el in pattern):
@@ -583,10 +603,22 @@ def _cones_of(g, G, k, lo, hi):
                         for i in range(3)], k, lo, hi)
 
 
-def _required_single(data, objective, F0, token):
-    """Deferred ``required_mu`` (common mu, s = 1), warm-started from ``token.ratio``."""
+def _required_single(data, objective, F0, token, scaled=True):
+    """
+    Deferred ``required_mu`` (common mu, s = 1), warm-started from ``token.ratio``.
+
+    ``data`` is ``(g, G, k, lo, hi)``, scaled by ``1 / F0`` unless ``scaled`` is false
+    (then scaled when computed: the 1 kHz path does not pay for it).
+
+    """
     def compute():
-        cones = _cones_of(*data)
+        if scaled:
+            cones = _cones_of(*data)
+        else:
+            g, G, k, lo, hi = data
+            sc = 1.0 / F0
+            cones = _cones_of([v * sc for v in g], G, k, [v * sc for v in lo],
+                              [v * sc for v in hi])
         rw = None
         if token.ratio is not None:
             pat, xr = token.ratio
@@ -636,6 +668,13 @@ def _solve_main(cones, objective, warm, start=None):
                                      start=None if start is None else start + [max(start)])
     if x is None:
         return None, None, its
+    if pat is None:
+        # uncertified: the lowest point of an edge for the largest finger? (exact)
+        gf = [cones.g[i][a] for i in range(3) for a in range(2)]
+        Gf = [cones.G[i][a][j] for i in range(3) for a in range(2) for j in range(3)]
+        xe = _walk.least_largest_edge(gf, Gf, cones.w, cones.lo, cones.hi, x[:3])
+        if xe is not None:
+            return xe + [max(xe)], None, its
     t = max(x[:3])
     # stage 2: least total among the least-largest: 'sum' with N <= t
     hi2 = [min(h, t) for h in cones.hi]
@@ -647,11 +686,15 @@ def _solve_main(cones, objective, warm, start=None):
             w2 = (p2, x[:3])
     x2, pat2, it2 = _socp.solve_scalar(c2, _socp.SUM, warm=w2)
     its += it2
-    if x2 is not None and pat2 is None and w2 is not None:
-        # the warm guess failed: solve stage 2 from scratch (its feasible set is thin but
-        # has an interior once the limit is relaxed by a few ulps of t)
+    for relax in STAGE2_RELAX:
+        if not (x2 is None or (pat2 is None and w2 is not None)):
+            break
+        # stage 2 or its warm guess failed: solve it from scratch. Its feasible set is thin
+        # (N_i <= t, t the least largest force); it has an interior once the limit is
+        # relaxed by a few ulps of t, or by more when t is an uncertified interior point's
+        # value (then the answer moves like the square root of the relaxation)
         c2 = _socp.Cones(cones.g, cones.G, cones.w, cones.lo,
-                         [min(h, t * (1.0 + 1e-12)) for h in cones.hi])
+                         [min(h, t * (1.0 + relax)) for h in cones.hi])
         x3, pat3, it3 = _socp.solve_scalar(c2, _socp.SUM)
         its += it3
         if x3 is not None:

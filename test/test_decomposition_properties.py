@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from test_decomposition_errors import p_in_contact_plane
 
-settings.register_profile('grasp', deadline=None, max_examples=150)
+# (on top of the profile conftest.py loads: derandomised under CI)
+settings.register_profile('grasp', parent=settings(), deadline=None, max_examples=150)
 settings.load_profile('grasp')
 
 

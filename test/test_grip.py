@@ -314,8 +314,24 @@ def test_rigid_motion_invariance(seed, kind, objective):
     assert r1.status == r2.status
     if np.isfinite(r1.normal_forces).all():
         scale = max(1.0, np.abs(r1.normal_forces).max())
-        np.testing.assert_allclose(r2.normal_forces, r1.normal_forces, atol=1e-7 * scale)
+        assert_same_forces(r2.normal_forces, r1.normal_forces, objective, 1e-7 * scale)
     assert r2.required_mu == pytest.approx(r1.required_mu, rel=1e-6, abs=1e-9)
+
+
+def assert_same_forces(N2, N1, objective, atol):
+    """
+    Two solutions of the same problem agree to ``atol``.
+
+    For ``'max'`` only the largest force (the objective) is held to ``atol``; the forces,
+    the second stage's least total, to ``1e-3`` relative: where the first stage is not
+    certified the second stage's set is thin and its answer moves like the square root of
+    the first stage's error (docs/grip.md, "Known issues").
+    """
+    if objective == 'max':
+        assert N2.max() == pytest.approx(N1.max(), abs=atol)
+        np.testing.assert_allclose(N2, N1, atol=1e-3 * np.abs(N1).max())
+    else:
+        np.testing.assert_allclose(N2, N1, atol=atol)
 
 
 @settings(deadline=None, max_examples=30)
@@ -331,8 +347,8 @@ def test_load_scaling(seed, factor, objective):
     assert r1.status == r2.status
     if r1.status == 'optimal':
         scale = np.abs(r1.normal_forces).max()
-        np.testing.assert_allclose(r2.normal_forces / factor, r1.normal_forces,
-                                   atol=1e-8 * scale)
+        assert_same_forces(r2.normal_forces / factor, r1.normal_forces, objective,
+                           1e-8 * scale)
     assert r2.required_mu == pytest.approx(r1.required_mu, rel=1e-6, abs=1e-9)
 
 
