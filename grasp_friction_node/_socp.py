@@ -1142,7 +1142,7 @@ def _walk_sum(cones, start=None):
     return None
 
 
-def solve_scalar(cones, kind, *, warm=None, polish=True, start=None):
+def solve_scalar(cones, kind, *, warm=None, polish=True, start=None, farkas=True):
     """
     One grasp: warm Newton if possible, else interior point plus Newton polish.
 
@@ -1158,6 +1158,11 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None):
         Polish the interior-point solution by Newton (else return it as is).
     start : list of floats, optional
         Starting point of the interior-point method.
+    farkas : bool
+        Trust the lean interior point's infeasibility certificate also with force limits
+        (``None`` is returned at once). The callers decide feasibility again by the
+        min-max ratio; only a set known to be thin (the second stage of ``max``) passes
+        ``False``.
 
     Returns
     -------
@@ -1207,7 +1212,7 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None):
         Gf = [cones.G[i][a][j] for i in range(3) for a in range(2) for j in range(3)]
         x, z, _, Zl, Sl, st, it, err = _ipm3.solve(gf, Gf, cones.w, lin, _ipm3.FLOAT)
         Z = [z[0:3], z[3:6], z[6:9]]
-        if st == -1.0 and not lin:
+        if st == -1.0 and (farkas or not lin):
             # a Farkas certificate: infeasible, no need to polish (with force limits the
             # set can be thin, a limit set to the optimum of another stage: no shortcut)
             return None, None, its + it

@@ -464,6 +464,7 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm):
     cones = _cones_of(gs, Gf, k, los, his)
     its = 0
     main_w = None
+    early = None
     if objective == 'equal':
         t, feas = _socp.equal_forces(cones, _socp.SCALAR)
         N = [t, t, t] if feas else None
@@ -474,7 +475,16 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm):
         if warm is not None and warm.main is not None:
             pat, xw = warm.main
             mw = (pat, [v * sc for v in xw])
-        N, pat, its = _solve_main(cones, objective, mw)
+        if (warm is not None and warm.main is None and warm.ratio is not None
+                and max(mu) == min(mu)):
+            # the previous load was infeasible: its warm ratio decides this one first (a
+            # drifting infeasible load skips the main solve)
+            early = _ratio(cones, k, objective, _ratio_warm(warm.ratio, sc, k))
+            if not (early[0] > 1.0 + FEASIBILITY_TOLERANCE and early[2]):
+                early = None
+        N = None
+        if early is None:
+            N, pat, its = _solve_main(cones, objective, mw)
         if N is not None:
             main_w = (pat, [v * F0 for v in N]) if pat is not None else None
             N = N[:3]
@@ -486,9 +496,11 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm):
         common = max(mu) == min(mu)
         rw = None
         if common and ratio_w is not None:
-            pat_r, xr = ratio_w
-            rw = (pat_r, [xr[0] * sc, xr[1] * sc, xr[2] * sc, xr[3] / k[0]])
-        rho, Nr, finite, rpat, it = _ratio(cones, k, objective, rw)
+            rw = _ratio_warm(ratio_w, sc, k)
+        if early is not None:
+            rho, Nr, finite, rpat, it = early
+        else:
+            rho, Nr, finite, rpat, it = _ratio(cones, k, objective, rw)
         its += it
         if common and rpat is not None:
             ratio_w = (rpat, [Nr[0] * F0, Nr[1] * F0, Nr[2] * F0, rho * k[0]])
@@ -596,6 +608,12 @@ def _faces(pattern):
     return None
 
 
+def _ratio_warm(ratio_w, sc, k):
+    """Scale the ratio problem's warm start ``(pattern, (N, rho))`` by ``sc``, slopes ``k``."""
+    pat_r, xr = ratio_w
+    return (pat_r, [xr[0] * sc, xr[1] * sc, xr[2] * sc, xr[3] / k[0]])
+
+
 def _cones_of(g, G, k, lo, hi):
     """:class:`_socp.Cones` from flat lists (``g`` 6, ``G`` 18)."""
     return _socp.Cones([[g[0], g[1]], [g[2], g[3]], [g[4], g[5]]],
@@ -684,7 +702,7 @@ def _solve_main(cones, objective, warm, start=None):
         p2 = _second_stage_pattern(pat)
         if p2 is not None:
             w2 = (p2, x[:3])
-    x2, pat2, it2 = _socp.solve_scalar(c2, _socp.SUM, warm=w2)
+    x2, pat2, it2 = _socp.solve_scalar(c2, _socp.SUM, warm=w2, farkas=False)
     its += it2
     for relax in STAGE2_RELAX:
         if not (x2 is None or (pat2 is None and w2 is not None)):
@@ -695,7 +713,7 @@ def _solve_main(cones, objective, warm, start=None):
         # value (then the answer moves like the square root of the relaxation)
         c2 = _socp.Cones(cones.g, cones.G, cones.w, cones.lo,
                          [min(h, t * (1.0 + relax)) for h in cones.hi])
-        x3, pat3, it3 = _socp.solve_scalar(c2, _socp.SUM)
+        x3, pat3, it3 = _socp.solve_scalar(c2, _socp.SUM, farkas=False)
         its += it3
         if x3 is not None:
             x2, pat2 = x3, pat3
