@@ -1381,14 +1381,22 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
     its = 0 if not batch else np.zeros(np.shape(cones.w[0] + 0.0 * cones.g[0][0]), int)
     if warm is not None and not batch:
         pattern, x = warm
-        try:
-            x1, lam, it = newton(cones, RATIO, pattern, x, ops, max_iter=8)
-            its += it
-            ok = certify(cones, RATIO, pattern, x1, lam, ops)[0]
-        except (ZeroDivisionError, ValueError, OverflowError):
-            ok = False
-        if ok:
-            return x1[3], x1[:3], True, pattern, its
+        # Newton on the previous active set; on failure, up to three primal active-set
+        # updates (drop the most negative multiplier, add the worst violation), as the
+        # main problem's warm start does: a moving load changes which fingers are pinned
+        for _ in range(4):
+            try:
+                x1, lam, it = newton(cones, RATIO, pattern, x, ops, max_iter=8)
+                its += it
+                ok, viol, neg = certify(cones, RATIO, pattern, x1, lam, ops)
+            except (ZeroDivisionError, ValueError, OverflowError):
+                break
+            if ok:
+                return x1[3], x1[:3], True, pattern, its
+            pattern = _update(pattern, viol, neg, 4)
+            if pattern is None:
+                break
+            x = x1
     zero = 0.0 * (cones.g[0][0] + cones.w[0])
     top = [ops_min(h, CAP) for h in cones.hi]
     N = start_point(cones, SUM, ops)
