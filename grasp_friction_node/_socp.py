@@ -1333,6 +1333,14 @@ def ratios(cones, N, ops):
     return out
 
 
+#: Start the ratio iteration from a failed warm start's point (see :func:`min_max_ratio`).
+WARM_DINKELBACH = True
+WARM_EPS = 1e-6
+#: Newton iterations of the ratio problem's warm start (near-degenerate optima converge
+#: slowly: a finger with a tiny multiplier).
+WARM_RATIO_ITER = 20
+
+
 def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
     """
     ``rho* = min over N in [lo, hi] of max_i |f_i(N)| / (w_i N_i)``.
@@ -1381,12 +1389,13 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
     its = 0 if not batch else np.zeros(np.shape(cones.w[0] + 0.0 * cones.g[0][0]), int)
     if warm is not None and not batch:
         pattern, x = warm
+        x_warm = x
         # Newton on the previous active set; on failure, up to three primal active-set
         # updates (drop the most negative multiplier, add the worst violation), as the
         # main problem's warm start does: a moving load changes which fingers are pinned
         for _ in range(4):
             try:
-                x1, lam, it = newton(cones, RATIO, pattern, x, ops, max_iter=8)
+                x1, lam, it = newton(cones, RATIO, pattern, x, ops, max_iter=WARM_RATIO_ITER)
                 its += it
                 ok, viol, neg = certify(cones, RATIO, pattern, x1, lam, ops)
             except (ZeroDivisionError, ValueError, OverflowError):
@@ -1405,8 +1414,17 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
     q = ratios(cones, N, ops)
     rho = ops.maximum(ops.maximum(q[0], q[1]), q[2])
     rho = ops.where(rho < 1e30, rho, 1e30)
+    eps0 = 1e-3
+    if warm is not None and not batch and WARM_DINKELBACH:
+        # the previous solution, where its worst ratio is better than the cold start's,
+        # with a smaller regularisation (it is near the optimum already)
+        Nw = [min(max(v, cones.lo[i]), top[i]) for i, v in enumerate(x_warm[:3])]
+        qw = ratios(cones, Nw, ops)
+        rw = max(qw[0], qw[1], qw[2])
+        if rw < rho:
+            N, rho, eps0 = Nw, rw, WARM_EPS
     last = None
-    epsk = 1e-3 * rho          # regularisation, shrinks as the iteration converges
+    epsk = eps0 * rho          # regularisation, shrinks as the iteration converges
     full = (zero > 1.0) if batch else False       # plain Dinkelbach step after a stall
     finished = (zero > 1.0) if batch else False
     if batch:
