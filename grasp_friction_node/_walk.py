@@ -491,3 +491,119 @@ def _least_total_at(g, G, k, S, j, N, tol):
           -((c1 * a2 - c2 * a1) + (c2 * a0 - c0 * a2) + (c0 * a1 - c1 * a0)) * idet,
           -((a1 * b2 - a2 * b1) + (a2 * b0 - a0 * b2) + (a0 * b1 - a1 * b0)) * idet)
     return min(mu) >= -tol
+
+
+def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9):
+    """
+    Solve with the two faces ``S`` active by Newton's method from ``n``, and certify.
+
+    The warm start of the 1 kHz loop when one finger has friction to spare: the edge
+    step of :func:`_newton` (least-norm step back to the curve plus a Newton step along
+    it), unrolled, with the certificate of :func:`certify`. Tolerances are relative to
+    ``max(unit, |N|)``.
+
+    Returns
+    -------
+    (N, f, iterations) or None
+        The certified optimum (list), its friction (6 floats) and the Newton steps.
+
+    """
+    sqrt = math.sqrt
+    ia, ib = S
+    ic = 3 - ia - ib
+    ka, kb, kc = k[ia], k[ib], k[ic]
+    ga0, ga1, gb0, gb1 = g[2 * ia], g[2 * ia + 1], g[2 * ib], g[2 * ib + 1]
+    A0, A1, A2, A3, A4, A5 = G[6 * ia:6 * ia + 6]
+    B0, B1, B2, B3, B4, B5 = G[6 * ib:6 * ib + 6]
+    n0, n1, n2 = n
+    la = lb = None
+    it = 0
+    try:
+        while True:
+            it += 1
+            fa0 = ga0 + A0 * n0 + A1 * n1 + A2 * n2
+            fa1 = ga1 + A3 * n0 + A4 * n1 + A5 * n2
+            fb0 = gb0 + B0 * n0 + B1 * n1 + B2 * n2
+            fb1 = gb1 + B3 * n0 + B4 * n1 + B5 * n2
+            ra = sqrt(fa0 * fa0 + fa1 * fa1)
+            rb = sqrt(fb0 * fb0 + fb1 * fb1)
+            ua0, ua1 = fa0 / ra, fa1 / ra
+            ub0, ub1 = fb0 / rb, fb1 / rb
+            a = [A0 * ua0 + A3 * ua1, A1 * ua0 + A4 * ua1, A2 * ua0 + A5 * ua1]
+            b = [B0 * ub0 + B3 * ub1, B1 * ub0 + B4 * ub1, B2 * ub0 + B5 * ub1]
+            a[ia] -= ka
+            b[ib] -= kb
+            a0, a1, a2 = a
+            b0, b1, b2 = b
+            N = (n0, n1, n2)
+            ea, eb = ra - ka * N[ia], rb - kb * N[ib]
+            gaa = a0 * a0 + a1 * a1 + a2 * a2
+            gab = a0 * b0 + a1 * b1 + a2 * b2
+            gbb = b0 * b0 + b1 * b1 + b2 * b2
+            idet = 1.0 / (gaa * gbb - gab * gab)
+            ca, cb = a0 + a1 + a2, b0 + b1 + b2
+            if la is None:      # least-squares multipliers at the start
+                la = -(gbb * ca - gab * cb) * idet
+                lb = -(gaa * cb - gab * ca) * idet
+            size = max(unit, abs(n0), abs(n1), abs(n2))
+            # stationarity residual of the current multipliers (least squares)
+            sa = -(gbb * ca - gab * cb) * idet
+            sb = -(gaa * cb - gab * ca) * idet
+            st = max(abs(1.0 + a0 * sa + b0 * sb), abs(1.0 + a1 * sa + b1 * sb),
+                     abs(1.0 + a2 * sa + b2 * sb))
+            if it > 1 and max(abs(ea), abs(eb)) <= 1e-3 * tol * size and st <= 1e-3 * tol:
+                la, lb = sa, sb
+                break
+            if it > max_iter:
+                return None
+            ya = -(gbb * ea - gab * eb) * idet
+            yb = -(gaa * eb - gab * ea) * idet
+            p0, p1, p2 = a0 * ya + b0 * yb, a1 * ya + b1 * yb, a2 * ya + b2 * yb
+            z0 = a1 * b2 - a2 * b1
+            z1 = a2 * b0 - a0 * b2
+            z2 = a0 * b1 - a1 * b0
+            # Hessian of the Lagrangian: la q_a q_a^T / r_a + lb q_b q_b^T / r_b
+            qa0, qa1, qa2 = A3 * ua0 - A0 * ua1, A4 * ua0 - A1 * ua1, A5 * ua0 - A2 * ua1
+            qb0, qb1, qb2 = B3 * ub0 - B0 * ub1, B4 * ub0 - B1 * ub1, B5 * ub0 - B2 * ub1
+            wa, wb = la / ra, lb / rb
+            qaz = qa0 * z0 + qa1 * z1 + qa2 * z2
+            qap = qa0 * p0 + qa1 * p1 + qa2 * p2
+            qbz = qb0 * z0 + qb1 * z1 + qb2 * z2
+            qbp = qb0 * p0 + qb1 * p1 + qb2 * p2
+            zhz = wa * qaz * qaz + wb * qbz * qbz
+            zhp = wa * qaz * qap + wb * qbz * qbp
+            if not zhz > 0.0:
+                return None
+            alpha = -(z0 + z1 + z2 + zhp) / zhz
+            d0, d1, d2 = p0 + alpha * z0, p1 + alpha * z1, p2 + alpha * z2
+            ha = wa * (qap + alpha * qaz)
+            hb = wb * (qbp + alpha * qbz)
+            e0 = 1.0 + ha * qa0 + hb * qb0
+            e1 = 1.0 + ha * qa1 + hb * qb1
+            e2 = 1.0 + ha * qa2 + hb * qb2
+            ca = a0 * e0 + a1 * e1 + a2 * e2
+            cb = b0 * e0 + b1 * e1 + b2 * e2
+            la = -(gbb * ca - gab * cb) * idet
+            lb = -(gaa * cb - gab * ca) * idet
+            n0 += d0
+            n1 += d1
+            n2 += d2
+    except (ZeroDivisionError, OverflowError, ValueError):
+        return None
+    # certificate: off the apexes, lam >= 0, the third cone and the limits hold
+    if not (ra > 1e-7 * size and rb > 1e-7 * size) or la < -tol or lb < -tol:
+        return None
+    ptol = tol * size
+    f = [g[0] + G[0] * n0 + G[1] * n1 + G[2] * n2,
+         g[1] + G[3] * n0 + G[4] * n1 + G[5] * n2,
+         g[2] + G[6] * n0 + G[7] * n1 + G[8] * n2,
+         g[3] + G[9] * n0 + G[10] * n1 + G[11] * n2,
+         g[4] + G[12] * n0 + G[13] * n1 + G[14] * n2,
+         g[5] + G[15] * n0 + G[16] * n1 + G[17] * n2]
+    N = (n0, n1, n2)
+    if sqrt(f[2 * ic] ** 2 + f[2 * ic + 1] ** 2) - kc * N[ic] > ptol:
+        return None
+    if (lo[0] - n0 > ptol or lo[1] - n1 > ptol or lo[2] - n2 > ptol
+            or n0 - hi[0] > ptol or n1 - hi[1] > ptol or n2 - hi[2] > ptol):
+        return None
+    return [n0, n1, n2], f, it - 1

@@ -423,13 +423,17 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm):
         return _finish_single(grasp, prep, gf, Gf, [0.0, 0.0, 0.0], mu, OPTIMAL, False, 0.0,
                               0, objective, _Warm((), objective, None, None, grasp, prep))
     if objective == 'sum' and warm is not None and warm.main is not None \
-            and warm.main[0] == _VERTEX:
-        # the 1 kHz path: all three cones were on their surfaces; unrolled Newton from the
-        # previous forces, in newtons (no scaling needed)
-        out = _walk.vertex(gf, Gf, k, lo, hi, warm.main[1], F0)
+            and warm.main[0] in _FAST_WARM:
+        # the 1 kHz path: all three cones (or two) were on their surfaces; unrolled Newton
+        # from the previous forces, in newtons (no scaling needed)
+        pat = warm.main[0]
+        if pat == _VERTEX:
+            out = _walk.vertex(gf, Gf, k, lo, hi, warm.main[1], F0)
+        else:
+            out = _walk.edge(gf, Gf, k, lo, hi, _FAST_WARM[pat], warm.main[1], F0)
         if out is not None:
             N, f, its = out
-            token = _Warm((), objective, (_VERTEX, N), warm.ratio, grasp, prep)
+            token = _Warm((), objective, (pat, N), warm.ratio, grasp, prep)
             return _finish_single(grasp, prep, gf, Gf, N, mu, OPTIMAL, False,
                                   _required_single((gf, Gf, k, lo, hi), objective, F0,
                                                    token, scaled=False),
@@ -599,6 +603,11 @@ def _least_total_batch(cones, w, rho, N):
 
 #: The vertex pattern: every cone on its surface.
 _VERTEX = ((_socp.SURFACE, 0), (_socp.SURFACE, 1), (_socp.SURFACE, 2))
+
+
+#: Warm patterns with an unrolled Newton step (vertex and edges), and their faces.
+_FAST_WARM = {_VERTEX: (0, 1, 2)}
+_FAST_WARM.update({tuple((_socp.SURFACE, i) for i in S): S for S in _walk.EDGES})
 
 
 def _faces(pattern):
