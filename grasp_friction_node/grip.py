@@ -750,9 +750,6 @@ def _finish_single(grasp, prep, g, G, N, mu, status, best, required, its, object
     x1, y1, z1 = f2 * c0 + f3 * d0, f2 * c1 + f3 * d1, f2 * c2 + f3 * d2
     x2, y2, z2 = f4 * e0 + f5 * h0, f4 * e1 + f5 * h1, f4 * e2 + f5 * h2
     p0, q0, r0, p1, q1, r1, p2, q2, r2 = P
-    W = np.array([[x0, y0, z0, q0 * z0 - r0 * y0, r0 * x0 - p0 * z0, p0 * y0 - q0 * x0],
-                  [x1, y1, z1, q1 * z1 - r1 * y1, r1 * x1 - p1 * z1, p1 * y1 - q1 * x1],
-                  [x2, y2, z2, q2 * z2 - r2 * y2, r2 * x2 - p2 * z2, p2 * y2 - q2 * x2]])
     fn = (math.sqrt(f0 * f0 + f1 * f1), math.sqrt(f2 * f2 + f3 * f3),
           math.sqrt(f4 * f4 + f5 * f5))
     cap = (mu[0] * n0, mu[1] * n1, mu[2] * n2)
@@ -765,9 +762,25 @@ def _finish_single(grasp, prep, g, G, N, mu, status, best, required, its, object
             use[i] = fn[i] / cap[i]
         elif fn[i] > 0.0:
             use[i] = math.inf
-    return GripResult(np.array(N, dtype=float), W, status,
-                      np.array([1.0 - use[0], 1.0 - use[1], 1.0 - use[2]]), np.array(use),
-                      bool(best), int(its), objective, warm, required)
+    # one array for all the numbers (one numpy call), the fields are views of it
+    a = np.array([n0, n1, n2,
+                  x0, y0, z0, q0 * z0 - r0 * y0, r0 * x0 - p0 * z0, p0 * y0 - q0 * x0,
+                  x1, y1, z1, q1 * z1 - r1 * y1, r1 * x1 - p1 * z1, p1 * y1 - q1 * x1,
+                  x2, y2, z2, q2 * z2 - r2 * y2, r2 * x2 - p2 * z2, p2 * y2 - q2 * x2,
+                  1.0 - use[0], 1.0 - use[1], 1.0 - use[2], use[0], use[1], use[2]])
+    return _result(a[0:3], a[3:21].reshape(3, 6), status, a[21:24], a[24:27], bool(best),
+                   int(its), objective, warm, required)
+
+
+_FIELDS = ('normal_forces', 'friction_wrenches', 'status', 'slip_margin', 'friction_use',
+           'best_effort', 'iterations', 'objective', 'warm_start', '_required')
+
+
+def _result(*values):
+    """Make a :class:`GripResult` without the frozen dataclass's per-field ``__setattr__``."""
+    r = object.__new__(GripResult)
+    r.__dict__.update(zip(_FIELDS, values))
+    return r
 
 
 def _use(fnorm, cap):

@@ -459,3 +459,15 @@ def test_grasp_method_delegates():
     np.testing.assert_array_equal(a.normal_forces, b.normal_forces)
     with pytest.raises(GraspError, match='`mu`'):
         g.min_normal_forces(WEIGHT, -1.0)
+
+
+def test_fast_result_matches_the_dataclass():
+    """The single-grasp path builds results field by field: the names must be the fields."""
+    import dataclasses
+    from grasp_friction_node import grip
+    assert [f.name for f in dataclasses.fields(grip.GripResult)] == list(grip._FIELDS)
+    res = min_normal_forces(cylinder(), WEIGHT, 0.5)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.status = 'x'
+    assert res == dataclasses.replace(res)
+    assert 'normal_forces=' in repr(res)
