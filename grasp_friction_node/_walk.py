@@ -345,7 +345,7 @@ def certify(g, G, k, lo, hi, S, n, tol=1e-9, c=(1.0, 1.0, 1.0)):
     return [n0, n1, n2], f
 
 
-def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9):
+def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9, cap=math.inf):
     """
     Solve with all three faces active by Newton's method from ``n``, and certify.
 
@@ -353,6 +353,7 @@ def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9):
     ``S = (0, 1, 2)`` (without the step cap: the start is the previous solution) and the
     same certificate as :func:`certify`. Tolerances are relative to
     ``max(unit, |N|)``: pass the load's friction scale to work in newtons unscaled.
+    ``cap`` limits each step to ``cap * max(unit, |N|)`` (a cold start: :data:`STEP_CAP`).
 
     Returns
     -------
@@ -400,9 +401,16 @@ def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9):
                 break       # converged: the rows, multipliers and residuals are current
             if it > max_iter:
                 return None
-            n0 -= (m00 * ea + m10 * eb + m20 * ec) * idet
-            n1 -= (m01 * ea + m11 * eb + m21 * ec) * idet
-            n2 -= (m02 * ea + m12 * eb + m22 * ec) * idet
+            d0 = (m00 * ea + m10 * eb + m20 * ec) * idet
+            d1 = (m01 * ea + m11 * eb + m21 * ec) * idet
+            d2 = (m02 * ea + m12 * eb + m22 * ec) * idet
+            dm = max(abs(d0), abs(d1), abs(d2))
+            if dm > cap * size:
+                sc = cap * size / dm
+                d0, d1, d2 = d0 * sc, d1 * sc, d2 * sc
+            n0 -= d0
+            n1 -= d1
+            n2 -= d2
     except (ZeroDivisionError, OverflowError, ValueError):
         return None
     # certificate: off the apexes, R^T lam = -1 with lam >= 0, within the limits
