@@ -2022,62 +2022,20 @@ def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9):
         for it in range(1, max_iter + 1):
             rows, res, hs = _fast_rows(g, G, k, lo, hi, pattern, n0, n1, n2)
             if m == 3:
-                (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rows
-                ra, rb, rc = res
-                # Cramer: R d = -res
-                m00 = b1 * c2 - b2 * c1
-                m01 = b2 * c0 - b0 * c2
-                m02 = b0 * c1 - b1 * c0
-                det = a0 * m00 + a1 * m01 + a2 * m02
-                idet = 1.0 / det
-                m10 = c1 * a2 - c2 * a1
-                m11 = c2 * a0 - c0 * a2
-                m12 = c0 * a1 - c1 * a0
-                m20 = a1 * b2 - a2 * b1
-                m21 = a2 * b0 - a0 * b2
-                m22 = a0 * b1 - a1 * b0
-                d0 = -(m00 * ra + m10 * rb + m20 * rc) * idet
-                d1 = -(m01 * ra + m11 * rb + m21 * rc) * idet
-                d2 = -(m02 * ra + m12 * rb + m22 * rc) * idet
+                (d0, d1, d2), _ = _walk.vertex_step(rows, res)
             else:
-                (a0, a1, a2), (b0, b1, b2) = rows
-                ra, rb = res
-                gaa = a0 * a0 + a1 * a1 + a2 * a2
-                gab = a0 * b0 + a1 * b1 + a2 * b2
-                gbb = b0 * b0 + b1 * b1 + b2 * b2
-                idet = 1.0 / (gaa * gbb - gab * gab)
-                ya = -(gbb * ra - gab * rb) * idet
-                yb = -(gaa * rb - gab * ra) * idet
-                p0, p1, p2 = a0 * ya + b0 * yb, a1 * ya + b1 * yb, a2 * ya + b2 * yb
                 if lam is None:     # least-squares multipliers: R R^T lam = -R c
+                    (a0, a1, a2), (b0, b1, b2) = rows
+                    gaa = a0 * a0 + a1 * a1 + a2 * a2
+                    gab = a0 * b0 + a1 * b1 + a2 * b2
+                    gbb = b0 * b0 + b1 * b1 + b2 * b2
+                    idet = 1.0 / (gaa * gbb - gab * gab)
                     ca, cb = a0 + a1 + a2, b0 + b1 + b2
                     lam = (-(gbb * ca - gab * cb) * idet, -(gaa * cb - gab * ca) * idet)
-                z0 = a1 * b2 - a2 * b1
-                z1 = a2 * b0 - a0 * b2
-                z2 = a0 * b1 - a1 * b0
-                # H v = sum lam_k (qG.v) qG / r over surfaces
-                hz0 = hz1 = hz2 = hp0 = hp1 = hp2 = 0.0
-                zhz = zhp = 0.0
-                for (row_k, q0, q1, q2, r) in hs:
-                    lk = lam[row_k] / r
-                    qz = q0 * z0 + q1 * z1 + q2 * z2
-                    qp = q0 * p0 + q1 * p1 + q2 * p2
-                    zhz += lk * qz * qz
-                    zhp += lk * qz * qp
-                    hz0 += lk * qz * q0
-                    hz1 += lk * qz * q1
-                    hz2 += lk * qz * q2
-                    hp0 += lk * qp * q0
-                    hp1 += lk * qp * q1
-                    hp2 += lk * qp * q2
-                alpha = -(z0 + z1 + z2 + zhp) / zhz
-                d0, d1, d2 = p0 + alpha * z0, p1 + alpha * z1, p2 + alpha * z2
-                e0 = 1.0 + hp0 + alpha * hz0
-                e1 = 1.0 + hp1 + alpha * hz1
-                e2 = 1.0 + hp2 + alpha * hz2
-                ca = a0 * e0 + a1 * e1 + a2 * e2
-                cb = b0 * e0 + b1 * e1 + b2 * e2
-                lam = (-(gbb * ca - gab * cb) * idet, -(gaa * cb - gab * ca) * idet)
+                out = _walk.edge_step(rows, res, hs, lam)
+                if out is None:
+                    return None, None, it
+                (d0, d1, d2), lam = out
             n0 += d0
             n1 += d1
             n2 += d2

@@ -71,61 +71,14 @@ def _newton(g, G, k, S, n, lam, c=(1.0, 1.0, 1.0)):
                 res.append(r - k[2] * n2)
             if m == 2:
                 # the face's curvature: Hessian of phi_i = q q^T / r
-                hs.append((Gd * u0 - Ga * u1, Ge * u0 - Gb * u1, Gf * u0 - Gc * u1, r))
+                hs.append((len(hs), Gd * u0 - Ga * u1, Ge * u0 - Gb * u1, Gf * u0 - Gc * u1, r))
         if m == 3:
-            (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rows
-            ra, rb, rc = res
-            m00 = b1 * c2 - b2 * c1
-            m01 = b2 * c0 - b0 * c2
-            m02 = b0 * c1 - b1 * c0
-            m10 = c1 * a2 - c2 * a1
-            m11 = c2 * a0 - c0 * a2
-            m12 = c0 * a1 - c1 * a0
-            m20 = a1 * b2 - a2 * b1
-            m21 = a2 * b0 - a0 * b2
-            m22 = a0 * b1 - a1 * b0
-            idet = 1.0 / (a0 * m00 + a1 * m01 + a2 * m02)
-            d0 = -(m00 * ra + m10 * rb + m20 * rc) * idet
-            d1 = -(m01 * ra + m11 * rb + m21 * rc) * idet
-            d2 = -(m02 * ra + m12 * rb + m22 * rc) * idet
+            (d0, d1, d2), vt = vertex_step(rows, res)
         else:
-            # edge: least-norm step back to the curve plus a Newton step along it (null
-            # direction z) on the Lagrangian's stationarity
-            (a0, a1, a2), (b0, b1, b2) = rows
-            ra, rb = res
-            gaa = a0 * a0 + a1 * a1 + a2 * a2
-            gab = a0 * b0 + a1 * b1 + a2 * b2
-            gbb = b0 * b0 + b1 * b1 + b2 * b2
-            idet = 1.0 / (gaa * gbb - gab * gab)
-            ya = -(gbb * ra - gab * rb) * idet
-            yb = -(gaa * rb - gab * ra) * idet
-            p0, p1, p2 = a0 * ya + b0 * yb, a1 * ya + b1 * yb, a2 * ya + b2 * yb
-            z0 = a1 * b2 - a2 * b1
-            z1 = a2 * b0 - a0 * b2
-            z2 = a0 * b1 - a1 * b0
-            hz0 = hz1 = hz2 = hp0 = hp1 = hp2 = zhz = zhp = 0.0
-            for (q0, q1, q2, r), lk in zip(hs, la):
-                lk = lk / r
-                qz = q0 * z0 + q1 * z1 + q2 * z2
-                qp = q0 * p0 + q1 * p1 + q2 * p2
-                zhz += lk * qz * qz
-                zhp += lk * qz * qp
-                hz0 += lk * qz * q0
-                hz1 += lk * qz * q1
-                hz2 += lk * qz * q2
-                hp0 += lk * qp * q0
-                hp1 += lk * qp * q1
-                hp2 += lk * qp * q2
-            if not zhz > 0.0:
+            out = edge_step(rows, res, hs, la, c)
+            if out is None:
                 return None
-            alpha = -(cx * z0 + cy * z1 + cz * z2 + zhp) / zhz
-            d0, d1, d2 = p0 + alpha * z0, p1 + alpha * z1, p2 + alpha * z2
-            e0 = cx + hp0 + alpha * hz0
-            e1 = cy + hp1 + alpha * hz1
-            e2 = cz + hp2 + alpha * hz2
-            ca = a0 * e0 + a1 * e1 + a2 * e2
-            cb = b0 * e0 + b1 * e1 + b2 * e2
-            la = (-(gbb * ca - gab * cb) * idet, -(gaa * cb - gab * ca) * idet)
+            (d0, d1, d2), la = out
         size = max(1.0, abs(n0), abs(n1), abs(n2))
         dm = max(abs(d0), abs(d1), abs(d2))
         if dm > STEP_CAP * size:
@@ -144,6 +97,7 @@ def _newton(g, G, k, S, n, lam, c=(1.0, 1.0, 1.0)):
     if n0 < 0.0 or n1 < 0.0 or n2 < 0.0:
         return None
     if m == 3:
+        (m00, m01, m02, m10, m11, m12, m20, m21, m22), idet = vt
         la = (-(m00 * cx + m01 * cy + m02 * cz) * idet, -(m10 * cx + m11 * cy + m12 * cz) * idet,
               -(m20 * cx + m21 * cy + m22 * cz) * idet)
     viol = None
@@ -157,6 +111,80 @@ def _newton(g, G, k, S, n, lam, c=(1.0, 1.0, 1.0)):
             if v > worst:
                 worst, viol = v, i
     return (n0, n1, n2), la, viol, it
+
+
+def vertex_step(rows, res):
+    """
+    Newton step ``d = -R^-1 res`` on three active rows, by Cramer's rule.
+
+    Returns ``(d, (adjugate entries, 1 / det))``; the adjugate also gives the multipliers
+    (``R^T lam = -c``).
+
+    """
+    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rows
+    ra, rb, rc = res
+    m00 = b1 * c2 - b2 * c1
+    m01 = b2 * c0 - b0 * c2
+    m02 = b0 * c1 - b1 * c0
+    m10 = c1 * a2 - c2 * a1
+    m11 = c2 * a0 - c0 * a2
+    m12 = c0 * a1 - c1 * a0
+    m20 = a1 * b2 - a2 * b1
+    m21 = a2 * b0 - a0 * b2
+    m22 = a0 * b1 - a1 * b0
+    idet = 1.0 / (a0 * m00 + a1 * m01 + a2 * m02)
+    d = (-(m00 * ra + m10 * rb + m20 * rc) * idet, -(m01 * ra + m11 * rb + m21 * rc) * idet,
+         -(m02 * ra + m12 * rb + m22 * rc) * idet)
+    return d, ((m00, m01, m02, m10, m11, m12, m20, m21, m22), idet)
+
+
+def edge_step(rows, res, hs, lam, c=(1.0, 1.0, 1.0)):
+    """
+    Newton step on two active rows (an edge) for ``min c.N``, and new multipliers.
+
+    The least-norm step back to the curve plus a Newton step along it (the null direction
+    ``z = a x b``) on the Lagrangian's stationarity, with the surfaces' curvature
+    ``hs = [(q, r)]`` (Hessian ``lam q q^T / r`` each; an empty row of ``hs`` for a linear
+    row is left out). Returns ``(d, lam)``, or ``None`` where the curvature along the edge
+    is not positive.
+
+    """
+    cx, cy, cz = c
+    (a0, a1, a2), (b0, b1, b2) = rows
+    ra, rb = res
+    gaa = a0 * a0 + a1 * a1 + a2 * a2
+    gab = a0 * b0 + a1 * b1 + a2 * b2
+    gbb = b0 * b0 + b1 * b1 + b2 * b2
+    idet = 1.0 / (gaa * gbb - gab * gab)
+    ya = -(gbb * ra - gab * rb) * idet
+    yb = -(gaa * rb - gab * ra) * idet
+    p0, p1, p2 = a0 * ya + b0 * yb, a1 * ya + b1 * yb, a2 * ya + b2 * yb
+    z0 = a1 * b2 - a2 * b1
+    z1 = a2 * b0 - a0 * b2
+    z2 = a0 * b1 - a1 * b0
+    hz0 = hz1 = hz2 = hp0 = hp1 = hp2 = zhz = zhp = 0.0
+    for (row_k, q0, q1, q2, r) in hs:
+        lk = lam[row_k] / r
+        qz = q0 * z0 + q1 * z1 + q2 * z2
+        qp = q0 * p0 + q1 * p1 + q2 * p2
+        zhz += lk * qz * qz
+        zhp += lk * qz * qp
+        hz0 += lk * qz * q0
+        hz1 += lk * qz * q1
+        hz2 += lk * qz * q2
+        hp0 += lk * qp * q0
+        hp1 += lk * qp * q1
+        hp2 += lk * qp * q2
+    if not zhz > 0.0:
+        return None
+    alpha = -(cx * z0 + cy * z1 + cz * z2 + zhp) / zhz
+    e0 = cx + hp0 + alpha * hz0
+    e1 = cy + hp1 + alpha * hz1
+    e2 = cz + hp2 + alpha * hz2
+    ca = a0 * e0 + a1 * e1 + a2 * e2
+    cb = b0 * e0 + b1 * e1 + b2 * e2
+    return ((p0 + alpha * z0, p1 + alpha * z1, p2 + alpha * z2),
+            (-(gbb * ca - gab * cb) * idet, -(gaa * cb - gab * ca) * idet))
 
 
 def walk(g, G, k, n, S=(0, 1, 2)):
