@@ -2084,12 +2084,7 @@ def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9):
         for v in lam:
             if v < -tol:
                 return None, None, it
-        f = [g[0] + G[0] * n0 + G[1] * n1 + G[2] * n2,
-             g[1] + G[3] * n0 + G[4] * n1 + G[5] * n2,
-             g[2] + G[6] * n0 + G[7] * n1 + G[8] * n2,
-             g[3] + G[9] * n0 + G[10] * n1 + G[11] * n2,
-             g[4] + G[12] * n0 + G[13] * n1 + G[14] * n2,
-             g[5] + G[15] * n0 + G[16] * n1 + G[17] * n2]
+        f = _walk.friction6(g, G, n0, n1, n2)
         Nl = (n0, n1, n2)
         act = set(pattern)
         for i in range(3):

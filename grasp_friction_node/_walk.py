@@ -113,6 +113,16 @@ def _newton(g, G, k, S, n, lam, c=(1.0, 1.0, 1.0)):
     return (n0, n1, n2), la, viol, it
 
 
+def friction6(g, G, n0, n1, n2):
+    """``f = g + G N`` as 6 floats (finger-major tangent components)."""
+    return [g[0] + G[0] * n0 + G[1] * n1 + G[2] * n2,
+            g[1] + G[3] * n0 + G[4] * n1 + G[5] * n2,
+            g[2] + G[6] * n0 + G[7] * n1 + G[8] * n2,
+            g[3] + G[9] * n0 + G[10] * n1 + G[11] * n2,
+            g[4] + G[12] * n0 + G[13] * n1 + G[14] * n2,
+            g[5] + G[15] * n0 + G[16] * n1 + G[17] * n2]
+
+
 def vertex_step(rows, res):
     """
     Newton step ``d = -R^-1 res`` on three active rows, by Cramer's rule.
@@ -312,12 +322,7 @@ def certify(g, G, k, lo, hi, S, n, tol=1e-9, c=(1.0, 1.0, 1.0)):
     N = (n0, n1, n2)
     scale = max(1.0, abs(n0), abs(n1), abs(n2))
     ptol = tol * scale
-    f = [g[0] + G[0] * n0 + G[1] * n1 + G[2] * n2,
-         g[1] + G[3] * n0 + G[4] * n1 + G[5] * n2,
-         g[2] + G[6] * n0 + G[7] * n1 + G[8] * n2,
-         g[3] + G[9] * n0 + G[10] * n1 + G[11] * n2,
-         g[4] + G[12] * n0 + G[13] * n1 + G[14] * n2,
-         g[5] + G[15] * n0 + G[16] * n1 + G[17] * n2]
+    f = friction6(g, G, n0, n1, n2)
     rows = []
     for i in range(3):
         f0, f1 = f[2 * i], f[2 * i + 1]
@@ -630,12 +635,7 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9):
     if not (ra > 1e-7 * size and rb > 1e-7 * size) or la < -tol or lb < -tol:
         return None
     ptol = tol * size
-    f = [g[0] + G[0] * n0 + G[1] * n1 + G[2] * n2,
-         g[1] + G[3] * n0 + G[4] * n1 + G[5] * n2,
-         g[2] + G[6] * n0 + G[7] * n1 + G[8] * n2,
-         g[3] + G[9] * n0 + G[10] * n1 + G[11] * n2,
-         g[4] + G[12] * n0 + G[13] * n1 + G[14] * n2,
-         g[5] + G[15] * n0 + G[16] * n1 + G[17] * n2]
+    f = friction6(g, G, n0, n1, n2)
     N = (n0, n1, n2)
     if sqrt(f[2 * ic] ** 2 + f[2 * ic + 1] ** 2) - kc * N[ic] > ptol:
         return None
