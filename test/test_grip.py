@@ -471,3 +471,54 @@ def test_fast_result_matches_the_dataclass():
         res.status = 'x'
     assert res == dataclasses.replace(res)
     assert 'normal_forces=' in repr(res)
+
+
+@pytest.mark.parametrize('kind', ['generic', 'parallel', 'infinity'])
+def test_walk_agrees_with_the_interior_point(kind, monkeypatch):
+    """
+    The active-set walk and the interior point are two routes to one optimum.
+
+    Cold ``'sum'`` with the walk on (it settles most of these) and off (interior point plus
+    polish): same status, forces to 1e-9 of their scale; then a warm chain on a drifting load
+    (the unrolled vertex and edge Newton) against cold solves of the same loads.
+    """
+    from grasp_friction_node import _socp
+    rng = np.random.default_rng({'generic': 11, 'parallel': 12, 'infinity': 13}[kind])
+    settled = 0
+    for _ in range(40):
+        P, n, load = random_case(rng, kind)
+        g = Grasp(P, n)
+        mu = rng.uniform(0.6, 1.5)
+        monkeypatch.setattr(_socp, 'WALK', True)
+        walk_calls = []
+        real = _socp._walk_sum
+        monkeypatch.setattr(_socp, '_walk_sum',
+                            lambda c, start=None: walk_calls.append(real(c, start)) or
+                            walk_calls[-1])
+        r1 = min_normal_forces(g, load, mu)
+        settled += bool(walk_calls and walk_calls[0] is not None)
+        monkeypatch.setattr(_socp, '_walk_sum', real)
+        monkeypatch.setattr(_socp, 'WALK', False)
+        r2 = min_normal_forces(g, load, mu)
+        assert r1.status == r2.status
+        if r1.status == 'optimal':
+            scale = np.abs(r2.normal_forces).max()
+            np.testing.assert_allclose(r1.normal_forces, r2.normal_forces, atol=1e-9 * scale)
+            monkeypatch.setattr(_socp, 'WALK', True)
+            prev = r1.warm_start
+            for step in range(1, 6):
+                ld = load * (1.0 + 0.01 * step) + 0.02 * step * np.r_[1.0, 0, 0, 0, 0, 0]
+                rw = min_normal_forces(g, ld, mu, warm_start=prev)
+                rc = min_normal_forces(g, ld, mu)
+                prev = rw.warm_start
+                assert rw.status == rc.status, (rw.status, rc.status)
+                if rw.status != 'optimal':
+                    continue
+                # the total to 1e-9; the forces to 1e-4 of their scale: where no active set
+                # certifies (a flat optimum) the interior point's forces are that loose
+                assert rw.normal_forces.sum() == pytest.approx(rc.normal_forces.sum(),
+                                                               rel=1e-9)
+                scale = max(1.0, np.abs(rc.normal_forces).max())
+                np.testing.assert_allclose(rw.normal_forces, rc.normal_forces,
+                                           atol=1e-4 * scale)
+    assert settled >= 10        # the walk did take part
