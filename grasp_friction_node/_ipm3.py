@@ -9,9 +9,9 @@ load's friction is of order one:
 with ``Q^3`` the second-order cone ``{s : s_0 >= |(s_1, s_2)|}`` and the rows
 ``lo_j <= N_j <= hi_j``. It is the primal-dual method of Nesterov and Todd with Mehrotra's
 predictor-corrector (as in CVXOPT's ``coneqp``, specialised): per iteration one 3x3
-Cholesky factor, two solves, all cone algebra in closed form. Every quantity is a
-*component*, a Python float (one grasp) or an array ``(B,)`` (a batch); the code is
-straight-line arithmetic on components, so one text serves both.
+Cholesky factor, two solves, all cone algebra in closed form, straight-line arithmetic
+on Python floats (one grasp; a batch uses the general ``ipm`` of ``_socp``, faster on
+arrays).
 
 Notation: ``W_i`` is the Nesterov-Todd scaling of cone ``i`` (``W_i z_i = W_i^-1 s_i =
 lam_i``), ``M_i = W_i^-1 A_i`` with ``A_i`` the cone's 3x3 map of ``N``, and the Newton
@@ -22,19 +22,17 @@ step to the cone boundary is the root of one quadratic.
 
 import math
 
-import numpy as np
-
 #: Relative accuracy (gap and residuals) at which the method stops; the active-set
 #: polish then makes the answer exact.
 TOL = 1e-7
 
 
-def _sqrt_f(v):
+def _sqrt(v):
     return math.sqrt(v) if v > 0.0 else 0.0
 
 
-def _step_f(l0, l1, l2, d0, d1, d2):
-    """Largest ``alpha`` with ``l + alpha d`` in ``Q^3`` (``l`` interior), floats."""
+def _step(l0, l1, l2, d0, d1, d2):
+    """Largest ``alpha`` with ``l + alpha d`` in ``Q^3`` (``l`` interior)."""
     a = d0 * d0 - d1 * d1 - d2 * d2
     b = l0 * d0 - l1 * d1 - l2 * d2
     c = l0 * l0 - l1 * l1 - l2 * l2
@@ -45,63 +43,25 @@ def _step_f(l0, l1, l2, d0, d1, d2):
     return math.inf
 
 
-def _step_a(l0, l1, l2, d0, d1, d2):
-    """:func:`_step_f` for arrays."""
-    a = d0 * d0 - d1 * d1 - d2 * d2
-    b = l0 * d0 - l1 * d1 - l2 * d2
-    c = l0 * l0 - l1 * l1 - l2 * l2
-    disc = b * b - a * c
-    hit = (a < 0.0) | ((b < 0.0) & (disc >= 0.0))
-    den = np.sqrt(np.maximum(disc, 0.0)) - b
-    return np.where(hit, c / np.where(den > 0.0, den, np.inf), np.inf)
-
-
-def _lstep_f(v, d):
+def _lstep(v, d):
     return -v / d if d < 0.0 else math.inf
 
 
-def _lstep_a(v, d):
-    return np.where(d < 0.0, -v / np.where(d < 0.0, d, -1.0), np.inf)
-
-
-class _Float:
-    sqrt = staticmethod(_sqrt_f)
-    step = staticmethod(_step_f)
-    lstep = staticmethod(_lstep_f)
-    minimum = staticmethod(min)
-    maximum = staticmethod(max)
-    batch = False
-
-
-class _Array:
-    sqrt = staticmethod(np.sqrt)
-    step = staticmethod(_step_a)
-    lstep = staticmethod(_lstep_a)
-    minimum = staticmethod(np.minimum)
-    maximum = staticmethod(np.maximum)
-    batch = True
-
-
-FLOAT, ARRAY = _Float, _Array
-
-
-def solve(g, G, k, rows, ops, *, tol=TOL, max_iter=30):
+def solve(g, G, k, rows, *, tol=TOL, max_iter=30):
     """
-    Run the interior-point method on one grasp (floats) or a batch (arrays).
+    Run the interior-point method on one grasp.
 
     Parameters
     ----------
-    g : list of 6 components
+    g : list of 6 floats
         ``g_ia``, finger-major: friction of finger ``i`` at ``N = 0`` on tangent axis ``a``.
-    G : list of 18 components
+    G : list of 18 floats
         ``G_iaj = d f_ia / d N_j`` at index ``6 i + 3 a + j``.
-    k : list of 3 components
+    k : list of 3 floats
         Cone slopes ``mu_i / s``.
     rows : list of (j, sign, offset)
-        Linear rows ``sign * N_j + offset >= 0`` (``offset`` a component): the force limits
+        Linear rows ``sign * N_j + offset >= 0``: the force limits
         that can bind (``lo_j > 0``, finite ``hi_j``).
-    ops : FLOAT or ARRAY
-        Which kind of component.
     tol : float
         Stop when the gap and residuals are below ``tol`` relative to the problem's scale.
     max_iter : int
@@ -109,28 +69,27 @@ def solve(g, G, k, rows, ops, *, tol=TOL, max_iter=30):
 
     Returns
     -------
-    N : list of 3 components
+    N : list of 3 floats
         The last iterate.
-    z : list of 9 components
+    z : list of 9 floats
         Cone multipliers, finger-major (``z_i0, z_i1, z_i2``).
-    s : list of 9 components
+    s : list of 9 floats
         Cone slacks, same layout.
-    zl, sl : lists of components
+    zl, sl : lists of floats
         Multipliers and slacks of ``rows``.
-    status : component
+    status : float
         1 converged, -1 certified infeasible (a Farkas ray found), 0 neither yet, -2
-        lost to rounding (a float division by zero, or NaN in a batch member).
+        lost to rounding (a float division by zero).
     iterations : int
-    err : component
+    err : float
         The last relative KKT error.
 
     """
-    sqrt = ops.sqrt
+    sqrt = _sqrt
     nl = len(rows)
     nu = 3 + nl                         # barrier degree: one per cone and per row
     # start: N with each finger's own friction inside its cone, s shifted into the cone
-    zero = 0.0 * g[0]
-    n = [zero + 1.0, zero + 1.0, zero + 1.0]
+    n = [1.0, 1.0, 1.0]
     for i in range(3):
         n[i] = n[i] + (abs(g[2 * i]) + abs(g[2 * i + 1])) / k[i]
     s = [None] * 9
@@ -140,30 +99,30 @@ def solve(g, G, k, rows, ops, *, tol=TOL, max_iter=30):
         s1 = g[2 * i] + G[b] * n[0] + G[b + 1] * n[1] + G[b + 2] * n[2]
         s2 = g[2 * i + 1] + G[b + 3] * n[0] + G[b + 4] * n[1] + G[b + 5] * n[2]
         s0 = k[i] * n[i]
-        shift = ops.maximum(sqrt(s1 * s1 + s2 * s2) - s0, zero) + 1.0
+        shift = max(sqrt(s1 * s1 + s2 * s2) - s0, 0.0) + 1.0
         s[3 * i], s[3 * i + 1], s[3 * i + 2] = s0 + shift, s1, s2
-        z[3 * i], z[3 * i + 1], z[3 * i + 2] = zero + 1.0, zero, zero
+        z[3 * i], z[3 * i + 1], z[3 * i + 2] = 1.0, 0.0, 0.0
     sl, zl = [], []
     for (j, sg, off) in rows:
         v = sg * n[j] + off
-        sl.append(ops.maximum(v, zero) + 1.0)
-        zl.append(zero + 1.0)
+        sl.append(max(v, 0.0) + 1.0)
+        zl.append(1.0)
     try:
-        return _loop(g, G, k, rows, ops, n, s, z, sl, zl, nl, nu, zero, tol, max_iter)
+        return _loop(g, G, k, rows, n, s, z, sl, zl, nl, nu, tol, max_iter)
     except (ZeroDivisionError, ValueError, OverflowError):
         return n, z, s, zl, sl, -2.0, max_iter, math.inf
 
 
-def _loop(g, G, k, rows, ops, n, s, z, sl, zl, nl, nu, zero, tol, max_iter):
-    sqrt, step, lstep = ops.sqrt, ops.step, ops.lstep
-    status = zero
+def _loop(g, G, k, rows, n, s, z, sl, zl, nl, nu, tol, max_iter):
+    sqrt, step, lstep = _sqrt, _step, _lstep
+    status = 0.0
     it = 0
     for it in range(1, max_iter + 1):
         n0, n1, n2 = n
         # residuals: rd = c - sum A^T z (c = 1), rp = A N + b - s; gap
-        rd0 = rd1 = rd2 = zero + 1.0
+        rd0 = rd1 = rd2 = 1.0
         rp = [None] * 9
-        gap = zero
+        gap = 0.0
         for i in range(3):
             b = 6 * i
             z0, z1, z2 = z[3 * i], z[3 * i + 1], z[3 * i + 2]
@@ -195,14 +154,14 @@ def _loop(g, G, k, rows, ops, n, s, z, sl, zl, nl, nu, zero, tol, max_iter):
         scale = 1.0 + abs(n0 + n1 + n2)
         pres = abs(rp[0])
         for v in rp[1:]:
-            pres = ops.maximum(pres, abs(v))
+            pres = max(pres, abs(v))
         for v in rpl:
-            pres = ops.maximum(pres, abs(v))
-        dres = ops.maximum(ops.maximum(abs(rd0), abs(rd1)), abs(rd2))
-        err = ops.maximum(ops.maximum(pres / scale, dres), gap / scale)
+            pres = max(pres, abs(v))
+        dres = max(max(abs(rd0), abs(rd1)), abs(rd2))
+        err = max(max(pres / scale, dres), gap / scale)
         # a Farkas ray: -b.z > 0 with A^T z ~ 0 proves the cones infeasible
-        bz = zero
-        zn = zero
+        bz = 0.0
+        zn = 0.0
         for i in range(3):
             bz = bz + g[2 * i] * z[3 * i + 1] + g[2 * i + 1] * z[3 * i + 2]
             zn = zn + z[3 * i]
@@ -210,25 +169,16 @@ def _loop(g, G, k, rows, ops, n, s, z, sl, zl, nl, nu, zero, tol, max_iter):
             bz = bz + off * zl[r_]
             zn = zn + zl[r_]
         # A^T z = 1 - rd; a ray needs |A^T z| << -b.z
-        atz = ops.maximum(ops.maximum(abs(1.0 - rd0), abs(1.0 - rd1)), abs(1.0 - rd2))
-        farkas = (bz < 0.0) & (atz <= 1e-7 * (-bz)) if ops.batch else (
-            bz < 0.0 and atz <= 1e-7 * (-bz))
-        if ops.batch:
-            # NaN (a member lost to rounding at the cone boundary) stops that member: -2
-            status = np.where(status != 0.0, status, np.where(err <= tol, 1.0, np.where(
-                farkas, -1.0, np.where(np.isfinite(err), 0.0, -2.0))))
-            if np.all(status != 0.0):
-                break
-        else:
-            if err <= tol:
-                status = 1.0
-                break
-            if farkas:
-                status = -1.0
-                break
-            if not err < math.inf:
-                status = -2.0
-                break
+        atz = max(max(abs(1.0 - rd0), abs(1.0 - rd1)), abs(1.0 - rd2))
+        if err <= tol:
+            status = 1.0
+            break
+        if bz < 0.0 and atz <= 1e-7 * (-bz):
+            status = -1.0
+            break
+        if not err < math.inf:
+            status = -2.0
+            break
         mu = gap / nu
         # Nesterov-Todd scaling per cone: wbar (det 1), eta; lam = W^-1 s
         W = []
@@ -268,7 +218,7 @@ def _loop(g, G, k, rows, ops, n, s, z, sl, zl, nl, nu, zero, tol, max_iter):
                     cols.append((-a_ * ie, (v1 + w1 * t_) * ie, (v2 + w2 * t_) * ie))
             M.append(cols)
         # H = sum M^T M (+ rows), Cholesky
-        h00 = h01 = h02 = h11 = h12 = h22 = zero
+        h00 = h01 = h02 = h11 = h12 = h22 = 0.0
         for i in range(3):
             (a0, a1, a2), (b0, b1, b2), (c0, c1_, c2) = M[i]
             h00 = h00 + a0 * a0 + a1 * a1 + a2 * a2
@@ -352,23 +302,23 @@ def _loop(g, G, k, rows, ops, n, s, z, sl, zl, nl, nu, zero, tol, max_iter):
             return (d0, d1, d2), dS, dZ, dSl, dZl
 
         def steplen(dS, dZ, dSl, dZl):
-            a = zero + math.inf
+            a = math.inf
             for i in range(3):
                 l0, l1, l2 = lam[i]
-                a = ops.minimum(a, step(l0, l1, l2, *dS[i]))
-                a = ops.minimum(a, step(l0, l1, l2, *dZ[i]))
+                a = min(a, step(l0, l1, l2, *dS[i]))
+                a = min(a, step(l0, l1, l2, *dZ[i]))
             for r_ in range(nl):
-                a = ops.minimum(a, lstep(laml[r_], dSl[r_]))
-                a = ops.minimum(a, lstep(laml[r_], dZl[r_]))
+                a = min(a, lstep(laml[r_], dSl[r_]))
+                a = min(a, lstep(laml[r_], dZl[r_]))
             return a
 
         # predictor (affine scaling): q = -lam
         qa = [(-l0, -l1, -l2) for (l0, l1, l2) in lam]
         qla = [-v for v in laml]
         dNa, dSa, dZa, dSla, dZla = direction(qa, qla)
-        aa = ops.minimum(steplen(dSa, dZa, dSla, dZla), 1.0)
+        aa = min(steplen(dSa, dZa, dSla, dZla), 1.0)
         # gap after the affine step, Mehrotra's centring
-        ga = zero
+        ga = 0.0
         for i in range(3):
             l0, l1, l2 = lam[i]
             s0, s1, s2 = dSa[i]
@@ -396,9 +346,7 @@ def _loop(g, G, k, rows, ops, n, s, z, sl, zl, nl, nu, zero, tol, max_iter):
         qlc = [(smu - laml[r_] * laml[r_] - dSla[r_] * dZla[r_]) / laml[r_]
                for r_ in range(nl)]
         dN, dS, dZ, dSl, dZl = direction(qc, qlc)
-        al = ops.minimum(0.99 * steplen(dS, dZ, dSl, dZl), 1.0)
-        if ops.batch:
-            al = np.where(status == 0.0, al, 0.0)
+        al = min(0.99 * steplen(dS, dZ, dSl, dZl), 1.0)
         n = [n[0] + al * dN[0], n[1] + al * dN[1], n[2] + al * dN[2]]
         # back from the scaled space: s = W (lam + al ds~), z = W^-1 (lam + al dz~)
         for i in range(3):

@@ -1210,7 +1210,7 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None, farkas=True
                 lin.append((i, -1.0, cones.hi[i]))
         gf = [cones.g[i][a] for i in range(3) for a in range(2)]
         Gf = [cones.G[i][a][j] for i in range(3) for a in range(2) for j in range(3)]
-        x, z, _, Zl, Sl, st, it, err = _ipm3.solve(gf, Gf, cones.w, lin, _ipm3.FLOAT)
+        x, z, _, Zl, Sl, st, it, err = _ipm3.solve(gf, Gf, cones.w, lin)
         Z = [z[0:3], z[3:6], z[6:9]]
         if st == -1.0 and (farkas or not lin):
             # a Farkas certificate: infeasible, no need to polish (with force limits the
@@ -1333,8 +1333,7 @@ def ratios(cones, N, ops):
     return out
 
 
-#: Start the ratio iteration from a failed warm start's point (see :func:`min_max_ratio`).
-WARM_DINKELBACH = True
+#: Regularisation of the ratio iteration started from a failed warm start's point.
 WARM_EPS = 1e-6
 #: Newton iterations of the ratio problem's warm start (near-degenerate optima converge
 #: slowly: a finger with a tiny multiplier).
@@ -1415,7 +1414,7 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
     rho = ops.maximum(ops.maximum(q[0], q[1]), q[2])
     rho = ops.where(rho < 1e30, rho, 1e30)
     eps0 = 1e-3
-    if warm is not None and not batch and WARM_DINKELBACH:
+    if warm is not None and not batch:
         # the previous solution, where its worst ratio is better than the cold start's,
         # with a smaller regularisation (it is near the optimum already)
         Nw = [min(max(v, cones.lo[i]), top[i]) for i, v in enumerate(x_warm[:3])]
@@ -2022,7 +2021,7 @@ def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9):
         for it in range(1, max_iter + 1):
             rows, res, hs = _fast_rows(g, G, k, lo, hi, pattern, n0, n1, n2)
             if m == 3:
-                (d0, d1, d2), _ = _walk.vertex_step(rows, res)
+                d0, d1, d2 = _walk.vertex_step(rows, res)
             else:
                 if lam is None:     # least-squares multipliers: R R^T lam = -R c
                     (a0, a1, a2), (b0, b1, b2) = rows
@@ -2054,20 +2053,9 @@ def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9):
             if not r > 1e-7 * scale:
                 return None, None, it
         if m == 3:
-            (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rows
-            # R^T lam = -1
-            m00 = b1 * c2 - b2 * c1
-            m01 = b2 * c0 - b0 * c2
-            m02 = b0 * c1 - b1 * c0
-            idet = 1.0 / (a0 * m00 + a1 * m01 + a2 * m02)
-            m10 = c1 * a2 - c2 * a1
-            m11 = c2 * a0 - c0 * a2
-            m12 = c0 * a1 - c1 * a0
-            m20 = a1 * b2 - a2 * b1
-            m21 = a2 * b0 - a0 * b2
-            m22 = a0 * b1 - a1 * b0
-            lam = (-(m00 + m01 + m02) * idet, -(m10 + m11 + m12) * idet,
-                   -(m20 + m21 + m22) * idet)
+            lam = _walk.vertex_multipliers(rows)
+            if lam is None:
+                return None, None, it
         else:
             (a0, a1, a2), (b0, b1, b2) = rows
             gaa = a0 * a0 + a1 * a1 + a2 * a2

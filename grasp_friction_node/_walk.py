@@ -42,7 +42,6 @@ def _newton(g, G, k, S, n, lam, c=(1.0, 1.0, 1.0)):
     violation, or ``None``.
 
     """
-    cx, cy, cz = c
     sqrt = math.sqrt
     n0, n1, n2 = n
     m = len(S)
@@ -73,7 +72,7 @@ def _newton(g, G, k, S, n, lam, c=(1.0, 1.0, 1.0)):
                 # the face's curvature: Hessian of phi_i = q q^T / r
                 hs.append((len(hs), Gd * u0 - Ga * u1, Ge * u0 - Gb * u1, Gf * u0 - Gc * u1, r))
         if m == 3:
-            (d0, d1, d2), vt = vertex_step(rows, res)
+            d0, d1, d2 = vertex_step(rows, res)
         else:
             out = edge_step(rows, res, hs, la, c)
             if out is None:
@@ -97,9 +96,9 @@ def _newton(g, G, k, S, n, lam, c=(1.0, 1.0, 1.0)):
     if n0 < 0.0 or n1 < 0.0 or n2 < 0.0:
         return None
     if m == 3:
-        (m00, m01, m02, m10, m11, m12, m20, m21, m22), idet = vt
-        la = (-(m00 * cx + m01 * cy + m02 * cz) * idet, -(m10 * cx + m11 * cy + m12 * cz) * idet,
-              -(m20 * cx + m21 * cy + m22 * cz) * idet)
+        la = vertex_multipliers(rows, c)
+        if la is None:
+            return None
     viol = None
     worst = 1e-12 * max(1.0, n0, n1, n2)
     for i in range(3):
@@ -124,13 +123,7 @@ def friction6(g, G, n0, n1, n2):
 
 
 def vertex_step(rows, res):
-    """
-    Newton step ``d = -R^-1 res`` on three active rows, by Cramer's rule.
-
-    Returns ``(d, (adjugate entries, 1 / det))``; the adjugate also gives the multipliers
-    (``R^T lam = -c``).
-
-    """
+    """Newton step ``d = -R^-1 res`` on three active rows, by Cramer's rule."""
     (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rows
     ra, rb, rc = res
     m00 = b1 * c2 - b2 * c1
@@ -143,9 +136,26 @@ def vertex_step(rows, res):
     m21 = a2 * b0 - a0 * b2
     m22 = a0 * b1 - a1 * b0
     idet = 1.0 / (a0 * m00 + a1 * m01 + a2 * m02)
-    d = (-(m00 * ra + m10 * rb + m20 * rc) * idet, -(m01 * ra + m11 * rb + m21 * rc) * idet,
-         -(m02 * ra + m12 * rb + m22 * rc) * idet)
-    return d, ((m00, m01, m02, m10, m11, m12, m20, m21, m22), idet)
+    return (-(m00 * ra + m10 * rb + m20 * rc) * idet, -(m01 * ra + m11 * rb + m21 * rc) * idet,
+            -(m02 * ra + m12 * rb + m22 * rc) * idet)
+
+
+def vertex_multipliers(rows, c=(1.0, 1.0, 1.0)):
+    """Multipliers of three active rows, ``R^T lam = -c`` by Cramer's rule (``None``: singular)."""
+    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rows
+    cx, cy, cz = c
+    m00 = b1 * c2 - b2 * c1
+    m01 = b2 * c0 - b0 * c2
+    m02 = b0 * c1 - b1 * c0
+    det = a0 * m00 + a1 * m01 + a2 * m02
+    if det == 0.0:
+        return None
+    idet = 1.0 / det
+    return (-(m00 * cx + m01 * cy + m02 * cz) * idet,
+            -((c1 * a2 - c2 * a1) * cx + (c2 * a0 - c0 * a2) * cy
+              + (c0 * a1 - c1 * a0) * cz) * idet,
+            -((a1 * b2 - a2 * b1) * cx + (a2 * b0 - a0 * b2) * cy
+              + (a0 * b1 - a1 * b0) * cz) * idet)
 
 
 def edge_step(rows, res, hs, lam, c=(1.0, 1.0, 1.0)):
@@ -342,20 +352,9 @@ def certify(g, G, k, lo, hi, S, n, tol=1e-9, c=(1.0, 1.0, 1.0)):
         if lo[i] - N[i] > ptol or N[i] - hi[i] > ptol:
             return None
     if len(rows) == 3:
-        (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rows
-        m00 = b1 * c2 - b2 * c1
-        m01 = b2 * c0 - b0 * c2
-        m02 = b0 * c1 - b1 * c0
-        det = a0 * m00 + a1 * m01 + a2 * m02
-        if det == 0.0:
+        lam = vertex_multipliers(rows, c)
+        if lam is None:
             return None
-        idet = 1.0 / det
-        # R^T lam = -c
-        lam = (-(m00 * cx + m01 * cy + m02 * cz) * idet,
-               -((c1 * a2 - c2 * a1) * cx + (c2 * a0 - c0 * a2) * cy
-                 + (c0 * a1 - c1 * a0) * cz) * idet,
-               -((a1 * b2 - a2 * b1) * cx + (a2 * b0 - a0 * b2) * cy
-                 + (a0 * b1 - a1 * b0) * cz) * idet)
     else:
         (a0, a1, a2), (b0, b1, b2) = rows
         gaa = a0 * a0 + a1 * a1 + a2 * a2
@@ -378,7 +377,7 @@ def certify(g, G, k, lo, hi, S, n, tol=1e-9, c=(1.0, 1.0, 1.0)):
     return [n0, n1, n2], f
 
 
-def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9, cap=math.inf):
+def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9):
     """
     Solve with all three faces active by Newton's method from ``n``, and certify.
 
@@ -386,7 +385,6 @@ def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9, cap=math.inf):
     ``S = (0, 1, 2)`` (without the step cap: the start is the previous solution) and the
     same certificate as :func:`certify`. Tolerances are relative to
     ``max(unit, |N|)``: pass the load's friction scale to work in newtons unscaled.
-    ``cap`` limits each step to ``cap * max(unit, |N|)`` (a cold start: :data:`STEP_CAP`).
 
     Returns
     -------
@@ -434,16 +432,9 @@ def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9, cap=math.inf):
                 break       # converged: the rows, multipliers and residuals are current
             if it > max_iter:
                 return None
-            d0 = (m00 * ea + m10 * eb + m20 * ec) * idet
-            d1 = (m01 * ea + m11 * eb + m21 * ec) * idet
-            d2 = (m02 * ea + m12 * eb + m22 * ec) * idet
-            dm = max(abs(d0), abs(d1), abs(d2))
-            if dm > cap * size:
-                sc = cap * size / dm
-                d0, d1, d2 = d0 * sc, d1 * sc, d2 * sc
-            n0 -= d0
-            n1 -= d1
-            n2 -= d2
+            n0 -= (m00 * ea + m10 * eb + m20 * ec) * idet
+            n1 -= (m01 * ea + m11 * eb + m21 * ec) * idet
+            n2 -= (m02 * ea + m12 * eb + m22 * ec) * idet
     except (ZeroDivisionError, OverflowError, ValueError):
         return None
     # certificate: off the apexes, R^T lam = -1 with lam >= 0, within the limits
@@ -520,18 +511,8 @@ def _least_total_at(g, G, k, S, j, N, tol):
         row[i] -= k[i]
         rows.append(row)
     rows.append([1.0 if i == j else 0.0 for i in range(3)])
-    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rows
-    m00 = b1 * c2 - b2 * c1
-    m01 = b2 * c0 - b0 * c2
-    m02 = b0 * c1 - b1 * c0
-    det = a0 * m00 + a1 * m01 + a2 * m02
-    if det == 0.0:
-        return False
-    idet = 1.0 / det
-    mu = (-(m00 + m01 + m02) * idet,
-          -((c1 * a2 - c2 * a1) + (c2 * a0 - c0 * a2) + (c0 * a1 - c1 * a0)) * idet,
-          -((a1 * b2 - a2 * b1) + (a2 * b0 - a0 * b2) + (a0 * b1 - a1 * b0)) * idet)
-    return min(mu) >= -tol
+    mu = vertex_multipliers(rows)
+    return mu is not None and min(mu) >= -tol
 
 
 def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9):
