@@ -40,7 +40,9 @@ active constraints (written ``c_k(x) <= 0``) and a multiplier per row:
 
 With ``m`` rows and ``n`` variables the solver handles ``m = n`` (a vertex: ``x`` from
 the rows alone) and ``m = n - 1`` (a curve: one null direction, second-order step along
-it). Stationarity is ``c + R^T lam = 0``.
+it), and on floats also ``m <= n - 2`` (full Lagrange-Newton steps: the ratio problem's
+best efforts with only some fingers at the worst ratio). Stationarity is
+``c + R^T lam = 0``.
 
 """
 
@@ -757,6 +759,29 @@ def _multipliers(rows, c, ops):
     return [-v for v in _gram_solve(rows, [_dot(rw, c) for rw in rows], ops)]
 
 
+def _kkt_step(cones, kind, rows, res, surf, lam, c):
+    """
+    Lagrange-Newton step of a pattern with ``m <= n - 2`` rows (floats).
+
+    Solves ``[H R^T; R 0] [dx; lam+] = [-c; -res]`` with ``H`` the Hessian of the
+    Lagrangian at ``lam``; returns ``(dx, lam+)``. Raises ``ValueError`` when the system is
+    singular (the pattern does not describe a regular point).
+
+    """
+    n, m = len(c), len(rows)
+    K = np.zeros((n + m, n + m))
+    for q in range(n):
+        e = [0.0] * n
+        e[q] = 1.0
+        K[:n, q] = _hess_vec(cones, kind, surf, lam, e)
+    K[n:, :n] = rows
+    K[:n, n:] = K[n:, :n].T
+    sol = np.linalg.solve(K, np.array([-v for v in c] + [-r for r in res])).tolist()
+    if not all(map(math.isfinite, sol)):
+        raise ValueError('singular KKT system')
+    return sol[:n], sol[n:]
+
+
 def newton(cones, kind, pattern, x, ops, *, lam=None, max_iter=20, tol=1e-13):
     """
     Newton's method on the KKT system of the active set ``pattern``.
@@ -768,7 +793,8 @@ def newton(cones, kind, pattern, x, ops, *, lam=None, max_iter=20, tol=1e-13):
     kind : {'sum', 'max', 'ratio'}
         Which problem (see :data:`SUM`).
     pattern : tuple of elements
-        With ``m`` rows (:func:`pattern_rows`), ``m == n`` or ``m == n - 1``.
+        With ``m`` rows (:func:`pattern_rows`), ``m == n`` or ``m == n - 1``; with floats
+        also ``0 < m <= n - 2``.
     x : list of n components
         Starting point (the previous solution when warm).
     ops : _Ops
@@ -793,22 +819,29 @@ def newton(cones, kind, pattern, x, ops, *, lam=None, max_iter=20, tol=1e-13):
     ``m == n - 1``: the solution lies on a curve with tangent ``z`` (``R z = 0``); the
     step is ``dx = dp + alpha z`` with ``dp = -R^+ r`` and ``alpha`` from stationarity
     along the curve, ``z.(c + H dx) = 0``, ``H`` the Hessian of the Lagrangian.
-    Raises ``ZeroDivisionError``/``ValueError`` (floats) or gives NaN (arrays) when the
-    pattern does not describe a regular point; :func:`certify` then fails.
+    ``m <= n - 2``: a surface of dimension ``n - m``, full Lagrange-Newton steps
+    (:func:`_kkt_step`). Raises ``ZeroDivisionError``/``ValueError`` (floats) or gives NaN
+    (arrays) when the pattern does not describe a regular point; :func:`certify` then
+    fails.
 
     """
     c = _C[kind]
     n = len(c)
     m = pattern_rows(pattern)
-    if m not in (n, n - 1):
+    if m not in (n, n - 1) and (ops.batch or not 0 < m < n):
         raise ValueError(f'pattern {pattern} has {m} rows for {n} variables')
     x = list(x)
     it = 0
     for it in range(1, max_iter + 1):
         f = cones.friction(x)
         rows, res, surf = _evaluate(cones, kind, pattern, x, f, ops)
-        y = _gram_solve(rows, [-r for r in res], ops)
-        dx = [_dot([rw[j] for rw in rows], y) for j in range(n)]
+        if m < n - 1:
+            if lam is None:
+                lam = _multipliers(rows, c, ops)
+            dx, lam = _kkt_step(cones, kind, rows, res, surf, lam, c)
+        else:
+            y = _gram_solve(rows, [-r for r in res], ops)
+            dx = [_dot([rw[j] for rw in rows], y) for j in range(n)]
         if m == n - 1:
             if lam is None:
                 lam = _multipliers(rows, c, ops)
@@ -932,6 +965,49 @@ def certify(cones, kind, pattern, x, lam, ops, *, tol=1e-9):
         return ok, None, None
     ok = ok and violated is None and negative is None
     return ok, violated, negative
+
+
+def strict_minimum(cones, kind, pattern, x, *, tol=1e-7):
+    """
+    Whether a certified active-set solution is a strict local minimum (floats).
+
+    Second-order sufficient conditions: every multiplier strictly positive (apex
+    multipliers inside their cone) and the Hessian of the Lagrangian positive definite on
+    the null space of the active rows, both by ``tol`` (relative). For ``'ratio'`` this
+    makes the minimiser unique: the points where the worst ratio is least form a convex
+    set, and a strict local minimum is isolated in it.
+
+    """
+    c = _C[kind]
+    n = len(c)
+    f = cones.friction(x)
+    rows, res, surf = _evaluate(cones, kind, pattern, x, f, SCALAR)
+    lam = _multipliers(rows, c, SCALAR)
+    k = 0
+    for el in pattern:
+        if el[0] == APEX:
+            if not -lam[k] - math.hypot(lam[k + 1], lam[k + 2]) > tol:
+                return False
+            k += 3
+        else:
+            if not lam[k] > tol:
+                return False
+            k += 1
+    m = len(rows)
+    if m >= n:
+        return True
+    R = np.array(rows, dtype=float)
+    sv, vt = np.linalg.svd(R)[1:]
+    if not sv[-1] > 1e-9 * sv[0]:
+        return False
+    Z = vt[m:].T
+    H = np.empty((n, n))
+    for q in range(n):
+        e = [0.0] * n
+        e[q] = 1.0
+        H[:, q] = _hess_vec(cones, kind, surf, lam, e)
+    red = Z.T @ (0.5 * (H + H.T)) @ Z
+    return bool(np.linalg.eigvalsh(red)[0] > tol * max(1.0, float(np.abs(H).max())))
 
 
 # ------------------------------------------------------------------------------------
@@ -1094,8 +1170,14 @@ def _trim(pattern, n, lam=None):
     return tuple(pat)
 
 
-def _update(pattern, violated, negative, n):
-    """One primal active-set change: drop the negative multiplier, add the violation."""
+def _update(pattern, violated, negative, n, fewest=None):
+    """
+    One primal active-set change: drop the negative multiplier, add the violation.
+
+    Returns ``None`` unless the new pattern has between ``fewest`` (default ``n - 1``)
+    and ``n`` rows.
+
+    """
     pat = list(pattern)
     if negative is not None:
         el = pat.pop(negative)
@@ -1106,7 +1188,7 @@ def _update(pattern, violated, negative, n):
             return None
         pat.append(violated)
     pat = _trim(pat, n)
-    if pattern_rows(pat) not in (n, n - 1):
+    if not (n - 1 if fewest is None else fewest) <= pattern_rows(pat) <= n:
         return None
     return tuple(pat)
 
@@ -1333,6 +1415,11 @@ def ratios(cones, N, ops):
     return out
 
 
+#: The first Dinkelbach sub-problems (one grasp) are solved only this accurately: they
+#: serve to find the active set, which the Newton polish then makes exact.
+ROUGH_TOL, ROUGH_STEPS = 1e-6, 3
+
+
 #: Regularisation of the ratio iteration started from a failed warm start's point.
 WARM_EPS = 1e-6
 #: Newton iterations of the ratio problem's warm start (near-degenerate optima converge
@@ -1401,7 +1488,7 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
                 break
             if ok:
                 return x1[3], x1[:3], True, pattern, its
-            pattern = _update(pattern, viol, neg, 4)
+            pattern = _update(pattern, viol, neg, 4, 1)
             if pattern is None:
                 break
             x = x1
@@ -1431,7 +1518,7 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
         rho = np.array(rho, dtype=float)
         epsk = np.array(epsk, dtype=float)
         its = np.array(its)
-    for _ in range(max_outer):
+    for outer in range(max_outer):
         if batch:
             # only the members still improving are iterated
             act = np.nonzero(~finished)[0]
@@ -1455,13 +1542,19 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
             if finished.all():
                 break
         else:
-            Nn, rnew, it, last_ = _dinkelbach_step(cones, N, rho, epsk, full, top, ops)
+            tol = ROUGH_TOL if outer < ROUGH_STEPS else 1e-11
+            Nn, rnew, it, last_ = _dinkelbach_step(cones, N, rho, epsk, full, top, ops, tol)
             its += it
             if rnew < rho and math.isfinite(rnew):
                 gain = rho - rnew
                 N = [min(max(a, lo), t) for a, lo, t in zip(Nn, cones.lo, top)]
                 rho = rnew
                 last = last_
+                # the active set is usually clear long before the ratio converges: a
+                # certified Newton polish ends the iteration (a KKT point is the minimum)
+                pattern, xr = _polish_ratio(cones, N, rho, last)
+                if pattern is not None and _below_cap(cones, xr):
+                    return xr[3], xr[:3], True, pattern, its
             else:
                 gain = 0.0
             if gain < 10.0 * epsk:
@@ -1490,7 +1583,12 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
     return rho, N, finite, pattern, its
 
 
-def _dinkelbach_step(cones, N, rho, epsk, full, top, ops):
+def _below_cap(cones, x):
+    """Whether no uncapped force of ``x`` is near :data:`CAP` (floats)."""
+    return not any(cones.hi[i] > CAP and x[i] >= 0.1 * CAP for i in range(3))
+
+
+def _dinkelbach_step(cones, N, rho, epsk, full, top, ops, tol=1e-11):
     """One regularised, trust-region Dinkelbach step: ``(N_new, worst ratio, its, state)``."""
     zero = 0.0 * (N[0] + cones.w[0])
     dmax = ops.maximum(ops.maximum(cones.w[0] * N[0], cones.w[1] * N[1]),
@@ -1515,7 +1613,7 @@ def _dinkelbach_step(cones, N, rho, epsk, full, top, ops):
                cones.hi)
     box = ([v * isig for v in box[0]], [v * isig for v in box[1]])
     prob = _ratio_problem(cs, rho, [v * isig for v in d], zero, eps * sig, box)
-    x, Z, Zl, Sl, err, it = ipm(prob, [v * isig for v in N] + [zero], ops, tol=1e-11)
+    x, Z, Zl, Sl, err, it = ipm(prob, [v * isig for v in N] + [zero], ops, tol=tol)
     Nn = [v * sig for v in x[:3]]
     qn = ratios(cones, Nn, ops)
     rnew = ops.maximum(ops.maximum(qn[0], qn[1]), qn[2])
@@ -1553,7 +1651,7 @@ def _polish_ratio(cones, N, rho, last):
     pattern = _trim(tuple(pat), 4)
     xp = list(N) + [rho]
     for _ in range(3):
-        if pattern_rows(pattern) not in (3, 4):
+        if not 1 <= pattern_rows(pattern) <= 4:
             return None, None
         try:
             x1, lam, it = newton(cones, RATIO, pattern, xp, ops)
@@ -1562,7 +1660,7 @@ def _polish_ratio(cones, N, rho, last):
             return None, None
         if ok:
             return pattern, x1
-        pattern = _update(pattern, viol, neg, 4)
+        pattern = _update(pattern, viol, neg, 4, 1)
         if pattern is None:
             return None, None
         xp = x1

@@ -522,15 +522,15 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm):
             # best effort: weights mu_i (physical friction); the same minimiser, and
             # required_mu for free, when mu is common
             if common:
-                Nb, fin_b, rho_b, w_b = Nr, finite, rho, k
+                Nb, fin_b, rho_b, w_b, pat_b = Nr, finite, rho, k, rpat
                 r1 = rho * k[0]
                 required = r1 if r1 > _ZERO_MU else 0.0
             else:
-                rho_b, Nb, fin_b, _, it = _ratio(cones, mu, objective, None)
+                rho_b, Nb, fin_b, pat_b, it = _ratio(cones, mu, objective, None)
                 w_b = mu
                 its += it
             if fin_b and objective != 'equal':
-                Nb, it = _least_total(cones, w_b, rho_b, Nb)
+                Nb, it = _least_total(cones, w_b, rho_b, Nb, pat_b)
                 its += it
             N = Nb if fin_b else [math.nan] * 3
     token = _Warm((), objective, main_w, ratio_w, grasp, prep)
@@ -549,7 +549,7 @@ BEST_EFFORT_SLACK = 1e-11
 STAGE2_RELAX = (1e-12, 1e-10, 1e-8)
 
 
-def _least_total(cones, w, rho, N):
+def _least_total(cones, w, rho, N, pattern=None):
     """
     Least total squeeze among the least-bad commands (one grasp; ``sum`` and ``max``).
 
@@ -560,8 +560,14 @@ def _least_total(cones, w, rho, N):
     both fail, and where all three fingers are at the worst ratio (then the minimiser is
     the single point where the three cones of slope ``rho w_i`` touch, and the least-total
     problem is ill-posed there: its answer moves like the square root of the slack).
+    ``pattern`` is the certified active set of ``(N, rho)`` in the ratio problem, if any:
+    where it is a strict minimum, the minimiser is unique and ``N`` is the answer.
 
     """
+    if pattern is not None and _socp.strict_minimum(
+            _socp.Cones(cones.g, cones.G, list(w), cones.lo, cones.hi), _socp.RATIO, pattern,
+            list(N) + [rho]):
+        return N, 0
     if _all_pinned(cones, w, rho, N):
         # every finger at the worst ratio: the minimiser is (generically) that single
         # point, and the iteration's value is the accurate one

@@ -522,3 +522,87 @@ def test_walk_agrees_with_the_interior_point(kind, monkeypatch):
                 np.testing.assert_allclose(rw.normal_forces, rc.normal_forces,
                                            atol=1e-4 * scale)
     assert settled >= 10        # the walk did take part
+
+
+def infeasible_cases(rng, count):
+    """Random single grasps whose load exceeds finite limits: finite best efforts."""
+    kinds = ('generic', 'parallel', 'infinity')
+    out = []
+    while len(out) < count:
+        kind = kinds[len(out) % 3]
+        P, n = random_grasp(rng, kind, scale=0.1)
+        g = Grasp(P, n)
+        load = -(rng.uniform(0.5, 2.0, size=3) @ g.nu) + rng.normal(size=6) * np.r_[
+            3, 3, 3, 0.3, 0.3, 0.3]
+        mu = rng.uniform(0.3, 1.2) if rng.uniform() < 0.5 else rng.uniform(0.3, 1.2, 3)
+        hi = float(rng.uniform(2.0, 20.0))
+        r = min_normal_forces(g, load, mu, max_force=hi)
+        if r.status == 'infeasible' and np.isfinite(r.normal_forces).all():
+            out.append((g, load, mu, hi))
+    return out
+
+
+@pytest.mark.parametrize('objective', ['sum', 'max'])
+def test_unique_best_effort_is_the_least_total(objective, monkeypatch):
+    """
+    A best effort certified as a strict minimum is also the least-total stage's answer.
+
+    The solver skips the least-total stage where Newton's method on the ratio problem's
+    KKT system ends at a strict minimum (positive multipliers, positive definite reduced
+    Hessian: the least-bad forces are unique). Forcing the stage must give the same
+    forces, up to the square root of its ``BEST_EFFORT_SLACK`` (it widens the cones).
+    """
+    from grasp_friction_node import _socp
+    from grasp_friction_node.grip import BEST_EFFORT_SLACK
+    real = _socp.strict_minimum
+    seen = []
+
+    def spy(*args, **kwargs):
+        seen.append(real(*args, **kwargs))
+        return seen[-1]
+    strict = 0
+    for g, load, mu, hi in infeasible_cases(np.random.default_rng(7), 40):
+        seen.clear()
+        monkeypatch.setattr(_socp, 'strict_minimum', spy)
+        r1 = min_normal_forces(g, load, mu, max_force=hi, objective=objective)
+        if not any(seen):
+            continue
+        strict += 1
+        monkeypatch.setattr(_socp, 'strict_minimum', lambda *a, **k: False)
+        r2 = min_normal_forces(g, load, mu, max_force=hi, objective=objective)
+        assert r1.status == r2.status == 'infeasible' and r1.best_effort
+        scale = np.abs(r2.normal_forces).max()
+        np.testing.assert_allclose(r1.normal_forces, r2.normal_forces,
+                                   atol=30 * math.sqrt(BEST_EFFORT_SLACK) * scale)
+        # the skipped stage can only trade worst ratio for total, by its slack
+        assert r1.friction_use.max() <= r2.friction_use.max() * (1 + 1e-12)
+        assert r1.normal_forces.sum() >= r2.normal_forces.sum() * (1 - 1e-9)
+    assert strict >= 20
+
+
+def test_two_fingers_pinned_best_effort_is_certified():
+    """
+    Certify a best effort with two fingers at the worst ratio and no limit active.
+
+    A KKT point with two rows in four unknowns (Newton's method on the full KKT system).
+    The demo's tilted, shaken grasp at 0.55 s asks for more friction than ``mu = 0.5``
+    gives. Its best effort has fingers 1 and 2 at the same worst ratio and finger 3
+    below it; no other forces within 1e-4 relative of it do better on the worst ratio.
+    """
+    from grasp_friction_node.scenario import generate
+    sc = generate(duration=8.0, rate=100.0, contacts_rate=25.0, tilt_deg=50.0,
+                  shake_accel=8.0)
+    g = Grasp(sc.points, sc.normals)
+    r = g.min_normal_forces(sc.wrenches[563], 0.5, max_force=100.0)
+    assert r.status == 'infeasible' and r.best_effort
+    use = r.friction_use
+    assert use[0] == pytest.approx(use[1], rel=1e-9) and use[2] < 0.9 * use[0]
+    assert (r.normal_forces < 99.0).all() and (r.normal_forces > 0.1).all()
+    assert r.required_mu == pytest.approx(0.5 * use.max(), rel=1e-9)
+    rng = np.random.default_rng(3)
+    g_, G = g.friction_affine(sc.wrenches[563])
+    for _ in range(2000):
+        N = r.normal_forces * (1 + 1e-4 * rng.normal(size=3))
+        f = g_ + G @ N
+        worst = (np.linalg.norm(f, axis=1) / (0.5 * N)).max()
+        assert worst >= use.max() * (1 - 1e-12)

@@ -286,3 +286,25 @@ def test_single_equals_batch_on_oracle_cases():
             scale = max(1.0, np.abs(r.normal_forces).max())
             np.testing.assert_allclose(r.normal_forces, m['N'], atol=1e-8 * scale)
         np.testing.assert_allclose(r.required_mu, m['required_mu'], rtol=1e-5, atol=ZERO_MU)
+
+
+@pytest.mark.parametrize('objective', ['sum', 'max'])
+def test_single_best_effort_is_least_bad(objective):
+    """The one-grasp path's best efforts (Newton on the ratio's KKT system) are least bad."""
+    checked = 0
+    for c in CASES:
+        r = min_normal_forces(Grasp(c['P'], c['n']), c['load'], c['mu'], safety_factor=c['s'],
+                              min_force=c['lo'], max_force=c['hi'], objective=objective)
+        if r.status != 'infeasible' or not np.isfinite(r.normal_forces).all():
+            continue
+        rho = r.friction_use.max()
+        if not 1e-6 < rho < 1e3:
+            continue
+        checked += 1
+        assert oracle_solve(c, objective, mu=c['mu'] * rho * (1 - MARGIN), s=1.0)[0] \
+            == 'infeasible'
+        assert oracle_solve(c, objective, mu=c['mu'] * rho * (1 + MARGIN), s=1.0)[0] \
+            == 'optimal'
+        if checked == 40:
+            break
+    assert checked == 40
