@@ -365,6 +365,25 @@ def min_normal_forces(grasp, load, mu, *, safety_factor=1.0, min_force=0.0,
     return _batch(grasp, load, mu, s, lo, hi, objective, warm_start)
 
 
+def optimal_batch(grasp, load, mu, *, safety_factor=1.0, min_force=0.0, max_force=math.inf,
+                  objective='sum'):
+    """
+    :func:`min_normal_forces` on a batch, for callers that want only its optimal members.
+
+    The members that the batched solve does not settle at once (the infeasible ones, and
+    the few it cannot decide) get status ``'unsolved'`` and NaN forces: no feasibility
+    decision, no best effort, which are most of a batch's time when some loads cannot be
+    held. The offline replay uses it: it solves those pairs one by one, as the node does.
+    Arguments and checks as :func:`min_normal_forces` (``grasp`` must be a batch).
+
+    """
+    if not grasp.shape:
+        raise GraspError('grasp must be a batch for optimal_batch')
+    mu, s, lo, hi = _check(grasp, mu, safety_factor, min_force, max_force, objective, None)
+    load = _check_load(grasp, load)
+    return _batch(grasp, load, mu, s, lo, hi, objective, None, settle=False)
+
+
 # ------------------------------------------------------------------------------------
 # One grasp (Python floats)
 # ------------------------------------------------------------------------------------
@@ -803,7 +822,11 @@ def _use(fnorm, cap):
 # ------------------------------------------------------------------------------------
 # Batches (numpy arrays)
 # ------------------------------------------------------------------------------------
-def _batch(grasp, load, mu, s, lo, hi, objective, warm):
+#: Status of the members :func:`optimal_batch` leaves alone.
+UNSOLVED = 'unsolved'
+
+
+def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
     shape = grasp.shape
     g, G = _affine(grasp, load)
     B = int(np.prod(shape))
@@ -863,7 +886,10 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm):
             st = np.where(solved, OPTIMAL, INFEASIBLE).astype(object)
             bw = np.zeros(work.size, bool)
             rest = np.nonzero(~solved)[0]
-            if rest.size:
+            if not settle:
+                st[rest] = UNSOLVED
+                Nw[rest] = np.nan
+            elif rest.size:
                 sub = _socp.cones_subset(cones, rest)
                 rho, Nr, fin, it = _batch_ratio(sub, [v[rest] for v in cones.w], objective)
                 its[work[rest]] += it

@@ -21,10 +21,11 @@ things are done in bulk, chunk by chunk (:data:`CHUNK` messages):
   deserialised by rosbags and handled by the pipeline.
 - **Solving.** The pairs are predicted with the pipeline's pairing rule
   (:func:`pair_chunk`, equal to :func:`~grasp_friction_node.pipeline.pair_events`)
-  and solved in one batched call of ``Grasp.min_normal_forces``. Only optimal
-  batched answers are used; an infeasible pair's best effort is not unique and
-  the batched solver may return another one than the single-grasp solve, so the
-  pipeline solves those pairs itself, as the node.
+  and solved in one batched call of :func:`~grasp_friction_node.grip.optimal_batch`
+  (the batched solve without its infeasible members' work). Only optimal batched
+  answers are used; an infeasible pair's best effort can depend on the warm start
+  (to about 1e-5 N where the least-bad forces are not unique), so the pipeline
+  solves those pairs itself, as the node.
 - **The fast path** (:class:`_Replayer`). A message whose outcome is certain
   from its bytes and the latest message of each kind does not go through the
   pipeline: a wrench the node accepts (finite, valid stamp) in the frame of
@@ -76,6 +77,7 @@ import time
 import numpy as np
 
 from .decomposition import Grasp, GraspStatus
+from .grip import optimal_batch
 from .messages import build_header, build_normal_forces, build_wrench_stamped
 from .messages import contacts_from_point_cloud2, contacts_from_pose_array
 from .messages import MessageTypes, normal_forces_layout
@@ -703,14 +705,14 @@ class _BatchAnswers:
         self._points = grasp.points
         self._normals = grasp.normals
         with np.errstate(all='ignore'):
-            self.result = grasp.min_normal_forces(
-                loads, self._mu, safety_factor=self._kw[0], min_force=self._kw[1],
+            self.result = optimal_batch(
+                grasp, loads, self._mu, safety_factor=self._kw[0], min_force=self._kw[1],
                 max_force=self._kw[2], objective=self._kw[3])
         self.normal_forces = np.asarray(self.result.normal_forces, dtype=float)
         self.friction_wrenches = np.asarray(self.result.friction_wrenches, dtype=float)
-        # Only optimal answers are used: the batched solver's best effort for an
-        # infeasible pair may differ from the single-grasp one (the minimiser of the worst
-        # ratio is not unique), so the pipeline solves those pairs itself, as the node.
+        # Only optimal answers are used (optimal_batch leaves the others unsolved): an
+        # infeasible pair's best effort is the node's warm-started single solve, so the
+        # pipeline solves those pairs itself, as the node.
         self.usable = ((np.atleast_1d(self.result.status) == 'optimal')
                        & np.isfinite(self.normal_forces).all(axis=1)
                        & np.isfinite(self.friction_wrenches).all(axis=(1, 2)))

@@ -403,6 +403,32 @@ def test_batch_status_per_member_and_invalid():
     assert res.required_mu.shape == (3,)
 
 
+def test_optimal_batch_leaves_the_rest_unsolved():
+    """``optimal_batch``: the optimal members as the full batch, the rest NaN, unsolved."""
+    from grasp_friction_node.grip import optimal_batch, UNSOLVED
+    rng = np.random.default_rng(11)
+    cases = infeasible_cases(rng, 5)
+    g0 = cylinder()
+    P = np.stack([c[0].points for c in cases] + [g0.points] * 3)
+    n = np.stack([c[0].normals for c in cases] + [g0.normals] * 3)
+    n[-1] = 0.0                                               # a zero normal
+    load = np.stack([c[1] for c in cases] + [WEIGHT] * 3)
+    kw = dict(max_force=np.stack([[c[3]] * 3 for c in cases] + [[50.0] * 3] * 3))
+    full = min_normal_forces(Grasp(P, n), load, 0.5, **kw)
+    part = optimal_batch(Grasp(P, n), load, 0.5, **kw)
+    opt = full.status == 'optimal'
+    assert opt.sum() >= 2 and (full.status == 'infeasible').sum() >= 5
+    np.testing.assert_array_equal(part.normal_forces[opt], full.normal_forces[opt])
+    assert part.status[-1] == 'invalid'
+    rest = ~opt & (full.status != 'invalid')
+    assert (part.status[rest] == UNSOLVED).all()
+    assert np.isnan(part.normal_forces[rest]).all()
+    with pytest.raises(GraspError, match='grasp must be a batch'):
+        optimal_batch(g0, WEIGHT, 0.5)
+    with pytest.raises(GraspError, match='safety_factor'):
+        optimal_batch(Grasp(P, n), load, 0.5, safety_factor=0.5)
+
+
 def test_batch_shapes_broadcast():
     g0 = cylinder()
     P = np.broadcast_to(g0.points, (2, 2, 3, 3))
