@@ -1479,19 +1479,10 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
         # Newton on the previous active set; on failure, up to three primal active-set
         # updates (drop the most negative multiplier, add the worst violation), as the
         # main problem's warm start does: a moving load changes which fingers are pinned
-        for _ in range(4):
-            try:
-                x1, lam, it = newton(cones, RATIO, pattern, x, ops, max_iter=WARM_RATIO_ITER)
-                its += it
-                ok, viol, neg = certify(cones, RATIO, pattern, x1, lam, ops)
-            except (ZeroDivisionError, ValueError, OverflowError):
-                break
-            if ok:
-                return x1[3], x1[:3], True, pattern, its
-            pattern = _update(pattern, viol, neg, 4, 1)
-            if pattern is None:
-                break
-            x = x1
+        pat, x1, it = active_newton(cones, RATIO, pattern, x, 4, WARM_RATIO_ITER, fewest=1)
+        its += it
+        if pat is not None:
+            return x1[3], x1[:3], True, pat, its
     zero = 0.0 * (cones.g[0][0] + cones.w[0])
     top = [ops_min(h, CAP) for h in cones.hi]
     N = start_point(cones, SUM, ops)
@@ -1630,7 +1621,6 @@ def _dinkelbach_step(cones, N, rho, epsk, full, top, ops, tol=1e-11):
 
 def _polish_ratio(cones, N, rho, last):
     """Newton polish of a Dinkelbach result (scalar mode); ``(None, None)`` on failure."""
-    ops = SCALAR
     prob, x, Z, Zl, Sl = last
     pat = []
     for i in range(3):
@@ -1648,23 +1638,63 @@ def _polish_ratio(cones, N, rho, last):
             if el[0] == LOWER and cones.lo[el[1]] <= 0.0:
                 continue
             pat.append(el)
-    pattern = _trim(tuple(pat), 4)
     xp = list(N) + [rho]
-    for _ in range(3):
-        if not 1 <= pattern_rows(pattern) <= 4:
-            return None, None
-        try:
-            x1, lam, it = newton(cones, RATIO, pattern, xp, ops)
-            ok, viol, neg = certify(cones, RATIO, pattern, x1, lam, ops)
-        except (ZeroDivisionError, ValueError, OverflowError):
-            return None, None
-        if ok:
-            return pattern, x1
-        pattern = _update(pattern, viol, neg, 4, 1)
-        if pattern is None:
-            return None, None
-        xp = x1
+    tried = set()
+    # the sub-problem's multipliers first, then what is active at the point itself (a
+    # face of minimisers: the sub-problem's regularisation pulls towards its least
+    # total end, where one more constraint is active with a zero multiplier)
+    for pattern in (_trim(tuple(pat), 4), _active_at(cones, N, rho)):
+        if pattern in tried:
+            continue
+        tried.add(pattern)
+        out = active_newton(cones, RATIO, pattern, xp, 3, fewest=1)
+        if out[0] is not None:
+            return out[0], out[1]
     return None, None
+
+
+def _active_at(cones, N, rho, tol=1e-7):
+    """Return the ratio problem's constraints active at ``(N, rho)`` to ``tol`` (a pattern)."""
+    q = ratios(cones, N, SCALAR)
+    scale = max(1.0, max(abs(v) for v in N))
+    pat = [(SURFACE, i) for i in range(3) if q[i] >= rho * (1.0 - tol)]
+    for i in range(3):
+        if cones.lo[i] > 0.0 and N[i] <= cones.lo[i] + tol * scale:
+            pat.append((LOWER, i))
+        elif N[i] >= cones.hi[i] - tol * scale:
+            pat.append((UPPER, i))
+    return _trim(tuple(pat), 4)
+
+
+def active_newton(cones, kind, pattern, x, tries, max_iter=20, fewest=None):
+    """
+    Newton's method from an active set ``pattern``, with active-set updates (floats).
+
+    Returns ``(pattern, x, iterations)`` of a certified KKT point, or ``(None, x, its)``
+    with ``x`` the last point reached; up to ``tries`` patterns are tried (one primal
+    change each: drop the most negative multiplier, add the worst violation), each with
+    between ``fewest`` (default ``n - 1``) and ``n`` rows.
+
+    """
+    n = len(_C[kind])
+    lowest = n - 1 if fewest is None else fewest
+    its = 0
+    for _ in range(tries):
+        if not lowest <= pattern_rows(pattern) <= n:
+            break
+        try:
+            x1, lam, it = newton(cones, kind, pattern, x, SCALAR, max_iter=max_iter)
+            its += it
+            ok, viol, neg = certify(cones, kind, pattern, x1, lam, SCALAR)
+        except (ZeroDivisionError, ValueError, OverflowError):
+            break
+        if ok:
+            return pattern, x1, its
+        pattern = _update(pattern, viol, neg, n, lowest)
+        if pattern is None:
+            break
+        x = x1
+    return None, x, its
 
 
 # ------------------------------------------------------------------------------------

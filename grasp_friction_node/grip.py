@@ -583,17 +583,27 @@ def _least_total(cones, w, rho, N, pattern=None):
     where it is a strict minimum, the minimiser is unique and ``N`` is the answer.
 
     """
-    if pattern is not None and _socp.strict_minimum(
-            _socp.Cones(cones.g, cones.G, list(w), cones.lo, cones.hi), _socp.RATIO, pattern,
-            list(N) + [rho]):
-        return N, 0
+    c0 = _socp.Cones(cones.g, cones.G, [rho * v for v in w], cones.lo, cones.hi)
+    if pattern is not None:
+        if _socp.strict_minimum(_socp.Cones(cones.g, cones.G, list(w), cones.lo, cones.hi),
+                                _socp.RATIO, pattern, list(N) + [rho]):
+            return N, 0
+        # a face of minimisers. Newton ended on it where more constraints are active,
+        # often the least total itself: a vertex or an edge of 'sum' at slopes rho w_i,
+        # on the same active set or one element fewer (a finger whose friction does not
+        # depend on the others' squeeze pins its force twice over)
+        its = 0
+        for cand in [pattern] + [pattern[:j] + pattern[j + 1:] for j in range(len(pattern))]:
+            pat, x, it = _socp.active_newton(c0, _socp.SUM, cand, N, 3, max_iter=8)
+            its += it
+            if pat is not None:
+                return x, its
     if _all_pinned(cones, w, rho, N):
         # every finger at the worst ratio: the minimiser is (generically) that single
         # point, and the iteration's value is the accurate one
         return N, 0
     # at the least-bad ratio itself the set is often a single vertex, which the walk's
     # Newton steps reach exactly; the interior point needs the slack
-    c0 = _socp.Cones(cones.g, cones.G, [rho * v for v in w], cones.lo, cones.hi)
     out = _socp._walk_sum(c0, start=N)
     if out is not None:
         return list(out[0]), out[2]

@@ -413,7 +413,7 @@ def test_optimal_batch_leaves_the_rest_unsolved():
     n = np.stack([c[0].normals for c in cases] + [g0.normals] * 3)
     n[-1] = 0.0                                               # a zero normal
     load = np.stack([c[1] for c in cases] + [WEIGHT] * 3)
-    kw = dict(max_force=np.stack([[c[3]] * 3 for c in cases] + [[50.0] * 3] * 3))
+    kw = {'max_force': np.stack([[c[3]] * 3 for c in cases] + [[50.0] * 3] * 3)}
     full = min_normal_forces(Grasp(P, n), load, 0.5, **kw)
     part = optimal_batch(Grasp(P, n), load, 0.5, **kw)
     opt = full.status == 'optimal'
@@ -578,9 +578,10 @@ def test_unique_best_effort_is_the_least_total(objective, monkeypatch):
     Hessian: the least-bad forces are unique). Forcing the stage must give the same
     forces, up to the square root of its ``BEST_EFFORT_SLACK`` (it widens the cones).
     """
-    from grasp_friction_node import _socp
+    from grasp_friction_node import _socp, grip
     from grasp_friction_node.grip import BEST_EFFORT_SLACK
     real = _socp.strict_minimum
+    real_lt = grip._least_total
     seen = []
 
     def spy(*args, **kwargs):
@@ -594,8 +595,11 @@ def test_unique_best_effort_is_the_least_total(objective, monkeypatch):
         if not any(seen):
             continue
         strict += 1
-        monkeypatch.setattr(_socp, 'strict_minimum', lambda *a, **k: False)
+        # the least-total stage by the walk / interior point, without the ratio's pattern
+        monkeypatch.setattr(grip, '_least_total',
+                            lambda c, w, rho, N, pattern=None: real_lt(c, w, rho, N))
         r2 = min_normal_forces(g, load, mu, max_force=hi, objective=objective)
+        monkeypatch.setattr(grip, '_least_total', real_lt)
         assert r1.status == r2.status == 'infeasible' and r1.best_effort
         scale = np.abs(r2.normal_forces).max()
         np.testing.assert_allclose(r1.normal_forces, r2.normal_forces,
@@ -632,3 +636,36 @@ def test_two_fingers_pinned_best_effort_is_certified():
         f = g_ + G @ N
         worst = (np.linalg.norm(f, axis=1) / (0.5 * N)).max()
         assert worst >= use.max() * (1 - 1e-12)
+
+
+def test_face_of_least_bad_forces_least_total():
+    """
+    On a face of least-bad forces, the least total is found on the ratio's active set.
+
+    The demo's antipodal pair (fingers 1 and 3) squeezes finger 2's friction along one
+    direction only, so with finger 2 at its force limit its worst ratio is the same along
+    a line of forces (a face of minimisers). The answer is that face's least-total point:
+    the worst ratio exactly the least, and the same forces as the least-total stage by
+    the walk / interior point with its cones widened by ``BEST_EFFORT_SLACK`` (which
+    trades about the square root of the slack in total for it).
+    """
+    from grasp_friction_node import grip
+    from grasp_friction_node.scenario import generate
+    sc = generate(duration=1.5, rate=1000.0, contacts_rate=100.0, tilt_deg=50.0,
+                  shake_accel=8.0)
+    g = Grasp(sc.points, sc.normals)
+    load = sc.wrenches[686]
+    r = g.min_normal_forces(load, 0.5, max_force=100.0)
+    assert r.status == 'infeasible'
+    assert r.normal_forces[1] == pytest.approx(100.0, rel=1e-12)
+    real = grip._least_total
+    try:
+        grip._least_total = lambda c, w, rho, N, pattern=None: real(c, w, rho, N)
+        ref = g.min_normal_forces(load, 0.5, max_force=100.0)
+    finally:
+        grip._least_total = real
+    rho = ref.friction_use.max()
+    assert r.friction_use.max() <= rho * (1 + 1e-12)
+    np.testing.assert_allclose(r.normal_forces, ref.normal_forces, rtol=1e-5)
+    assert r.normal_forces.sum() == pytest.approx(ref.normal_forces.sum(), rel=1e-6)
+    assert r.required_mu == pytest.approx(0.5 * r.friction_use.max(), rel=1e-9)
