@@ -30,7 +30,7 @@ grasp_friction_node:
     # (best effort, depth 5). Outputs are always reliable.
     qos: reliable
     # History depth of the reliable input QoS and of the outputs [messages], in [1, 1000].
-    qos_depth: 10
+    qos_depth: 100
     # Publish friction cones and force arrows on 'markers' (visualization_msgs/MarkerArray).
     publish_markers: true
     # Most marker arrays per second [Hz], in (0, 1000]; the latest answer is drawn.

@@ -135,7 +135,7 @@ PARAMETERS = (
               "Input QoS: 'reliable' (KEEP_LAST qos_depth) or 'sensor_data' "
               '(best effort, depth 5). Outputs are always reliable.',
               choices=QOS_CHOICES, read_only=True),
-    ParamSpec('qos_depth', 10, 'integer', 'messages',
+    ParamSpec('qos_depth', 100, 'integer', 'messages',
               "History depth of the 'reliable' QoS and of the outputs.",
               low=1, high=1000, read_only=True),
     ParamSpec('publish_markers', True, 'bool', '',
@@ -229,7 +229,7 @@ class Settings:
     stamp_tolerance: float = 0.05
     on_infeasible: str = 'best_effort'
     qos: str = 'reliable'
-    qos_depth: int = 10
+    qos_depth: int = 100
     publish_markers: bool = True
     markers_rate: float = 10.0
     marker_force_scale: float = 0.01
