@@ -274,7 +274,7 @@ def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
             for _ in range(max_iter):
                 resid = _residuals(sub, *cur, ops)
                 err = resid[4]
-                fin = (err <= tol) | ~np.isfinite(err)
+                fin = (err <= tol) | ~np.isfinite(err) | _farkas(sub, cur, resid)
                 if fin.all():
                     break
                 if fin.mean() > 0.25:
@@ -317,6 +317,29 @@ def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
         except (ZeroDivisionError, OverflowError, ValueError):
             err = math.inf
         return (*_unpack(state), err, iters)
+
+
+def _farkas(prob, state, resid):
+    """
+    Members whose multipliers are a Farkas ray (arrays): the cones cannot all hold.
+
+    ``z`` in the dual cones (the iteration keeps it there) with ``M^T z ~ 0`` and
+    ``m . z < 0``: any ``x`` with ``s = M x + m`` in the cones would give
+    ``0 <= z . s = m . z < 0``. Such a member stops; an infeasible member would
+    otherwise iterate to the limit, and hold the whole batch there.
+
+    """
+    Z, Zl = state[2], state[4]
+    rd = resid[2]
+    bz = 0.0
+    for i in range(3):
+        bz = bz + prob.al[i] * Z[i][0] + prob.be[i][0] * Z[i][1] + prob.be[i][1] * Z[i][2]
+    for r_ in range(len(Zl)):
+        bz = bz + prob.de[r_] * Zl[r_]
+    atz = 0.0
+    for j in range(prob.n):
+        atz = np.maximum(atz, np.abs(prob.c[j] - rd[j]))
+    return (bz < 0.0) & (atz <= 1e-7 * -bz)
 
 
 def _take_problem(prob, mask):
@@ -1481,7 +1504,7 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
         # main problem's warm start does: a moving load changes which fingers are pinned
         pat, x1, it = active_newton(cones, RATIO, pattern, x, 4, WARM_RATIO_ITER, fewest=1)
         its += it
-        if pat is not None:
+        if pat is not None and _plausible(cones, x1, x_warm):
             return x1[3], x1[:3], True, pat, its
     zero = 0.0 * (cones.g[0][0] + cones.w[0])
     top = [ops_min(h, CAP) for h in cones.hi]
@@ -1544,7 +1567,7 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
                 # the active set is usually clear long before the ratio converges: a
                 # certified Newton polish ends the iteration (a KKT point is the minimum)
                 pattern, xr = _polish_ratio(cones, N, rho, last)
-                if pattern is not None and _below_cap(cones, xr):
+                if pattern is not None and _plausible(cones, xr, N):
                     return xr[3], xr[:3], True, pattern, its
             else:
                 gain = 0.0
@@ -1569,9 +1592,27 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
     pattern = None
     if finite and last is not None:
         pattern, xr = _polish_ratio(cones, N, rho, last)
-        if pattern is not None:
+        if pattern is not None and _plausible(cones, xr, N):
             N, rho = xr[:3], xr[3]
+        else:
+            pattern = None
     return rho, N, finite, pattern, its
+
+
+def _plausible(cones, x, x0):
+    """
+    Whether a certified ``x = (N, rho)`` can be the minimum, given a known point ``x0``.
+
+    Certificates are relative to ``|N|``, so a Newton run that diverges to huge forces
+    can pass them: the minimum is below :data:`CAP` and no worse than the worst ratio at
+    ``x0`` (forces clipped to the box).
+
+    """
+    if not _below_cap(cones, x) or not all(0.0 <= v < CAP for v in x[:3]):
+        return False
+    N0 = [min(max(v, cones.lo[i]), cones.hi[i]) for i, v in enumerate(x0[:3])]
+    q = ratios(cones, N0, SCALAR)
+    return x[3] <= max(q) * (1.0 + 1e-9)
 
 
 def _below_cap(cones, x):
@@ -1643,7 +1684,7 @@ def _polish_ratio(cones, N, rho, last):
     # the sub-problem's multipliers first, then what is active at the point itself (a
     # face of minimisers: the sub-problem's regularisation pulls towards its least
     # total end, where one more constraint is active with a zero multiplier)
-    for pattern in (_trim(tuple(pat), 4), _active_at(cones, N, rho)):
+    for pattern in (_trim(tuple(pat), 4), active_at(cones, N, rho)):
         if pattern in tried:
             continue
         tried.add(pattern)
@@ -1653,7 +1694,7 @@ def _polish_ratio(cones, N, rho, last):
     return None, None
 
 
-def _active_at(cones, N, rho, tol=1e-7):
+def active_at(cones, N, rho, tol=1e-7):
     """Return the ratio problem's constraints active at ``(N, rho)`` to ``tol`` (a pattern)."""
     q = ratios(cones, N, SCALAR)
     scale = max(1.0, max(abs(v) for v in N))

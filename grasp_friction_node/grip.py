@@ -596,7 +596,9 @@ def _least_total(cones, w, rho, N, pattern=None):
         for cand in [pattern] + [pattern[:j] + pattern[j + 1:] for j in range(len(pattern))]:
             pat, x, it = _socp.active_newton(c0, _socp.SUM, cand, N, 3, max_iter=8)
             its += it
-            if pat is not None:
+            # N itself is least-bad: the least total is no larger, and as bad
+            if pat is not None and sum(x) <= sum(N) * (1.0 + 1e-12) and max(
+                    _socp.ratios(c0, x, _socp.SCALAR)) <= 1.0 + 1e-9:
                 return x, its
     if _all_pinned(cones, w, rho, N):
         # every finger at the worst ratio: the minimiser is (generically) that single
@@ -682,11 +684,24 @@ def _required_single(data, objective, F0, token, scaled=True):
             cones = _cones_of([v * sc for v in g], G, k, [v * sc for v in lo],
                               [v * sc for v in hi])
         rw = None
+        sc = 1.0 / F0
         if token.ratio is not None:
             pat, xr = token.ratio
-            sc = 1.0 / F0
             rw = (pat, [xr[0] * sc, xr[1] * sc, xr[2] * sc, xr[3]])
+        elif token.main is not None and objective != 'equal':
+            # cold: from this load's own answer, where the fingers at the worst ratio are
+            # (usually all three, on the curve where the ratios are equal) the likely set
+            Nm = [v * sc for v in token.main[1][:3]]
+            c1 = _socp.Cones(cones.g, cones.G, [1.0, 1.0, 1.0], cones.lo, cones.hi)
+            q = _socp.ratios(c1, Nm, _socp.SCALAR)
+            r0 = max(q)
+            if 0.0 < r0 < math.inf:
+                rw = (_socp.active_at(c1, Nm, r0, 1e-6), Nm + [r0])
         rho1, N1, _, rpat, _ = _ratio(cones, [1.0, 1.0, 1.0], objective, rw)
+        if rpat is None and token.ratio is None and rw is not None:
+            # uncertified (the infimum needs an unbounded squeeze): the plain cold start,
+            # whose end point does not depend on this load's answer
+            rho1, N1, _, rpat, _ = _ratio(cones, [1.0, 1.0, 1.0], objective, None)
         # the next call on this token's successors starts from here
         token.ratio = (rpat, [N1[0] * F0, N1[1] * F0, N1[2] * F0, rho1]) if rpat else None
         return rho1 if rho1 > _ZERO_MU else 0.0

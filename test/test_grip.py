@@ -245,6 +245,7 @@ def test_warm_equals_cold(objective):
     warm = None
     drift = rng.normal(size=6) * np.r_[1.0, 1.0, 1.0, 0.05, 0.05, 0.05] * 0.02
     seen = 0
+    last = None
     for step in range(40):
         ld = load + step * drift
         cold = min_normal_forces(g, ld, MU_WARM, min_force=0.1, objective=objective)
@@ -264,6 +265,11 @@ def test_warm_equals_cold(objective):
             np.testing.assert_allclose(hot.normal_forces, cold.normal_forces,
                                        atol=1e-8 * scale)
         np.testing.assert_allclose(hot.required_mu, cold.required_mu, rtol=1e-7, atol=1e-10)
+        # the load drifts slowly, so does the friction it needs (a diverged Newton run once
+        # certified a required mu of 6e6 here, cold and warm alike)
+        if last is not None:
+            np.testing.assert_allclose(cold.required_mu, last, rtol=0.05)
+        last = cold.required_mu
     assert seen >= 10
 
 
