@@ -823,7 +823,8 @@ def newton(cones, kind, pattern, x, ops, *, lam=None, max_iter=20, tol=1e-13):
     ops : _Ops
         :data:`SCALAR` or :data:`BATCH`.
     lam : list of m components, optional
-        Multiplier estimates (for the second-order step along a curve).
+        Multiplier estimates (for the second-order terms: the step along a curve, the
+        Lagrange-Newton step); least squares at ``x`` if not given.
     max_iter : int
         Iteration limit.
     tol : float
@@ -941,6 +942,10 @@ def certify(cones, kind, pattern, x, lam, ops, *, tol=1e-9):
         v = c[j]
         for k, rw in enumerate(rows):
             v = v + rw[j] * lam[k]
+        if kind == RATIO and j < 3:
+            # the ratio's multipliers scale like 1 / N (sum lam_i w_i N_i = 1): its force
+            # components are checked relative to that, else large forces pass too easily
+            v = v * scale
         ok = (ok & ~(ops.abs(v) > tol)) if ops.batch else (ok and not abs(v) > tol)
     # surfaces need a defined gradient: |f_i| well away from zero
     for (k, i, qG, r) in surf:
@@ -994,9 +999,10 @@ def strict_minimum(cones, kind, pattern, x, *, tol=1e-7):
     """
     Whether a certified active-set solution is a strict local minimum (floats).
 
-    Second-order sufficient conditions: every multiplier strictly positive (apex
-    multipliers inside their cone) and the Hessian of the Lagrangian positive definite on
-    the null space of the active rows, both by ``tol`` (relative). For ``'ratio'`` this
+    Second-order sufficient conditions: linearly independent active rows, every
+    multiplier above ``tol`` (apex multipliers inside their cone by ``tol``) and the
+    Hessian of the Lagrangian positive definite on the null space of the active rows (its
+    least eigenvalue above ``tol`` times the Hessian's largest entry). For ``'ratio'`` this
     makes the minimiser unique: the points where the worst ratio is least form a convex
     set, and a strict local minimum is isolated in it.
 
@@ -1017,12 +1023,12 @@ def strict_minimum(cones, kind, pattern, x, *, tol=1e-7):
                 return False
             k += 1
     m = len(rows)
-    if m >= n:
-        return True
     R = np.array(rows, dtype=float)
     sv, vt = np.linalg.svd(R)[1:]
-    if not sv[-1] > 1e-9 * sv[0]:
+    if m > n or not sv[-1] > 1e-9 * sv[0]:
         return False
+    if m == n:
+        return True
     Z = vt[m:].T
     H = np.empty((n, n))
     for q in range(n):
@@ -1523,7 +1529,6 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
         rw = max(qw[0], qw[1], qw[2])
         if rw < rho:
             N, rho, eps0 = Nw, rw, WARM_EPS
-    last = None
     epsk = eps0 * rho          # regularisation, shrinks as the iteration converges
     full = (zero > 1.0) if batch else False       # plain Dinkelbach step after a stall
     finished = (zero > 1.0) if batch else False
@@ -1557,16 +1562,15 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
                 break
         else:
             tol = ROUGH_TOL if outer < ROUGH_STEPS else 1e-11
-            Nn, rnew, it, last_ = _dinkelbach_step(cones, N, rho, epsk, full, top, ops, tol)
+            Nn, rnew, it, state = _dinkelbach_step(cones, N, rho, epsk, full, top, ops, tol)
             its += it
             if rnew < rho and math.isfinite(rnew):
                 gain = rho - rnew
                 N = [min(max(a, lo), t) for a, lo, t in zip(Nn, cones.lo, top)]
                 rho = rnew
-                last = last_
                 # the active set is usually clear long before the ratio converges: a
                 # certified Newton polish ends the iteration (a KKT point is the minimum)
-                pattern, xr = _polish_ratio(cones, N, rho, last)
+                pattern, xr = _polish_ratio(cones, N, rho, state)
                 if pattern is not None and _plausible(cones, xr, N):
                     return xr[3], xr[:3], True, pattern, its
             else:
@@ -1587,16 +1591,8 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
         capped = (cones.hi[i] > CAP) & (N[i] >= 0.1 * CAP) if batch else (
             cones.hi[i] > CAP and N[i] >= 0.1 * CAP)
         finite = (finite & ~capped) if batch else (finite and not capped)
-    if batch:
-        return rho, N, finite, None, its
-    pattern = None
-    if finite and last is not None:
-        pattern, xr = _polish_ratio(cones, N, rho, last)
-        if pattern is not None and _plausible(cones, xr, N):
-            N, rho = xr[:3], xr[3]
-        else:
-            pattern = None
-    return rho, N, finite, pattern, its
+    # every improving step was polished already: nothing certified
+    return rho, N, finite, None, its
 
 
 def _plausible(cones, x, x0):
@@ -1608,7 +1604,8 @@ def _plausible(cones, x, x0):
     ``x0`` (forces clipped to the box).
 
     """
-    if not _below_cap(cones, x) or not all(0.0 <= v < CAP for v in x[:3]):
+    top = max(1.0, abs(x[0]), abs(x[1]), abs(x[2]))
+    if not _below_cap(cones, x) or not all(-1e-12 * top <= v < CAP for v in x[:3]):
         return False
     N0 = [min(max(v, cones.lo[i]), cones.hi[i]) for i, v in enumerate(x0[:3])]
     q = ratios(cones, N0, SCALAR)

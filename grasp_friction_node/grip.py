@@ -97,7 +97,8 @@ class GripResult:
         ``load + sum_i N_i nu_i + sum_i F_i = 0`` (eq. 2).
     status : str or ndarray of str, shape (...)
         ``'optimal'``, ``'infeasible'`` (best-effort forces), or ``'invalid'`` (a batch
-        member whose grasp is not OK; its numbers are NaN).
+        member whose grasp is not OK; its numbers are NaN); :func:`optimal_batch` also
+        gives ``'unsolved'``.
     slip_margin : ndarray, shape (..., 3)
         ``1 - |F_i| / (mu_i N_i)``: fraction of finger ``i``'s friction left unused
         (0: about to slip; negative: slipping).
@@ -373,8 +374,9 @@ def optimal_batch(grasp, load, mu, *, safety_factor=1.0, min_force=0.0, max_forc
     The members that the batched solve does not settle at once (the infeasible ones, and
     the few it cannot decide) get status ``'unsolved'`` and NaN forces: no feasibility
     decision, no best effort, which are most of a batch's time when some loads cannot be
-    held. The offline replay uses it: it solves those pairs one by one, as the node does.
-    Arguments and checks as :func:`min_normal_forces` (``grasp`` must be a batch).
+    held (``required_mu`` is still there for every member, solved on first access). The
+    offline replay uses it: it solves those pairs one by one, as the node does. Arguments
+    and checks as :func:`min_normal_forces` (``grasp`` must be a batch).
 
     """
     if not grasp.shape:

@@ -268,7 +268,7 @@ def test_warm_equals_cold(objective):
         # the load drifts slowly, so does the friction it needs (a diverged Newton run once
         # certified a required mu of 6e6 here, cold and warm alike)
         if last is not None:
-            np.testing.assert_allclose(cold.required_mu, last, rtol=0.05)
+            np.testing.assert_allclose(cold.required_mu, last, rtol=0.05, atol=1e-6)
         last = cold.required_mu
     assert seen >= 10
 
@@ -628,8 +628,17 @@ def test_two_fingers_pinned_best_effort_is_certified():
     from grasp_friction_node.scenario import generate
     sc = generate(duration=8.0, rate=100.0, contacts_rate=25.0, tilt_deg=50.0,
                   shake_accel=8.0)
+    from grasp_friction_node import _socp
     g = Grasp(sc.points, sc.normals)
-    r = g.min_normal_forces(sc.wrenches[563], 0.5, max_force=100.0)
+    real = _socp.min_max_ratio
+    out = []
+    try:
+        _socp.min_max_ratio = lambda *a, **k: out.append(real(*a, **k)) or out[-1]
+        r = g.min_normal_forces(sc.wrenches[563], 0.5, max_force=100.0)
+    finally:
+        _socp.min_max_ratio = real
+    # certified on two surfaces (two rows for the four unknowns N, rho), a strict minimum
+    assert out and out[-1][3] == ((_socp.SURFACE, 0), (_socp.SURFACE, 1))
     assert r.status == 'infeasible' and r.best_effort
     use = r.friction_use
     assert use[0] == pytest.approx(use[1], rel=1e-9) and use[2] < 0.9 * use[0]
@@ -655,7 +664,7 @@ def test_face_of_least_bad_forces_least_total():
     the walk / interior point with its cones widened by ``BEST_EFFORT_SLACK`` (which
     trades about the square root of the slack in total for it).
     """
-    from grasp_friction_node import grip
+    from grasp_friction_node import _socp, grip
     from grasp_friction_node.scenario import generate
     sc = generate(duration=1.5, rate=1000.0, contacts_rate=100.0, tilt_deg=50.0,
                   shake_accel=8.0)
@@ -665,11 +674,21 @@ def test_face_of_least_bad_forces_least_total():
     assert r.status == 'infeasible'
     assert r.normal_forces[1] == pytest.approx(100.0, rel=1e-12)
     real = grip._least_total
+    real_newton = _socp.active_newton
+    found = []
     try:
+        # the face path itself settles it: Newton on 'sum' certifies a pattern
+        _socp.active_newton = lambda c, kind, *a, **k: found.append(
+            (kind, real_newton(c, kind, *a, **k))) or found[-1][1]
+        again = g.min_normal_forces(load, 0.5, max_force=100.0)
+        _socp.active_newton = real_newton
+        assert any(kind == _socp.SUM and out[0] is not None for kind, out in found)
+        np.testing.assert_array_equal(again.normal_forces, r.normal_forces)
         grip._least_total = lambda c, w, rho, N, pattern=None: real(c, w, rho, N)
         ref = g.min_normal_forces(load, 0.5, max_force=100.0)
     finally:
         grip._least_total = real
+        _socp.active_newton = real_newton
     rho = ref.friction_use.max()
     assert r.friction_use.max() <= rho * (1 + 1e-12)
     np.testing.assert_allclose(r.normal_forces, ref.normal_forces, rtol=1e-5)
