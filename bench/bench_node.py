@@ -122,13 +122,14 @@ def run_echo(executor):
     """Run the bare echo node: ``external_wrench`` -> ``normal_forces`` = force part."""
     from geometry_msgs.msg import WrenchStamped
     from grasp_friction_node.node import make_executor, spin
+    from grasp_friction_node.pipeline import Settings
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64MultiArray
     rclpy.init()
     node = rclpy.create_node('bench_echo')
-    qos = QoSProfile(depth=10)
+    qos = QoSProfile(depth=Settings.qos_depth)     # the node's default depth
     pub = node.create_publisher(Float64MultiArray, 'normal_forces', qos)
     out = Float64MultiArray()
 

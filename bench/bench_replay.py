@@ -9,7 +9,7 @@ Two recordings of the demo's motion (lift, shake, tilt) with a 1 kHz wrench and
 100 Hz contacts, where every message answers one pair under the node's rule (so
 20 s give 22 000 pairs): ``gentle`` (tilt 20 deg, shake 3 m/s^2: every pair
 feasible) and ``demo`` (the demo's tilt 50 deg, shake 8 m/s^2: about one pair in ten
-infeasible, each solved one by one as the node does, ~65 ms each). ``--tilt`` and
+infeasible, each solved one by one as the node does). ``--tilt`` and
 ``--shake`` replace both with one custom scenario. Rows, wall time, the best of
 ``--repeat`` runs (the demo scenario's slow replay rows run once):
 
