@@ -1541,6 +1541,12 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
         if batch:
             # only the members still improving are iterated
             act = np.nonzero(~finished)[0]
+            if act.size <= SCALAR_TAIL:
+                # a few slow members (an unbounded squeeze, a degenerate optimum) would
+                # hold the batch for dozens of steps at a fixed ~1 ms per iteration: they
+                # go on one by one, from where they are
+                _finish_members(cones, act, N, rho, its)
+                break
             sub = cones_subset(cones, act)
             tsub = [v[act] if isinstance(v, np.ndarray) else v for v in top]
             Nn, rnew, it = _dinkelbach_step(sub, [v[act] for v in N], rho[act], epsk[act],
@@ -1610,6 +1616,35 @@ def _plausible(cones, x, x0):
     N0 = [min(max(v, cones.lo[i]), cones.hi[i]) for i, v in enumerate(x0[:3])]
     q = ratios(cones, N0, SCALAR)
     return x[3] <= max(q) * (1.0 + 1e-9)
+
+
+#: At most this many members left in a batched ratio iteration go on one by one.
+SCALAR_TAIL = 32
+
+
+def cones_member(cones, j):
+    """Return member ``j`` of a batch of :class:`Cones` as floats."""
+    def one(c):
+        if isinstance(c, list):
+            return [one(v) for v in c]
+        return float(c[j]) if isinstance(c, np.ndarray) else float(c)
+    return Cones(one(cones.g), one(cones.G), one(cones.w), one(cones.lo), one(cones.hi))
+
+
+def _finish_members(cones, act, N, rho, its):
+    """Solve the ratio problem of members ``act`` one by one from their points (in place)."""
+    for j in act.tolist():
+        cj = cones_member(cones, j)
+        Nj = [float(N[i][j]) for i in range(3)]
+        rj = float(rho[j])
+        if not (math.isfinite(rj) and all(map(math.isfinite, Nj))):
+            continue
+        r1, N1, _, _, it = min_max_ratio(cj, SCALAR, warm=(active_at(cj, Nj, rj), Nj + [rj]))
+        its[j] += it
+        if r1 <= rj:
+            for i in range(3):
+                N[i][j] = N1[i]
+            rho[j] = r1
 
 
 def _below_cap(cones, x):

@@ -694,3 +694,28 @@ def test_face_of_least_bad_forces_least_total():
     np.testing.assert_allclose(r.normal_forces, ref.normal_forces, rtol=1e-5)
     assert r.normal_forces.sum() == pytest.approx(ref.normal_forces.sum(), rel=1e-6)
     assert r.required_mu == pytest.approx(0.5 * r.friction_use.max(), rel=1e-9)
+
+
+def test_batched_ratio_tail_one_by_one(monkeypatch):
+    """
+    Solve a batch's last few ratio problems one by one, with the batched answers.
+
+    The least-bad ratio and ``required_mu`` are those of every member iterating batched
+    to the end.
+    """
+    from grasp_friction_node import _socp
+    cases = infeasible_cases(np.random.default_rng(13), 12)
+    P = np.stack([c[0].points for c in cases])
+    n = np.stack([c[0].normals for c in cases])
+    load = np.stack([c[1] for c in cases])
+    hi = np.stack([[c[3]] * 3 for c in cases])
+    out = {}
+    for tail in (0, _socp.SCALAR_TAIL):
+        assert tail == 0 or tail >= len(cases)       # the default: all of them one by one
+        monkeypatch.setattr(_socp, 'SCALAR_TAIL', tail)
+        r = min_normal_forces(Grasp(P, n), load, 0.5, max_force=hi)
+        out[tail] = (r.status, r.friction_use.max(axis=-1), np.asarray(r.required_mu))
+    (s0, u0, q0), (s1, u1, q1) = out.values()
+    assert (s0 == 'infeasible').all() and (s1 == s0).all()
+    np.testing.assert_allclose(u1, u0, rtol=1e-8)
+    np.testing.assert_allclose(q1, q0, rtol=1e-8)
