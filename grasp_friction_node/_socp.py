@@ -782,6 +782,16 @@ def _multipliers(rows, c, ops):
     return [-v for v in _gram_solve(rows, [_dot(rw, c) for rw in rows], ops)]
 
 
+def _hessian(cones, kind, surf, lam, n):
+    """Return the Hessian of the Lagrangian as an ``(n, n)`` array (floats)."""
+    H = np.empty((n, n))
+    for q in range(n):
+        e = [0.0] * n
+        e[q] = 1.0
+        H[:, q] = _hess_vec(cones, kind, surf, lam, e)
+    return H
+
+
 def _kkt_step(cones, kind, rows, res, surf, lam, c):
     """
     Lagrange-Newton step of a pattern with ``m <= n - 2`` rows (floats).
@@ -793,10 +803,7 @@ def _kkt_step(cones, kind, rows, res, surf, lam, c):
     """
     n, m = len(c), len(rows)
     K = np.zeros((n + m, n + m))
-    for q in range(n):
-        e = [0.0] * n
-        e[q] = 1.0
-        K[:n, q] = _hess_vec(cones, kind, surf, lam, e)
+    K[:n, :n] = _hessian(cones, kind, surf, lam, n)
     K[n:, :n] = rows
     K[:n, n:] = K[n:, :n].T
     sol = np.linalg.solve(K, np.array([-v for v in c] + [-r for r in res])).tolist()
@@ -1030,11 +1037,7 @@ def strict_minimum(cones, kind, pattern, x, *, tol=1e-7):
     if m == n:
         return True
     Z = vt[m:].T
-    H = np.empty((n, n))
-    for q in range(n):
-        e = [0.0] * n
-        e[q] = 1.0
-        H[:, q] = _hess_vec(cones, kind, surf, lam, e)
+    H = _hessian(cones, kind, surf, lam, n)
     red = Z.T @ (0.5 * (H + H.T)) @ Z
     return bool(np.linalg.eigvalsh(red)[0] > tol * max(1.0, float(np.abs(H).max())))
 
