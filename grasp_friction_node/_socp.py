@@ -66,12 +66,14 @@ class _Ops:
             self.maximum = np.maximum
             self.where = np.where
             self.abs = np.abs
+            self.isfinite = np.isfinite
         else:
             self.sqrt = _fsqrt
             self.minimum = min
             self.maximum = max
             self.where = _fwhere
             self.abs = abs
+            self.isfinite = math.isfinite
 
     def every(self, v):
         """Return whether every member satisfies ``v``."""
@@ -1385,44 +1387,61 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None, farkas=True
 # ------------------------------------------------------------------------------------
 # The min-max friction ratio (best effort, required friction)
 # ------------------------------------------------------------------------------------
-#: Forces with no upper limit are capped at this (scaled units, the load's friction is of
-#: order one) in the min-max ratio problem, which makes its domain compact; a minimiser
-#: on the cap means the infimum is approached only as the squeeze grows without bound.
+#: Forces beyond a tenth of this (scaled units, the load's friction is of order one) count
+#: as an unbounded squeeze: a minimiser of the min-max ratio out there means its infimum
+#: is approached only as the forces grow without bound (no finite best effort).
 CAP = 1e6
 
 
-def _ratio_problem(cones, rho, d, zero, eps, box):
+#: ``y_i = c_0 x_0 + c_1 x_1 + k`` in the ratio iteration's variables: ``y_3 = 1 - y_1 - y_2``.
+_Y = (((1.0, 0.0), 0.0), ((0.0, 1.0), 0.0), ((-1.0, -1.0), 1.0))
+
+
+def _ratio_problem(cones, rho, d, zero, ops):
     """
-    Phase-one problem of the ratio iteration, ``x = (N, u)`` with ``u = t + eps sum(N)``.
+    Phase-one problem of the ratio iteration in ``x = (y_1, y_2, s, t)``.
 
-        min t + eps sum(N)   s.t.  |g_i + G_i N| <= rho w_i N_i + t d_i,
-                                   lo_i <= N_i <= min(hi_i, CAP).
+    The forces are ``N = y / s`` with ``y`` on the simplex (``y_3 = 1 - y_1 - y_2``) and
+    ``s = 1 / sum(N) >= 0``: every ratio is homogeneous of degree zero, so
 
-    The small ``eps`` (a component: it may differ per member) keeps the solution near the
-    least squeeze instead of wherever the slack is largest (often the cap, where the ratio
-    hardly changes); ``t < 0`` still means a better point.
+        min t   s.t.  |s g_i + G_i y| <= rho w_i y_i + t d_i,
+                      s lo_i <= y_i,  y_i <= s hi_i (finite hi_i), s >= 0.
+
+    The domain is compact, and ``s = 0`` is the limit of an unbounded squeeze, where the
+    ratios are those of the internal forces alone: no cap is needed, and an infimum
+    approached only as the forces grow is found exactly (at ``s = 0``).
 
     """
     a, al, B, be = [], [], [], []
     for i in range(3):
-        row = [zero - eps * d[i], zero - eps * d[i], zero - eps * d[i], zero + d[i]]
-        row[i] = row[i] + rho * cones.w[i]
-        a.append(row)
-        al.append(zero)
-        B.append([[zero + cones.G[i][r][j] for j in range(3)] + [zero] for r in range(2)])
-        be.append([zero + cones.g[i][r] for r in range(2)])
+        (c0, c1), k = _Y[i]
+        rw = rho * cones.w[i]
+        a.append([rw * c0, rw * c1, zero, zero + d[i]])
+        al.append(rw * k)
+        rows = []
+        for r in range(2):
+            G0, G1, G2 = cones.G[i][r]
+            rows.append([zero + (G0 - G2), zero + (G1 - G2), zero + cones.g[i][r], zero])
+        B.append(rows)
+        be.append([zero + cones.G[i][0][2], zero + cones.G[i][1][2]])
     D, de = [], []
-    lo, hi = box
     for i in range(3):
-        row = [zero, zero, zero, zero]
-        row[i] = zero + 1.0
-        D.append(row)
-        de.append(zero - lo[i])
-        row = [zero, zero, zero, zero]
-        row[i] = zero - 1.0
-        D.append(row)
-        de.append(zero + hi[i])
+        (c0, c1), k = _Y[i]
+        D.append([zero + c0, zero + c1, zero - cones.lo[i], zero])
+        de.append(zero + k)
+        # y_i <= s hi_i, or s >= 0 where there is no upper limit
+        hi = cones.hi[i]
+        fin = ops.isfinite(hi)
+        v = ops.where(fin, 1.0, 0.0)
+        D.append([-v * c0 + zero, -v * c1 + zero, ops.where(fin, hi, 1.0) + zero, zero])
+        de.append(-v * k + zero)
     return ConicProblem([0.0, 0.0, 0.0, 1.0], a, al, B, be, D, de)
+
+
+def ratios_ys(cones, y, s, ops):
+    """``|s g_i + G_i y| / (w_i y_i)``: the ratios at ``N = y / s``, also at ``s = 0``."""
+    c = Cones([[s * v for v in gi] for gi in cones.g], cones.G, cones.w, cones.lo, cones.hi)
+    return ratios(c, y, ops)
 
 
 def ops_min(a, b):
@@ -1452,8 +1471,6 @@ def ratios(cones, N, ops):
 ROUGH_TOL, ROUGH_STEPS = 1e-6, 3
 
 
-#: Regularisation of the ratio iteration started from a failed warm start's point.
-WARM_EPS = 1e-6
 #: Newton iterations of the ratio problem's warm start (near-degenerate optima converge
 #: slowly: a finger with a tiny multiplier).
 WARM_RATIO_ITER = 20
@@ -1480,9 +1497,9 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
     N : list of 3 components
         A minimiser.
     finite : bool or bool array
-        ``False`` where the minimiser is near :data:`CAP` (beyond ``CAP / 10``): the
-        infimum is approached as the squeeze grows without bound; ``rho`` is then within
-        about ``1 / CAP`` of it.
+        ``False`` where the minimiser is beyond ``CAP / 10`` (``N`` may be inf there): the
+        infimum is approached as the squeeze grows without bound. ``rho`` is exact then
+        too: it is found at ``s = 0`` (see below).
     pattern : tuple or None
         (Scalar mode) certified active set of ``x = (N, rho)``, for a warm start.
     iterations : int or int array
@@ -1492,11 +1509,14 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
     The problem is quasi-convex. Generalised Dinkelbach iteration (Crouzeix, Ferland and
     Schaible, 1985): with ``rho_k`` the worst ratio at the current point, the convex
     phase-one problem :func:`_ratio_problem` has a negative optimum iff a better point
-    exists, and the worst ratio at its solution is ``rho_{k+1} < rho_k``. The slack terms
-    are scaled by the current denominators (superlinear convergence) and given only to
-    the fingers near the worst ratio, so that an idle finger does not hold the others
-    back; after a step without gain, one plain (uniformly scaled) step is tried. The
-    result is polished by :func:`newton` on the KKT system in ``x = (N, rho)``; a KKT
+    exists, and the worst ratio at its solution is ``rho_{k+1} < rho_k``. It runs in
+    ``N = y / s`` with ``y`` on the simplex and ``s = 1 / sum(N)``: the ratios are
+    homogeneous of degree zero in ``(y, s)``, the domain is compact, and an unbounded
+    squeeze is the point ``s = 0``, so no step can run off towards infinity and the
+    infimum at infinity is found exactly. The slack terms are scaled by the current
+    denominators (superlinear convergence), floored so that an idle finger does not hold
+    the others back; after a step without gain, one plain (uniformly scaled) step is
+    tried. The result is polished by :func:`newton` on the KKT system in ``x = (N, rho)``; a KKT
     point is the global minimum: with multipliers ``lam >= 0`` (not all zero since
     ``sum lam_i w_i N_i = 1``), ``N*`` minimises the convex
     ``sum lam_i (|f_i| - rho* w_i N_i)`` over the box, which is zero at ``N*`` and would be
@@ -1516,90 +1536,95 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
         if pat is not None and _plausible(cones, x1, x_warm):
             return x1[3], x1[:3], True, pat, its
     zero = 0.0 * (cones.g[0][0] + cones.w[0])
-    top = [ops_min(h, CAP) for h in cones.hi]
     N = start_point(cones, SUM, ops)
-    N = [ops.minimum(ops.maximum(v, ops.minimum(1e-3 + zero, top[i])), top[i])
-         for i, v in enumerate(N)]
-    q = ratios(cones, N, ops)
+    N = [ops.maximum(v, 1e-3) for v in N]
+    if warm is not None and not batch:
+        # the previous solution, where its worst ratio is better than the cold start's
+        Nw = [min(max(v, cones.lo[i]), cones.hi[i]) for i, v in enumerate(x_warm[:3])]
+        if max(ratios(cones, Nw, ops)) < max(ratios(cones, N, ops)) and min(Nw) > 0.0:
+            N = Nw
+    tot = N[0] + N[1] + N[2]
+    y = [v / tot for v in N]
+    s = 1.0 / tot + zero
+    q = ratios_ys(cones, y, s, ops)
     rho = ops.maximum(ops.maximum(q[0], q[1]), q[2])
     rho = ops.where(rho < 1e30, rho, 1e30)
-    eps0 = 1e-3
-    if warm is not None and not batch:
-        # the previous solution, where its worst ratio is better than the cold start's,
-        # with a smaller regularisation (it is near the optimum already)
-        Nw = [min(max(v, cones.lo[i]), top[i]) for i, v in enumerate(x_warm[:3])]
-        qw = ratios(cones, Nw, ops)
-        rw = max(qw[0], qw[1], qw[2])
-        if rw < rho:
-            N, rho, eps0 = Nw, rw, WARM_EPS
-    epsk = eps0 * rho          # regularisation, shrinks as the iteration converges
-    full = (zero > 1.0) if batch else False       # plain Dinkelbach step after a stall
-    finished = (zero > 1.0) if batch else False
     if batch:
-        N = [np.array(v, dtype=float) for v in N]
+        y = [np.array(v, dtype=float) for v in y]
+        s = np.array(s, dtype=float)
         rho = np.array(rho, dtype=float)
-        epsk = np.array(epsk, dtype=float)
         its = np.array(its)
+        finished = np.zeros(np.shape(zero), bool)
+    rough_steps = ROUGH_STEPS
     for outer in range(max_outer):
         if batch:
             # only the members still improving are iterated
             act = np.nonzero(~finished)[0]
             if act.size <= SCALAR_TAIL:
-                # a few slow members (an unbounded squeeze, a degenerate optimum) would
-                # hold the batch for dozens of steps at a fixed ~1 ms per iteration: they
-                # go on one by one, from where they are
-                _finish_members(cones, act, N, rho, its)
+                # a few slow members (a degenerate optimum) would hold the batch at a
+                # fixed ~1 ms per iteration: they go on one by one, from where they are
+                _finish_members(cones, act, y, s, rho, its)
                 break
             sub = cones_subset(cones, act)
-            tsub = [v[act] if isinstance(v, np.ndarray) else v for v in top]
-            Nn, rnew, it = _dinkelbach_step(sub, [v[act] for v in N], rho[act], epsk[act],
-                                            full[act], tsub, ops)[:3]
+            yn, sn, rnew, it = _dinkelbach_step(sub, [v[act] for v in y], s[act], rho[act],
+                                                ops)[:4]
             its[act] += it
+            # no gain: a plain step before giving up (as for one grasp)
+            weak = np.nonzero(~(rnew < rho[act] * (1.0 - 1e-13)))[0]
+            if weak.size:
+                w_ = act[weak]
+                yp, sp, rp, it = _dinkelbach_step(cones_subset(sub, weak),
+                                                  [v[w_] for v in y], s[w_], rho[w_], ops,
+                                                  plain=True)[:4]
+                its[w_] += it
+                take = rp < rnew[weak]
+                for j in range(3):
+                    yn[j][weak] = np.where(take, yp[j], yn[j][weak])
+                sn[weak] = np.where(take, sp, sn[weak])
+                rnew[weak] = np.where(take, rp, rnew[weak])
             better = (rnew < rho[act]) & np.isfinite(rnew)
-            gain = np.where(better, rho[act] - rnew, 0.0)
             for j in range(3):
-                N[j][act] = np.where(better, np.clip(Nn[j], sub.lo[j], tsub[j]), N[j][act])
+                y[j][act] = np.where(better, yn[j], y[j][act])
+            s[act] = np.where(better, sn, s[act])
+            gain = np.where(better, rho[act] - rnew, 0.0)
             rho[act] = np.where(better, rnew, rho[act])
-            # small gains: shrink the regularisation (it limits the attainable accuracy)
-            ek = np.where(gain < 10.0 * epsk[act], 0.1 * epsk[act], epsk[act])
-            epsk[act] = ek
-            stall = ~(gain > 1e-12 * np.maximum(rho[act], 1e-12)) & (
-                ek < 1e-13 * np.maximum(rho[act], 1e-12))
-            finished[act] = stall & full[act]
-            full[act] = stall & ~full[act]
+            finished[act] = ~(gain > 1e-13 * np.maximum(rho[act], 1e-12))
             if finished.all():
                 break
         else:
-            tol = ROUGH_TOL if outer < ROUGH_STEPS else 1e-11
-            Nn, rnew, it, state = _dinkelbach_step(cones, N, rho, epsk, full, top, ops, tol)
+            rough = outer < rough_steps
+            yn, sn, rnew, it, state = _dinkelbach_step(cones, y, s, rho, ops,
+                                                       ROUGH_TOL if rough else 1e-11)
             its += it
-            if rnew < rho and math.isfinite(rnew):
-                gain = rho - rnew
-                N = [min(max(a, lo), t) for a, lo, t in zip(Nn, cones.lo, top)]
-                rho = rnew
+            if not rough and not rnew < rho * (1.0 - 1e-13):
+                # a plain step (slacks not scaled by the denominators) before giving up:
+                # a finger whose friction and normal force vanish together holds the
+                # scaled step back
+                step = _dinkelbach_step(cones, y, s, rho, ops, plain=True)
+                its += step[3]
+                if step[2] < rnew:
+                    yn, sn, rnew, _, state = step
+            gain = rho - rnew if rnew < rho else 0.0
+            if rough and not gain > 0.0:
+                rough_steps = 0             # the same sub-problem, accurately next
+            if gain > 0.0:
+                y, s, rho = yn, sn, rnew
                 # the active set is usually clear long before the ratio converges: a
                 # certified Newton polish ends the iteration (a KKT point is the minimum)
-                pattern, xr = _polish_ratio(cones, N, rho, state)
-                if pattern is not None and _plausible(cones, xr, N):
-                    return xr[3], xr[:3], True, pattern, its
-            else:
-                gain = 0.0
-            if gain < 10.0 * epsk:
-                epsk = 0.1 * epsk
-            if not gain > 1e-12 * max(rho, 1e-12) and epsk < 1e-13 * max(rho, 1e-12):
-                if full:
-                    break
-                full = True
-            else:
-                full = False
-    # the box clip above can raise the ratio by round-off: recompute
-    q = ratios(cones, N, ops)
+                if s * (0.1 * CAP) > max(y):        # not an unbounded squeeze
+                    N = [v / s for v in y]
+                    pattern, xr = _polish_ratio(cones, N, rho, state)
+                    if pattern is not None and _plausible(cones, xr, N):
+                        return xr[3], xr[:3], True, pattern, its
+            if not rough and not gain > 1e-13 * max(rho, 1e-12):
+                break
+    q = ratios_ys(cones, y, s, ops)
     rho = ops.maximum(ops.maximum(q[0], q[1]), q[2])
-    finite = True if not batch else np.ones(np.shape(zero), bool)
-    for i in range(3):
-        capped = (cones.hi[i] > CAP) & (N[i] >= 0.1 * CAP) if batch else (
-            cones.hi[i] > CAP and N[i] >= 0.1 * CAP)
-        finite = (finite & ~capped) if batch else (finite and not capped)
+    # the minimiser is at (or beyond a tenth of) the cap: an unbounded squeeze
+    big = ops.maximum(ops.maximum(y[0], y[1]), y[2])
+    finite = s * (0.1 * CAP) > big
+    with np.errstate(all='ignore'):
+        N = [v / s for v in y] if batch else [v / s if s > 0.0 else math.inf for v in y]
     # every improving step was polished already: nothing certified
     return rho, N, finite, None, its
 
@@ -1634,19 +1659,24 @@ def cones_member(cones, j):
     return Cones(one(cones.g), one(cones.G), one(cones.w), one(cones.lo), one(cones.hi))
 
 
-def _finish_members(cones, act, N, rho, its):
+def _finish_members(cones, act, y, s, rho, its):
     """Solve the ratio problem of members ``act`` one by one from their points (in place)."""
     for j in act.tolist():
         cj = cones_member(cones, j)
-        Nj = [float(N[i][j]) for i in range(3)]
+        sj = float(s[j])
         rj = float(rho[j])
-        if not (math.isfinite(rj) and all(map(math.isfinite, Nj))):
+        if not (sj > 0.0 and math.isfinite(rj)):
+            continue
+        Nj = [float(y[i][j]) / sj for i in range(3)]
+        if not all(map(math.isfinite, Nj)):
             continue
         r1, N1, _, _, it = min_max_ratio(cj, SCALAR, warm=(active_at(cj, Nj, rj), Nj + [rj]))
         its[j] += it
-        if r1 <= rj:
+        tot = N1[0] + N1[1] + N1[2]
+        if r1 <= rj and tot > 0.0:
             for i in range(3):
-                N[i][j] = N1[i]
+                y[i][j] = N1[i] / tot if tot < math.inf else float(y[i][j])
+            s[j] = 1.0 / tot
             rho[j] = r1
 
 
@@ -1655,44 +1685,31 @@ def _below_cap(cones, x):
     return not any(cones.hi[i] > CAP and x[i] >= 0.1 * CAP for i in range(3))
 
 
-def _dinkelbach_step(cones, N, rho, epsk, full, top, ops, tol=1e-11):
-    """One regularised, trust-region Dinkelbach step: ``(N_new, worst ratio, its, state)``."""
-    zero = 0.0 * (N[0] + cones.w[0])
-    dmax = ops.maximum(ops.maximum(cones.w[0] * N[0], cones.w[1] * N[1]),
-                       cones.w[2] * N[2])
+def _dinkelbach_step(cones, y, s, rho, ops, tol=1e-11, plain=False):
+    """One Dinkelbach step from ``N = y / s``: ``(y, s, worst ratio, its, state)``."""
+    zero = 0.0 * (y[0] + cones.w[0])
+    # slacks scaled by the current denominators (superlinear convergence), floored so that
+    # an idle finger does not hold the others back; ``plain``: all scaled alike
+    den = [cones.w[i] * y[i] for i in range(3)]
+    dmax = ops.maximum(ops.maximum(den[0], den[1]), den[2])
+    d = [dmax if plain else ops.maximum(v, 1e-6 * dmax) for v in den]
+    prob = _ratio_problem(cones, rho, d, zero, ops)
+    x, Z, Zl, Sl, err, it = ipm(prob, [y[0], y[1], s, zero], ops, tol=tol)
+    yn = [ops.maximum(x[0], 0.0), ops.maximum(x[1], 0.0), ops.maximum(1.0 - x[0] - x[1], 0.0)]
+    sn = ops.maximum(x[2], 0.0)
+    q = ratios_ys(cones, yn, sn, ops)
+    rnew = ops.maximum(ops.maximum(q[0], q[1]), q[2])
+    # the new point must lie in the box
+    for i in range(3):
+        tol_i = 1e-12 * (sn * (1.0 + ops.abs(cones.lo[i])) + 1e-300)
+        inside = yn[i] >= sn * cones.lo[i] - tol_i
+        hi = cones.hi[i]
+        inside = (inside & ((hi == math.inf) | (yn[i] <= sn * hi * (1.0 + 1e-12)))) \
+            if ops.batch else (inside and (hi == math.inf or yn[i] <= sn * hi * (1.0 + 1e-12)))
+        rnew = ops.where(inside, rnew, math.inf)
     if ops.batch:
-        d = [np.where(full, dmax, np.maximum(cones.w[i] * N[i], 1e-6 * dmax))
-             for i in range(3)]
-    else:
-        d = [dmax if full else max(cones.w[i] * N[i], 1e-6 * dmax) for i in range(3)]
-    tot = N[0] + N[1] + N[2]
-    epsk = ops.minimum(epsk, 1e-3 * rho)      # relative to the current ratio
-    eps = epsk / ops.maximum(tot, 1e-300)
-    # trust region: each step may change a force by a factor of 4 at most, so the
-    # phase-one solution cannot run off to the cap when squeezing helps a little
-    nmax = ops.maximum(ops.maximum(N[0], N[1]), N[2])
-    box = ([ops.maximum(cones.lo[i], 0.25 * N[i]) for i in range(3)],
-           [ops.minimum(top[i], 4.0 * N[i] + 0.1 * nmax) for i in range(3)])
-    # solved in units of the current total force, so that the data stay of order one
-    sig = ops.maximum(tot, 1e-300)
-    isig = 1.0 / sig
-    cs = Cones([[v * isig for v in gi] for gi in cones.g], cones.G, cones.w, cones.lo,
-               cones.hi)
-    box = ([v * isig for v in box[0]], [v * isig for v in box[1]])
-    prob = _ratio_problem(cs, rho, [v * isig for v in d], zero, eps * sig, box)
-    x, Z, Zl, Sl, err, it = ipm(prob, [v * isig for v in N] + [zero], ops, tol=tol)
-    Nn = [v * sig for v in x[:3]]
-    qn = ratios(cones, Nn, ops)
-    rnew = ops.maximum(ops.maximum(qn[0], qn[1]), qn[2])
-    for i in range(3):      # the new point must lie in the box
-        if ops.batch:
-            inside = (Nn[i] >= cones.lo[i] - 1e-12 * (1.0 + np.abs(cones.lo[i]))) & (
-                Nn[i] <= top[i] * (1.0 + 1e-12))
-            rnew = np.where(inside, rnew, np.inf)
-        elif not (Nn[i] >= cones.lo[i] - 1e-12 * (1.0 + abs(cones.lo[i]))
-                  and Nn[i] <= top[i] * (1.0 + 1e-12)):
-            rnew = math.inf
-    return Nn, rnew, it, (prob, x, Z, Zl, Sl)
+        rnew = np.where(np.isfinite(err), rnew, np.inf)
+    return yn, sn, rnew, it, (prob, x, Z, Zl, Sl)
 
 
 def _polish_ratio(cones, N, rho, last):
@@ -1713,6 +1730,8 @@ def _polish_ratio(cones, N, rho, last):
         if Zl[r_] > Sl[r_] and not (el[0] == LOWER and (APEX, el[1]) in pat):
             if el[0] == LOWER and cones.lo[el[1]] <= 0.0:
                 continue
+            if el[0] == UPPER and cones.hi[el[1]] == math.inf:
+                continue            # that row is s >= 0
             pat.append(el)
     xp = list(N) + [rho]
     tried = set()

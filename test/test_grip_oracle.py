@@ -275,6 +275,34 @@ def test_required_mu_is_threshold(solved, objective):
     assert checked >= 20
 
 
+@pytest.mark.parametrize('objective', ['sum', 'max'])
+def test_required_mu_is_threshold_without_upper_limit(solved, objective):
+    """
+    Check ``required_mu`` as a threshold with no force limit.
+
+    Also where it is approached only as the squeeze grows without bound: just below the
+    threshold such a problem is nearly feasible at infinity, and Clarabel may fail to
+    decide (status "inaccurate"); the margin then grows tenfold, up to 1e-2. Every such
+    case is checked. The ratio iteration in ``N`` with a cap and a trust region (before
+    2026-12-14) stopped short on 5 of the 1 200 cases, by up to a factor 14.
+    """
+    cases, mine, _ = solved[objective]
+    checked = 0
+    for c, m in zip(cases, mine):
+        mu_c = m['required_mu']
+        if np.isfinite(c['hi']).any() or not ZERO_MU < mu_c < 100:
+            continue
+        checked += 1
+        for sign, want in ((1, 'optimal'), (-1, 'infeasible')):
+            for margin in (MARGIN, 10 * MARGIN, 100 * MARGIN):
+                st = oracle_solve(c, objective, mu=np.full(3, mu_c * (1 + sign * margin)),
+                                  s=1.0)[0]
+                if st != 'error':
+                    break
+            assert st == want, (mu_c, margin, c['kind'])
+    assert checked >= 100 if objective == 'sum' else checked >= 20
+
+
 def test_single_equals_batch_on_oracle_cases():
     """The one-grasp path (Python floats) gives the batch path's answers."""
     mine = ours(CASES[:90], 'sum')
