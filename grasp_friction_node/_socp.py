@@ -201,6 +201,12 @@ def _chol_solve(L, b, n):
     return y
 
 
+#: The interior point stops a member whose error has not improved for this many
+#: iterations once it is below ``STALL_ERR``: rounding has taken over (it returns the best
+#: iterate, not the last).
+STALL, STALL_ERR = 3, 1e-9
+
+
 def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
     """
     Primal-dual interior-point method for a :class:`ConicProblem`.
@@ -273,10 +279,22 @@ def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
             idx = np.arange(B)          # members still iterating (compacted)
             sub, Csub, cur = prob, Cm, state
             done = np.zeros(B, bool)
+            # each member's best iterate: near the tolerance, rounding can make the
+            # error grow again, and a member that stalls is stopped
+            best = _scatter(state, idx, state)
+            berr = np.full(B, np.inf)
+            since = np.zeros(B, int)
             for _ in range(max_iter):
                 resid = _residuals(sub, *cur, ops)
                 err = resid[4]
-                fin = (err <= tol) | ~np.isfinite(err) | _farkas(sub, cur, resid)
+                imp = err < berr[idx]
+                if imp.any():
+                    _scatter_into(best, idx[imp], _take_state(cur, imp))
+                    berr[idx[imp]] = err[imp]
+                since[idx] = np.where(imp, 0, since[idx] + 1)
+                stalled = (since[idx] >= STALL) & (berr[idx] <= STALL_ERR)
+                fin = ((err <= tol) | ~np.isfinite(err) | _farkas(sub, cur, resid)
+                       | stalled)
                 if fin.all():
                     break
                 if fin.mean() > 0.25:
@@ -298,15 +316,24 @@ def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
                 done[idx[~ok]] = True
             state = _scatter(full, idx, cur)
             err = _residuals(prob, *state, ops)[4]
-            return (*_unpack(state), err, iters)
+            last = err < berr          # the last step's result is the best
+            _scatter_into(best, np.nonzero(~last)[0], _take_state(state, ~last))
+            return (*_unpack(best), np.where(last, err, berr), iters)
         iters = 0
-        err = math.inf
-        for _ in range(max_iter):
+        best, berr, since = state, math.inf, 0
+        for _ in range(max_iter + 1):
             try:
                 resid = _residuals(prob, *state, ops)
                 err = resid[4]
-                if not err > tol:
-                    break
+            except (ZeroDivisionError, OverflowError, ValueError):
+                break
+            if err < berr:
+                best, berr, since = state, err, 0
+            else:
+                since += 1
+            if not err > tol or (since >= STALL and berr <= STALL_ERR) or iters == max_iter:
+                break
+            try:
                 new = _ipm_step(prob, Cm, state, ops, resid=resid)
                 if not all(map(math.isfinite, _flat(new))):
                     break
@@ -314,11 +341,7 @@ def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
                 break
             state = new
             iters += 1
-        try:
-            err = _residuals(prob, *state, ops)[4]
-        except (ZeroDivisionError, OverflowError, ValueError):
-            err = math.inf
-        return (*_unpack(state), err, iters)
+        return (*_unpack(best), berr, iters)
 
 
 def _farkas(prob, state, resid):
@@ -365,6 +388,18 @@ def _scatter(full, idx, cur):
             return out
         return f
     return tuple(put(list(f), list(c)) for f, c in zip(full, cur))
+
+
+def _scatter_into(full, idx, cur):
+    """Write the state ``cur`` of members ``idx`` into ``full``, in place (arrays)."""
+    def put(f, c):
+        if isinstance(f, list):
+            for a, b in zip(f, c):
+                put(a, b)
+        elif isinstance(f, np.ndarray) and f.ndim:
+            f[idx] = c
+    for f, c in zip(full, cur):
+        put(f, c)
 
 
 def _unpack(state):
@@ -1393,16 +1428,38 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None, farkas=True
 CAP = 1e6
 
 
-#: ``y_i = c_0 x_0 + c_1 x_1 + k`` in the ratio iteration's variables: ``y_3 = 1 - y_1 - y_2``.
-_Y = (((1.0, 0.0), 0.0), ((0.0, 1.0), 0.0), ((-1.0, -1.0), 1.0))
-
-
-def _ratio_problem(cones, rho, d, zero, ops):
+def _simplex_coords(y, ops):
     """
-    Phase-one problem of the ratio iteration in ``x = (y_1, y_2, s, t)``.
+    ``y_i = c0_i x_0 + c1_i x_1 + k_i`` with the largest ``y_e = 1 - x_0 - x_1`` eliminated.
 
-    The forces are ``N = y / s`` with ``y`` on the simplex (``y_3 = 1 - y_1 - y_2``) and
-    ``s = 1 / sum(N) >= 0``: every ratio is homogeneous of degree zero, so
+    Returns the coefficients ``(c0, c1, k)`` (lists of 3 components) and the start
+    ``(x_0, x_1)``. Eliminating the largest coordinate keeps the small ones exact: a finger
+    whose force stays finite while the others grow without bound has ``y_i ~ s -> 0``.
+
+    """
+    big = ops.maximum(ops.maximum(y[0], y[1]), y[2])
+    e0 = y[0] >= big
+    e1 = (y[1] >= big) & ~e0 if ops.batch else (y[1] >= big and not e0)
+    e = [e0, e1, (~(e0 | e1)) if ops.batch else not (e0 or e1)]
+    f = (lambda c: np.where(c, 1.0, 0.0)) if ops.batch else (lambda c: 1.0 if c else 0.0)
+    E = [f(v) for v in e]
+    # x_0 = y_a, x_1 = y_b with (e, a, b) a rotation of (0, 1, 2)
+    A = [E[2], E[0], E[1]]
+    Bm = [E[1], E[2], E[0]]
+    c0 = [A[i] - E[i] for i in range(3)]
+    c1 = [Bm[i] - E[i] for i in range(3)]
+    x0 = A[0] * y[0] + A[1] * y[1] + A[2] * y[2]
+    x1 = Bm[0] * y[0] + Bm[1] * y[1] + Bm[2] * y[2]
+    return (c0, c1, E), (x0, x1)
+
+
+def _ratio_problem(cones, rho, d, zero, ops, coords):
+    """
+    Phase-one problem of the ratio iteration in ``x = (x_0, x_1, s, t)``.
+
+    The forces are ``N = y / s`` with ``y`` on the simplex (two free coordinates, see
+    :func:`_simplex_coords`) and ``s = 1 / sum(N) >= 0``: every ratio is homogeneous of
+    degree zero, so
 
         min t   s.t.  |s g_i + G_i y| <= rho w_i y_i + t d_i,
                       s lo_i <= y_i,  y_i <= s hi_i (finite hi_i), s >= 0.
@@ -1412,29 +1469,31 @@ def _ratio_problem(cones, rho, d, zero, ops):
     approached only as the forces grow is found exactly (at ``s = 0``).
 
     """
+    c0, c1, k = coords
     a, al, B, be = [], [], [], []
     for i in range(3):
-        (c0, c1), k = _Y[i]
         rw = rho * cones.w[i]
-        a.append([rw * c0, rw * c1, zero, zero + d[i]])
-        al.append(rw * k)
-        rows = []
+        a.append([rw * c0[i] + zero, rw * c1[i] + zero, zero, zero + d[i]])
+        al.append(rw * k[i] + zero)
+        rows, consts = [], []
         for r in range(2):
-            G0, G1, G2 = cones.G[i][r]
-            rows.append([zero + (G0 - G2), zero + (G1 - G2), zero + cones.g[i][r], zero])
+            G = cones.G[i][r]
+            rows.append([G[0] * c0[0] + G[1] * c0[1] + G[2] * c0[2] + zero,
+                         G[0] * c1[0] + G[1] * c1[1] + G[2] * c1[2] + zero,
+                         zero + cones.g[i][r], zero])
+            consts.append(G[0] * k[0] + G[1] * k[1] + G[2] * k[2] + zero)
         B.append(rows)
-        be.append([zero + cones.G[i][0][2], zero + cones.G[i][1][2]])
+        be.append(consts)
     D, de = [], []
     for i in range(3):
-        (c0, c1), k = _Y[i]
-        D.append([zero + c0, zero + c1, zero - cones.lo[i], zero])
-        de.append(zero + k)
+        D.append([c0[i] + zero, c1[i] + zero, zero - cones.lo[i], zero])
+        de.append(k[i] + zero)
         # y_i <= s hi_i, or s >= 0 where there is no upper limit
         hi = cones.hi[i]
         fin = ops.isfinite(hi)
         v = ops.where(fin, 1.0, 0.0)
-        D.append([-v * c0 + zero, -v * c1 + zero, ops.where(fin, hi, 1.0) + zero, zero])
-        de.append(-v * k + zero)
+        D.append([-v * c0[i] + zero, -v * c1[i] + zero, ops.where(fin, hi, 1.0) + zero, zero])
+        de.append(-v * k[i] + zero)
     return ConicProblem([0.0, 0.0, 0.0, 1.0], a, al, B, be, D, de)
 
 
@@ -1471,12 +1530,18 @@ def ratios(cones, N, ops):
 ROUGH_TOL, ROUGH_STEPS = 1e-6, 3
 
 
+#: Interior-point iterations of a batched ratio step.
+BATCH_RATIO_ITER = 25
+#: The ratio iteration stops after a step that gains less than this (relative). It
+#: converges superlinearly (each gain about 100 times the square of the last), so what
+#: is left after such a step is far below it.
+RATIO_GAIN = 1e-9
 #: Newton iterations of the ratio problem's warm start (near-degenerate optima converge
 #: slowly: a finger with a tiny multiplier).
 WARM_RATIO_ITER = 20
 
 
-def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
+def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60):
     """
     ``rho* = min over N in [lo, hi] of max_i |f_i(N)| / (w_i N_i)``.
 
@@ -1488,6 +1553,10 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
         :data:`SCALAR` or :data:`BATCH`.
     warm : (pattern, x) or None
         Active set and ``x = (N, rho)`` of a previous solution (scalar mode).
+    start : (y, s) or None
+        Start of the iteration in its own variables (scalar mode; see Notes).
+    ys : bool
+        Also return the last ``(y, s)``.
     max_outer : int
         Dinkelbach iterations.
 
@@ -1534,7 +1603,7 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
         pat, x1, it = active_newton(cones, RATIO, pattern, x, 4, WARM_RATIO_ITER, fewest=1)
         its += it
         if pat is not None and _plausible(cones, x1, x_warm):
-            return x1[3], x1[:3], True, pat, its
+            return _ratio_out(x1[3], x1[:3], True, pat, its, ys)
     zero = 0.0 * (cones.g[0][0] + cones.w[0])
     N = start_point(cones, SUM, ops)
     N = [ops.maximum(v, 1e-3) for v in N]
@@ -1546,6 +1615,8 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
     tot = N[0] + N[1] + N[2]
     y = [v / tot for v in N]
     s = 1.0 / tot + zero
+    if start is not None:
+        y, s = list(start[0]), start[1]
     q = ratios_ys(cones, y, s, ops)
     rho = ops.maximum(ops.maximum(q[0], q[1]), q[2])
     rho = ops.where(rho < 1e30, rho, 1e30)
@@ -1555,6 +1626,7 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
         rho = np.array(rho, dtype=float)
         its = np.array(its)
         finished = np.zeros(np.shape(zero), bool)
+        plain = np.zeros(np.shape(zero), bool)
     rough_steps = ROUGH_STEPS
     for outer in range(max_outer):
         if batch:
@@ -1566,29 +1638,20 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
                 _finish_members(cones, act, y, s, rho, its)
                 break
             sub = cones_subset(cones, act)
+            tol = ROUGH_TOL if outer < ROUGH_STEPS else 1e-11
             yn, sn, rnew, it = _dinkelbach_step(sub, [v[act] for v in y], s[act], rho[act],
-                                                ops)[:4]
+                                                ops, tol, plain[act])[:4]
             its[act] += it
-            # no gain: a plain step before giving up (as for one grasp)
-            weak = np.nonzero(~(rnew < rho[act] * (1.0 - 1e-13)))[0]
-            if weak.size:
-                w_ = act[weak]
-                yp, sp, rp, it = _dinkelbach_step(cones_subset(sub, weak),
-                                                  [v[w_] for v in y], s[w_], rho[w_], ops,
-                                                  plain=True)[:4]
-                its[w_] += it
-                take = rp < rnew[weak]
-                for j in range(3):
-                    yn[j][weak] = np.where(take, yp[j], yn[j][weak])
-                sn[weak] = np.where(take, sp, sn[weak])
-                rnew[weak] = np.where(take, rp, rnew[weak])
             better = (rnew < rho[act]) & np.isfinite(rnew)
             for j in range(3):
                 y[j][act] = np.where(better, yn[j], y[j][act])
             s[act] = np.where(better, sn, s[act])
             gain = np.where(better, rho[act] - rnew, 0.0)
             rho[act] = np.where(better, rnew, rho[act])
-            finished[act] = ~(gain > 1e-13 * np.maximum(rho[act], 1e-12))
+            # no gain: a plain step next (as for one grasp), then stop
+            weak = ~(gain > RATIO_GAIN * np.maximum(rho[act], 1e-12)) & (outer >= ROUGH_STEPS)
+            finished[act] = weak & plain[act]
+            plain[act] = weak & ~plain[act]
             if finished.all():
                 break
         else:
@@ -1596,7 +1659,7 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
             yn, sn, rnew, it, state = _dinkelbach_step(cones, y, s, rho, ops,
                                                        ROUGH_TOL if rough else 1e-11)
             its += it
-            if not rough and not rnew < rho * (1.0 - 1e-13):
+            if not rough and not rnew < rho * (1.0 - RATIO_GAIN):
                 # a plain step (slacks not scaled by the denominators) before giving up:
                 # a finger whose friction and normal force vanish together holds the
                 # scaled step back
@@ -1615,18 +1678,34 @@ def min_max_ratio(cones, ops, *, warm=None, max_outer=60):
                     N = [v / s for v in y]
                     pattern, xr = _polish_ratio(cones, N, rho, state)
                     if pattern is not None and _plausible(cones, xr, N):
-                        return xr[3], xr[:3], True, pattern, its
-            if not rough and not gain > 1e-13 * max(rho, 1e-12):
+                        return _ratio_out(xr[3], xr[:3], True, pattern, its, ys)
+            if not rough and not gain > RATIO_GAIN * max(rho, 1e-12):
                 break
-    q = ratios_ys(cones, y, s, ops)
-    rho = ops.maximum(ops.maximum(q[0], q[1]), q[2])
     # the minimiser is at (or beyond a tenth of) the cap: an unbounded squeeze
     big = ops.maximum(ops.maximum(y[0], y[1]), y[2])
     finite = s * (0.1 * CAP) > big
     with np.errstate(all='ignore'):
-        N = [v / s for v in y] if batch else [v / s if s > 0.0 else math.inf for v in y]
+        if batch:
+            N = [np.clip(v / s, lo, hi) for v, lo, hi in zip(y, cones.lo, cones.hi)]
+        else:
+            N = [min(max(v / s, lo), hi) if finite else math.inf
+                 for v, lo, hi in zip(y, cones.lo, cones.hi)]
+        # the ratio where the forces are (the box clip can raise it by round-off)
+        q = ratios_ys(cones, y, s, ops)
+        qN = ratios(cones, N, ops) if (batch or finite) else q
+    rho = ops.where(finite, ops.maximum(ops.maximum(qN[0], qN[1]), qN[2]),
+                    ops.maximum(ops.maximum(q[0], q[1]), q[2]))
     # every improving step was polished already: nothing certified
-    return rho, N, finite, None, its
+    return (rho, N, finite, None, its) + (((y, s),) if ys else ())
+
+
+def _ratio_out(rho, N, finite, pattern, its, ys):
+    """Return what :func:`min_max_ratio` returns, at a certified (finite) point."""
+    out = (rho, N, finite, pattern, its)
+    if ys:
+        t = N[0] + N[1] + N[2]
+        out += (([v / t for v in N], 1.0 / t),)
+    return out
 
 
 def _plausible(cones, x, x0):
@@ -1665,18 +1744,20 @@ def _finish_members(cones, act, y, s, rho, its):
         cj = cones_member(cones, j)
         sj = float(s[j])
         rj = float(rho[j])
-        if not (sj > 0.0 and math.isfinite(rj)):
+        yj = [float(y[i][j]) for i in range(3)]
+        if not math.isfinite(rj):
             continue
-        Nj = [float(y[i][j]) / sj for i in range(3)]
-        if not all(map(math.isfinite, Nj)):
-            continue
-        r1, N1, _, _, it = min_max_ratio(cj, SCALAR, warm=(active_at(cj, Nj, rj), Nj + [rj]))
+        if sj * (0.1 * CAP) > max(yj):
+            Nj = [v / sj for v in yj]
+            out = min_max_ratio(cj, SCALAR, warm=(active_at(cj, Nj, rj), Nj + [rj]), ys=True)
+        else:                   # an unbounded squeeze: nothing to polish
+            out = min_max_ratio(cj, SCALAR, start=(yj, sj), ys=True)
+        r1, it, (y1, s1) = out[0], out[4], out[5]
         its[j] += it
-        tot = N1[0] + N1[1] + N1[2]
-        if r1 <= rj and tot > 0.0:
+        if r1 <= rj and s1 >= 0.0:
             for i in range(3):
-                y[i][j] = N1[i] / tot if tot < math.inf else float(y[i][j])
-            s[j] = 1.0 / tot
+                y[i][j] = y1[i]
+            s[j] = s1
             rho[j] = r1
 
 
@@ -1692,10 +1773,15 @@ def _dinkelbach_step(cones, y, s, rho, ops, tol=1e-11, plain=False):
     # an idle finger does not hold the others back; ``plain``: all scaled alike
     den = [cones.w[i] * y[i] for i in range(3)]
     dmax = ops.maximum(ops.maximum(den[0], den[1]), den[2])
-    d = [dmax if plain else ops.maximum(v, 1e-6 * dmax) for v in den]
-    prob = _ratio_problem(cones, rho, d, zero, ops)
-    x, Z, Zl, Sl, err, it = ipm(prob, [y[0], y[1], s, zero], ops, tol=tol)
-    yn = [ops.maximum(x[0], 0.0), ops.maximum(x[1], 0.0), ops.maximum(1.0 - x[0] - x[1], 0.0)]
+    d = [ops.where(plain, dmax, ops.maximum(v, 1e-6 * dmax)) for v in den]
+    coords, (x0, x1) = _simplex_coords(y, ops)
+    prob = _ratio_problem(cones, rho, d, zero, ops, coords)
+    # (a batch step waits for its slowest member: a few stragglers stop early, at their
+    # best iterate, which is an improving point all the same)
+    x, Z, Zl, Sl, err, it = ipm(prob, [x0 + zero, x1 + zero, s + zero, zero], ops, tol=tol,
+                                max_iter=BATCH_RATIO_ITER if ops.batch else 40)
+    c0, c1, k = coords
+    yn = [ops.maximum(c0[i] * x[0] + c1[i] * x[1] + k[i], 0.0) for i in range(3)]
     sn = ops.maximum(x[2], 0.0)
     q = ratios_ys(cones, yn, sn, ops)
     rnew = ops.maximum(ops.maximum(q[0], q[1]), q[2])
