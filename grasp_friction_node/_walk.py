@@ -237,11 +237,23 @@ def walk(g, G, k, n, S=(0, 1, 2)):
     its = 0
     try:
         for _ in range(MAX_CHANGES):
-            out = _newton(g, G, k, S, n, lam)
-            if out is None:
-                return None
-            n, lam, viol, it = out
+            # the unrolled Newton iterations of the warm start, with the step cap
+            if len(S) == 3:
+                out = vertex(g, G, k, None, None, n, 1.0, MAX_ITER, cap=STEP_CAP,
+                             walking=True)
+                if out is None:
+                    return None
+                n, lam, _, it = out
+                viol = None
+            else:
+                out = edge(g, G, k, None, None, S, n, 1.0, MAX_ITER, cap=STEP_CAP,
+                           walking=True, lam=lam)
+                if out is None:
+                    return None
+                n, lam, viol, _, it = out
             its += it
+            if n[0] < 0.0 or n[1] < 0.0 or n[2] < 0.0:
+                return None
             neg = min(range(len(S)), key=lam.__getitem__)
             if lam[neg] < 0.0:
                 if len(S) == 2:
@@ -253,6 +265,7 @@ def walk(g, G, k, n, S=(0, 1, 2)):
                 if len(S) == 3:
                     return None
                 S = tuple(sorted(S + (viol,)))
+                lam = tuple(1.0 / k[i] for i in S)
                 continue
             return n, S, its
     except (ZeroDivisionError, OverflowError, ValueError):
@@ -377,19 +390,23 @@ def certify(g, G, k, lo, hi, S, n, tol=1e-9, c=(1.0, 1.0, 1.0)):
     return [n0, n1, n2], f
 
 
-def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9):
+def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walking=False):
     """
     Solve with all three faces active by Newton's method from ``n``, and certify.
 
     The warm start of the 1 kHz loop, unrolled: the same iteration as :func:`_newton` for
-    ``S = (0, 1, 2)`` (without the step cap: the start is the previous solution) and the
-    same certificate as :func:`certify`. Tolerances are relative to
-    ``max(unit, |N|)``: pass the load's friction scale to work in newtons unscaled.
+    ``S = (0, 1, 2)`` and the same certificate as :func:`certify`. Tolerances are relative
+    to ``max(unit, |N|)``: pass the load's friction scale to work in newtons unscaled.
+
+    ``cap``: largest step relative to ``max(unit, |N|)`` (none for a warm start, which
+    begins at the previous solution; :data:`STEP_CAP` for the walk). ``walking``: return
+    the converged point with its multipliers, uncertified (the walk decides).
 
     Returns
     -------
     (N, f, iterations) or None
-        The certified optimum (list), its friction (6 floats) and the Newton steps.
+        The certified optimum (list), its friction (6 floats) and the Newton steps; when
+        ``walking``, ``(N, lam, f, iterations)``.
 
     """
     sqrt = math.sqrt
@@ -432,11 +449,23 @@ def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9):
                 break       # converged: the rows, multipliers and residuals are current
             if it > max_iter:
                 return None
-            n0 -= (m00 * ea + m10 * eb + m20 * ec) * idet
-            n1 -= (m01 * ea + m11 * eb + m21 * ec) * idet
-            n2 -= (m02 * ea + m12 * eb + m22 * ec) * idet
+            d0 = (m00 * ea + m10 * eb + m20 * ec) * idet
+            d1 = (m01 * ea + m11 * eb + m21 * ec) * idet
+            d2 = (m02 * ea + m12 * eb + m22 * ec) * idet
+            if cap is not None:
+                dm = max(abs(d0), abs(d1), abs(d2))
+                if dm > cap * size:
+                    sc = cap * size / dm
+                    d0, d1, d2 = d0 * sc, d1 * sc, d2 * sc
+            n0 -= d0
+            n1 -= d1
+            n2 -= d2
     except (ZeroDivisionError, OverflowError, ValueError):
         return None
+    if walking:
+        lam = (-(m00 + m01 + m02) * idet, -(m10 + m11 + m12) * idet,
+               -(m20 + m21 + m22) * idet)
+        return [n0, n1, n2], lam, [f0, f1, f2, f3, f4, f5], it - 1
     # certificate: off the apexes, R^T lam = -1 with lam >= 0, within the limits
     if not (ra > 1e-7 * size and rb > 1e-7 * size and rc > 1e-7 * size):
         return None
@@ -515,19 +544,23 @@ def _least_total_at(g, G, k, S, j, N, tol):
     return mu is not None and min(mu) >= -tol
 
 
-def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9):
+def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walking=False,
+         lam=None):
     """
     Solve with the two faces ``S`` active by Newton's method from ``n``, and certify.
 
     The warm start of the 1 kHz loop when one finger has friction to spare: the edge
     step of :func:`_newton` (least-norm step back to the curve plus a Newton step along
     it), unrolled, with the certificate of :func:`certify`. Tolerances are relative to
-    ``max(unit, |N|)``.
+    ``max(unit, |N|)``. ``cap`` and ``walking`` as for :func:`vertex`; ``lam``: the
+    multipliers to start from (default: least squares at ``n``).
 
     Returns
     -------
     (N, f, iterations) or None
-        The certified optimum (list), its friction (6 floats) and the Newton steps.
+        The certified optimum (list), its friction (6 floats) and the Newton steps; when
+        ``walking``, ``(N, lam, violated, f, iterations)`` with ``violated`` the third
+        face if the point lies outside it, else ``None``.
 
     """
     sqrt = math.sqrt
@@ -538,7 +571,7 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9):
     A0, A1, A2, A3, A4, A5 = G[6 * ia:6 * ia + 6]
     B0, B1, B2, B3, B4, B5 = G[6 * ib:6 * ib + 6]
     n0, n1, n2 = n
-    la = lb = None
+    la, lb = (None, None) if lam is None else lam
     it = 0
     try:
         while True:
@@ -598,6 +631,11 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9):
                 return None
             alpha = -(z0 + z1 + z2 + zhp) / zhz
             d0, d1, d2 = p0 + alpha * z0, p1 + alpha * z1, p2 + alpha * z2
+            if cap is not None:
+                dm = max(abs(d0), abs(d1), abs(d2))
+                if dm > cap * size:
+                    sc = cap * size / dm
+                    d0, d1, d2 = d0 * sc, d1 * sc, d2 * sc
             ha = wa * (qap + alpha * qaz)
             hb = wb * (qbp + alpha * qbz)
             e0 = 1.0 + ha * qa0 + hb * qb0
@@ -612,13 +650,18 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9):
             n2 += d2
     except (ZeroDivisionError, OverflowError, ValueError):
         return None
+    f = friction6(g, G, n0, n1, n2)
+    N = (n0, n1, n2)
+    third = sqrt(f[2 * ic] ** 2 + f[2 * ic + 1] ** 2) - kc * N[ic]
+    if walking:
+        lam = [0.0, 0.0]
+        lam[S.index(ia)], lam[S.index(ib)] = la, lb
+        return [n0, n1, n2], tuple(lam), (ic if third > 1e-12 * size else None), f, it - 1
     # certificate: off the apexes, lam >= 0, the third cone and the limits hold
     if not (ra > 1e-7 * size and rb > 1e-7 * size) or la < -tol or lb < -tol:
         return None
     ptol = tol * size
-    f = friction6(g, G, n0, n1, n2)
-    N = (n0, n1, n2)
-    if sqrt(f[2 * ic] ** 2 + f[2 * ic + 1] ** 2) - kc * N[ic] > ptol:
+    if third > ptol:
         return None
     if (lo[0] - n0 > ptol or lo[1] - n1 > ptol or lo[2] - n2 > ptol
             or n0 - hi[0] > ptol or n1 - hi[1] > ptol or n2 - hi[2] > ptol):
