@@ -46,6 +46,7 @@ best efforts with only some fingers at the worst ratio). Stationarity is
 
 """
 
+import contextlib
 import math
 
 from grasp_friction_node import _ipm3, _walk
@@ -78,6 +79,10 @@ class _Ops:
     def every(self, v):
         """Return whether every member satisfies ``v``."""
         return bool(np.all(v)) if self.batch else bool(v)
+
+    def quiet(self):
+        """Silence numpy's floating-point warnings (arrays); floats need nothing (~1 µs)."""
+        return np.errstate(all='ignore') if self.batch else contextlib.nullcontext()
 
 
 def _fsqrt(v):
@@ -134,10 +139,9 @@ def _soc_step(ops, u0, u1, u2, d0, d1, d2):
     b = u0 * d0 - u1 * d1 - u2 * d2
     c = u0 * u0 - u1 * u1 - u2 * u2
     disc = b * b - a * c
-    if ops.batch:
+    if ops.batch:       # (called within the interior point's errstate)
         hit = (a < 0) | ((b < 0) & (disc >= 0))
-        with np.errstate(all='ignore'):
-            alpha = c / (np.sqrt(np.maximum(disc, 0.0)) - b)
+        alpha = c / (np.sqrt(np.maximum(disc, 0.0)) - b)
         return np.where(hit & (alpha >= 0), alpha, np.inf)
     if a < 0.0 or (b < 0.0 and disc >= 0.0):
         den = math.sqrt(disc if disc > 0.0 else 0.0) - b
@@ -148,9 +152,8 @@ def _soc_step(ops, u0, u1, u2, d0, d1, d2):
 
 
 def _lin_step(ops, u, d):
-    if ops.batch:
-        with np.errstate(all='ignore'):
-            return np.where(d < 0, -u / d, np.inf)
+    if ops.batch:       # (called within the interior point's errstate)
+        return np.where(d < 0, -u / d, np.inf)
     return -u / d if d < 0.0 else math.inf
 
 
@@ -271,7 +274,7 @@ def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
     Z = [[one, zero, zero] for _ in range(3)]
     Zl = [one for _ in range(L)]
     state = (x, S, Z, Sl, Zl)
-    with np.errstate(all='ignore'):
+    with ops.quiet():
         if ops.batch:
             B = np.shape(zero)[0]
             full = state
@@ -1906,7 +1909,7 @@ def equal_forces(cones, ops):
 
     """
     a, L, U = _equal_data(cones, ops)
-    with np.errstate(all='ignore'):
+    with ops.quiet():
         if ops.batch:
             s_lo = np.where(np.isfinite(U), 1.0 / U, 0.0)
             s_hi = np.where(L > 0, 1.0 / L, np.inf)

@@ -699,10 +699,11 @@ def _required_single(data, objective, F0, token, scaled=True):
             r0 = max(q)
             if 0.0 < r0 < math.inf:
                 rw = (_socp.active_at(c1, Nm, r0, 1e-6), Nm + [r0])
-        rho1, N1, _, rpat, _ = _ratio(cones, [1.0, 1.0, 1.0], objective, rw)
-        if rpat is None and token.ratio is None and rw is not None:
-            # uncertified (the infimum needs an unbounded squeeze): the plain cold start,
-            # whose end point does not depend on this load's answer
+        rho1, N1, fin1, rpat, _ = _ratio(cones, [1.0, 1.0, 1.0], objective, rw)
+        if rpat is None and fin1 and token.ratio is None and rw is not None:
+            # uncertified at a finite point: the plain cold start, whose end point does
+            # not depend on this load's answer (an infimum at an unbounded squeeze is
+            # found exactly from any start: no second run)
             rho1, N1, _, rpat, _ = _ratio(cones, [1.0, 1.0, 1.0], objective, None)
         # the next call on this token's successors starts from here
         token.ratio = (rpat, [N1[0] * F0, N1[1] * F0, N1[2] * F0, rho1]) if rpat else None
