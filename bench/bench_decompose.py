@@ -2,7 +2,8 @@
 """
 Benchmark: the paper's decomposition against the Holzmann–McCarthy 6x6 solve.
 
-Prints one table; every ratio compares rows measured in this same run. Single grasps
+Prints one table; every ratio compares rows measured in this same run (against the
+first row of its group, the one-shot ``decompose``). Single grasps
 are timed from raw points, normals and wrench to the three friction wrenches (median of
 many samples, interleaved round by round so that a change of machine load hits every
 row alike); batches from raw arrays of 100 000 grasps (best of a few runs each). Each
@@ -18,7 +19,7 @@ import platform
 import statistics
 import time
 
-from grasp_friction_node import Grasp, reference
+from grasp_friction_node import decompose, Grasp, reference
 import numpy as np
 
 
@@ -65,8 +66,13 @@ def main(argv=None):
     np.testing.assert_allclose(reference.decompose_one(p, n, w), reference.decompose(p, n, w),
                                atol=1e-9)
 
+    np.testing.assert_allclose(decompose(p, n, w), reference.decompose(p, n, w), atol=1e-9)
+    np.testing.assert_allclose(decompose(P[:1000], N[:1000], W[:1000]),
+                               Grasp(P[:1000], N[:1000]).decompose(W[:1000]), rtol=0, atol=0)
+
     g = Grasp(p, n)
-    single = interleaved([lambda: Grasp(p, n).decompose(w),
+    single = interleaved([lambda: decompose(p, n, w),
+                          lambda: Grasp(p, n).decompose(w),
                           lambda: reference.decompose(p, n, w),
                           lambda: reference.decompose_one(p, n, w),
                           lambda: g.decompose(w)],
@@ -74,8 +80,8 @@ def main(argv=None):
     G, _ = reference.tangent_force_matrix(P, N)
     # batches: each its own best of a few runs, one after the other (each in its steady
     # state: interleaved, a 30 MB peer run leaves the allocator and caches to the next)
-    fns = [lambda: Grasp(P, N).decompose(W), lambda: reference.decompose(P, N, W),
-           lambda: np.linalg.solve(G, W[..., None])]
+    fns = [lambda: decompose(P, N, W), lambda: Grasp(P, N).decompose(W),
+           lambda: reference.decompose(P, N, W), lambda: np.linalg.solve(G, W[..., None])]
     rounds = 2 if args.quick else 7
     if args.interleave_batches:
         batch = interleaved(fns, rounds, 1, min)
@@ -85,14 +91,16 @@ def main(argv=None):
 
     nb = args.batch
     rows = []
-    names = ['one grasp: Grasp(p, n).decompose(w)',
+    names = ['one grasp: decompose(p, n, w)',
+             'one grasp: Grasp(p, n).decompose(w)',
              'one grasp: HM, numpy-vectorised build + solve',
              'one grasp: HM, Python-float build + solve',
-             'one grasp: decompose only (basis reused)']
+             'one grasp: g.decompose(w) only (basis reused)']
     for name, t in zip(names, single):
         rows.append((name, [f'{t[k] * 1e6:.1f} µs' for k in (0, 1)],
                      [f'{t[k] / single[0][k]:.2f}' for k in (0, 1)]))
-    names = [f'batch {nb}: Grasp(P, N).decompose(W)', f'batch {nb}: HM build + batched solve',
+    names = [f'batch {nb}: decompose(P, N, W)', f'batch {nb}: Grasp(P, N).decompose(W)',
+             f'batch {nb}: HM build + batched solve',
              f'batch {nb}: batched numpy.linalg.solve alone']
     for name, t in zip(names, batch):
         rows.append((name, [f'{nb / t[k] / 1e6:.2f} M/s' for k in (0, 1)],

@@ -6,9 +6,9 @@ The math core (this package's root) needs numpy only; the ROS 2 node lives in
 the Friction Forces Associated with Three-Fingered Grasp".
 """
 
-from .decomposition import Grasp, GraspStatus, SINGULARITY_TOLERANCE
+from .decomposition import decompose, Grasp, GraspStatus, SINGULARITY_TOLERANCE
 from .errors import GraspError, SingularGraspError
 from .grip import GripResult, min_normal_forces
 
-__all__ = ['Grasp', 'GraspError', 'GraspStatus', 'GripResult', 'min_normal_forces',
+__all__ = ['decompose', 'Grasp', 'GraspError', 'GraspStatus', 'GripResult', 'min_normal_forces',
            'SINGULARITY_TOLERANCE', 'SingularGraspError']

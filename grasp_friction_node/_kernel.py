@@ -20,6 +20,9 @@ eq. (11) needs, about the first contact, with unnormalised normals (scale factor
 in eq. 11). See :mod:`grasp_friction_node.screws` for conventions.
 """
 
+import math
+import struct
+
 import numpy as np
 
 THIRD = 1.0 / 3.0
@@ -250,6 +253,85 @@ def apply(op, W):
     return (fx - g1x - g2x, fy - g1y - g2y, fz - g1z - g2z,
             mx - h1x - h2x, my - h1y - h2y, mz - h1z - h2z,
             g1x, g1y, g1z, h1x, h1y, h1z, g2x, g2y, g2z, h2x, h2y, h2z)
+
+
+#: Set by :mod:`grasp_friction_node.decomposition`: what :func:`decompose` falls back on
+#: (anything but one plain regular grasp: batches, other input types, errors), and the
+#: thresholds of the fast certificate.
+general = _KTOL2 = _K9TOL2 = None
+_F = np.dtype(float)
+_S18 = struct.Struct('18d')
+_ndarray = np.ndarray
+_isfinite = math.isfinite
+
+
+def decompose(points, normals, wrench):
+    """
+    Split one wrench on a new grasp: the one-shot form of ``Grasp.decompose``, fused.
+
+    For one grasp given as float arrays (the planner's call on a new grasp) the
+    construction and eq. (11) run in one Python frame, :func:`operator` and :func:`apply`
+    fused, with the same certificate; everything else (a batch, other types, a grasp the
+    certificate cannot pass, bad input) goes to :data:`general`, which gives the same
+    answer or raises the same errors. See :func:`grasp_friction_node.decompose`.
+    """
+    # (operator()'s first lines again: a call passing its ~25 values would cost an eighth
+    # of the whole, and this is the path that must beat a 6x6 solve three times over)
+    try:
+        if points.size != 9:            # a batch: not through tolist
+            raise ValueError
+        (p0x, p0y, p0z), (p1x, p1y, p1z), (p2x, p2y, p2z) = points.tolist()
+        (n0x, n0y, n0z), (n1x, n1y, n1z), (n2x, n2y, n2z) = normals.tolist()
+        fx, fy, fz, mx, my, mz = wrench.tolist()
+        q1x, q1y, q1z = p1x - p0x, p1y - p0y, p1z - p0z
+        q2x, q2y, q2z = p2x - p0x, p2y - p0y, p2z - p0z
+        tx = q1y * q2z - q1z * q2y
+        ty = q1z * q2x - q1x * q2z
+        tz = q1x * q2y - q1y * q2x
+        l1x, l1y, l1z = n2y * n0z - n2z * n0y, n2z * n0x - n2x * n0z, n2x * n0y - n2y * n0x
+        l2x, l2y, l2z = n0y * n1z - n0z * n1y, n0z * n1x - n0x * n1z, n0x * n1y - n0y * n1x
+        w = n1x * l1x + n1y * l1y + n1z * l1z
+        d1 = n1x * q1x + n1y * q1y + n1z * q1z
+        d2 = n2x * q2x + n2y * q2y + n2z * q2z
+        xx, xy, xz = d1 * l1x + d2 * l2x, d1 * l1y + d2 * l2y, d1 * l1z + d2 * l2z
+        D = xx * tx + xy * ty + xz * tz
+        Q = q1x * q1x + q1y * q1y + q1z * q1z + q2x * q2x + q2y * q2y + q2z * q2z
+        nT2 = tx * tx + ty * ty + tz * tz
+        N2 = ((n0x * n0x + n0y * n0y + n0z * n0z) * (n1x * n1x + n1y * n1y + n1z * n1z)
+              * (n2x * n2x + n2y * n2y + n2z * n2z))
+        # the certificate of operator(), rhs < 1 / tol^2 with rhs's D^2 moved across (it
+        # also makes D non-zero); NaN anywhere fails it
+        ok = (_KTOL2 * nT2 * (2.0 * (xx * xx + xy * xy + xz * xz + w * w * Q)
+                              + SEVEN_THIRDS * Q * N2) < D * D
+              and nT2 > _K9TOL2 * Q * Q and 1e-100 < N2 < 1e100
+              and _isfinite(fx + fy + fz + mx + my + mz))
+    except (AttributeError, TypeError, ValueError):
+        ok = False          # not one (3, 3), (3, 3), (6,) grasp of numbers
+    if not ok:
+        return general(points, normals, wrench)
+    # apply() with the operator's rows inline: X(p_1), [X|Sigma_i] and [X|S_i] over D
+    ax = mx + fy * p0z - fz * p0y
+    ay = my + fz * p0x - fx * p0z
+    az = mz + fx * p0y - fy * p0x
+    fn = fx * n0x + fy * n0y + fz * n0z
+    r = 1.0 / D
+    x1 = (q2x * ax + q2y * ay + q2z * az) * r
+    x2 = (q1x * ax + q1y * ay + q1z * az) * r
+    y1 = (l1x * ax + l1y * ay + l1z * az - d2 * fn) * r
+    y2 = (l2x * ax + l2y * ay + l2z * az + d1 * fn) * r
+    g1x = x1 * (w * q1x - xx) + y1 * (n1z * ty - n1y * tz)
+    g1y = x1 * (w * q1y - xy) + y1 * (n1x * tz - n1z * tx)
+    g1z = x1 * (w * q1z - xz) + y1 * (n1y * tx - n1x * ty)
+    g2x = x2 * (xx - w * q2x) + y2 * (n2z * ty - n2y * tz)
+    g2y = x2 * (xy - w * q2y) + y2 * (n2x * tz - n2z * tx)
+    g2z = x2 * (xz - w * q2z) + y2 * (n2y * tx - n2x * ty)
+    h1x, h1y, h1z = p1y * g1z - p1z * g1y, p1z * g1x - p1x * g1z, p1x * g1y - p1y * g1x
+    h2x, h2y, h2z = p2y * g2z - p2z * g2y, p2z * g2x - p2x * g2z, p2x * g2y - p2y * g2x
+    # one buffer for the array (numpy's fromiter costs more per call)
+    return _ndarray((3, 6), _F, bytearray(_S18.pack(
+        fx - g1x - g2x, fy - g1y - g2y, fz - g1z - g2z,
+        mx - h1x - h2x, my - h1y - h2y, mz - h1z - h2z,
+        g1x, g1y, g1z, h1x, h1y, h1z, g2x, g2y, g2z, h2x, h2y, h2z)))
 
 
 # -- batch forms: the same arithmetic as operator() and apply(), every result written

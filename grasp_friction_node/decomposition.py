@@ -32,6 +32,9 @@ SINGULARITY_TOLERANCE = 1e-6
 
 #: Batches are processed in chunks of this many grasps, so temporaries stay in cache.
 _CHUNK = 4096
+#: The chunk of the one-shot :func:`decompose` (it keeps nothing; fewer numpy calls pay
+#: more than the cache it loses: 15-16 ms against 16-19 ms per 100 000 at 4096).
+_ONESHOT_CHUNK = 8192
 
 _TOL2 = SINGULARITY_TOLERANCE * SINGULARITY_TOLERANCE
 #: The fast certificate of :func:`_kernel.operator` passes only with this much to
@@ -101,6 +104,18 @@ def _unit_normals_array(n):
     n = n / np.abs(n).max(axis=1)[:, None]
     n /= np.sqrt((n * n).sum(axis=1))[:, None]
     return n.reshape(9, -1)
+
+
+def _batch_wrench(w, name, shape):
+    """Check a batch's wrench array ``w``; return it as ``(B, 6)`` (maybe a broadcast view)."""
+    try:
+        w = np.broadcast_to(w, shape + (6,))
+    except ValueError:
+        raise GraspError(f'Expected `{name}` to have shape (6,) or {shape + (6,)}, '
+                         f'got {w.shape}.') from None
+    if not (math.isfinite(w.sum()) or np.isfinite(w).all()):    # the sum may overflow
+        raise GraspError(f'`{name}` must be finite.')
+    return w.reshape(-1, 6)
 
 
 def _regular(rhs, nT2, Q, N2):
@@ -420,14 +435,7 @@ class Grasp:
             if not math.isfinite(sum(wl)):                # rare: find the culprit
                 _check_finite_list(wl, name, (6,))
             return wl
-        try:
-            w = np.broadcast_to(w, self._shape + (6,))
-        except ValueError:
-            raise GraspError(f'Expected `{name}` to have shape (6,) or {self._shape + (6,)}, '
-                             f'got {w.shape}.') from None
-        if not (math.isfinite(w.sum()) or np.isfinite(w).all()):    # the sum may overflow
-            raise GraspError(f'`{name}` must be finite.')
-        return w.reshape(-1, 6)                # (B, 6), maybe a broadcast view
+        return _batch_wrench(w, name, self._shape)
 
     def _apply(self, *Ws):
         """
@@ -729,3 +737,87 @@ class Grasp:
         if not self._shape:
             return f'Grasp(margin={self.margin:.3g})'
         return f'Grasp(shape={self._shape}, ok={int((self.status == 0).sum())})'
+
+
+def decompose(points, normals, wrench):
+    """
+    Split ``wrench`` into its three friction parts on a new grasp, in one call.
+
+    The same as ``Grasp(points, normals).decompose(wrench)`` (the same answers, the same
+    errors), faster where no :class:`Grasp` is kept: one grasp runs the construction and
+    eq. (11) fused in one Python frame; a batch runs chunk by chunk without storing its
+    screws. Keep a :class:`Grasp` to decompose several wrenches on the same contacts, or
+    to read its screws, margin or per-member status.
+
+    Parameters
+    ----------
+    points : array-like, shape (3, 3) or (..., 3, 3)
+        Contact points ``p_i`` [m], one row per finger.
+    normals : array-like, same shape
+        Inward surface normals ``n_i`` (any non-zero length).
+    wrench : array-like, shape (6,) or (..., 6)
+        ``(f; m)`` [N, N·m], moment about the frame origin; broadcast over the batch.
+
+    Returns
+    -------
+    parts : ndarray, shape (..., 3, 6)
+        ``F_i``, summing to ``wrench``; NaN rows for batch members whose grasp is not OK.
+
+    Raises
+    ------
+    GraspError, SingularGraspError
+        As :class:`Grasp` and :meth:`Grasp.decompose` (a single grasp only, for the grasp
+        itself).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> a = np.radians([0, 120, 240])
+    >>> p = np.stack([np.cos(a), np.sin(a), 0 * a], axis=1)
+    >>> decompose(p, -p, [0, 0, -10, 0, 0, 0])[:, 2].round(6)
+    array([-3.333333, -3.333333, -3.333333])
+
+    """
+    return _kernel.decompose(points, normals, wrench)
+
+
+def _general(points, normals, wrench):
+    """:func:`decompose` for anything but one plain regular grasp (see :mod:`._kernel`)."""
+    pts = _as_array(points, 'points', _SHAPE33)
+    nrm = _as_array(normals, 'normals', _SHAPE33)
+    if pts.ndim == 2 or pts.shape != nrm.shape:
+        return Grasp(pts, nrm).decompose(wrench)    # one grasp, or the error it raises
+    shape = pts.shape[:-2]
+    w = _as_array(wrench, 'wrench', _SHAPE6)
+    W = _batch_wrench(w, 'wrench', shape)
+    P, N = pts.reshape(-1, 9), nrm.reshape(-1, 9)
+    B = P.shape[0]
+    C = max(1, min(B, _ONESHOT_CHUNK))
+    out = np.empty((B, 18))
+    S, T = _block((_kernel.OPERATOR_ROWS, C)), _block((_kernel.APPLY_ROWS, C))
+    buf, pn = _block((18, C)), _block((24, C))
+    slow = []
+    with np.errstate(all='ignore'):
+        for lo in range(0, B, C):
+            m = min(C, B - lo)
+            p, n, wc = pn[0:9, :m], pn[9:18, :m], pn[18:24, :m]
+            np.copyto(p, P[lo:lo + m].T)
+            np.copyto(n, N[lo:lo + m].T)
+            np.copyto(wc, W[lo:lo + m].T)
+            op, *checks = _operator_into(p, n, S[:, :m], True)
+            idx = np.flatnonzero(~_regular(*checks))
+            if idx.size:
+                slow.append(lo + idx)
+            _apply_into(op, wc, buf[:, :m], T[:, :m])
+            out[lo:lo + m] = buf[:, :m].T
+    _release(S, T, buf, pn)
+    if slow:
+        # members the fast certificate cannot pass: the exact checks (NaN if not OK)
+        idx = np.concatenate(slow)
+        out[idx] = Grasp(P[idx].reshape(-1, 3, 3), N[idx].reshape(-1, 3, 3)).decompose(
+            W[idx]).reshape(-1, 18)
+    return out.reshape(shape + (3, 6))
+
+
+_kernel.general = _general
+_kernel._KTOL2, _kernel._K9TOL2 = _KTOL2, _K9TOL2

@@ -95,8 +95,8 @@ def test_margin_is_linear_in_the_distance_of_p_to_the_contact_plane():
     np.testing.assert_allclose(m[2] / m[0], 4, rtol=1e-2)
 
 
-def test_just_inside_and_just_outside_the_threshold():
-    # margin ~ c h near h = 0: find h with margin = tolerance by bisection, then step off
+def threshold_h():
+    """Find the ``h`` of :func:`_tilted` where the margin crosses the tolerance."""
     def regular(h):
         try:
             Grasp(*_tilted(h))
@@ -108,6 +108,12 @@ def test_just_inside_and_just_outside_the_threshold():
     for _ in range(100):
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if regular(mid) else (mid, hi)
+    return hi
+
+
+def test_just_inside_and_just_outside_the_threshold():
+    # margin ~ c h near h = 0: find h with margin = tolerance, then step off
+    hi = threshold_h()
     inside, outside = hi * 1.01, hi * 0.99
     assert Grasp(*_tilted(inside)).margin >= SINGULARITY_TOLERANCE
     with pytest.raises(SingularGraspError, match=r'singularity margin 9\.\d+e-07 < 1e-06'):
