@@ -259,9 +259,9 @@ def apply(op, W):
 #: (anything but one plain regular grasp: batches, other input types, errors), and the
 #: thresholds of the fast certificate.
 general = _KTOL2 = _K9TOL2 = None
-_F = np.dtype(float)
 _S18 = struct.Struct('18d')
-_ndarray = np.ndarray
+_SHAPE36 = (3, 6)
+_empty = np.empty
 _isfinite = math.isfinite
 
 
@@ -327,11 +327,12 @@ def decompose(points, normals, wrench):
     g2z = x2 * (xz - w * q2z) + y2 * (n2y * tx - n2x * ty)
     h1x, h1y, h1z = p1y * g1z - p1z * g1y, p1z * g1x - p1x * g1z, p1x * g1y - p1y * g1x
     h2x, h2y, h2z = p2y * g2z - p2z * g2y, p2z * g2x - p2x * g2z, p2x * g2y - p2y * g2x
-    # one buffer for the array (numpy's fromiter costs more per call)
-    return _ndarray((3, 6), _F, bytearray(_S18.pack(
-        fx - g1x - g2x, fy - g1y - g2y, fz - g1z - g2z,
-        mx - h1x - h2x, my - h1y - h2y, mz - h1z - h2z,
-        g1x, g1y, g1z, h1x, h1y, h1z, g2x, g2y, g2z, h2x, h2y, h2z)))
+    # packed straight into the new array's buffer (np.fromiter costs twice as much)
+    out = _empty(_SHAPE36)
+    _S18.pack_into(out, 0, fx - g1x - g2x, fy - g1y - g2y, fz - g1z - g2z,
+                   mx - h1x - h2x, my - h1y - h2y, mz - h1z - h2z,
+                   g1x, g1y, g1z, h1x, h1y, h1z, g2x, g2y, g2z, h2x, h2y, h2z)
+    return out
 
 
 # -- batch forms: the same arithmetic as operator() and apply(), every result written

@@ -24,6 +24,7 @@ The executable spins the node in rclpy's ``EventsExecutor`` by default
 """
 
 import argparse
+import faulthandler
 import gc
 import inspect
 from pathlib import Path
@@ -552,6 +553,8 @@ def parse_options(args=None):
 def main(args=None):
     """Run the node until shutdown (Ctrl-C / SIGTERM); return the exit code."""
     options = parse_options(args)
+    # a crash in the middleware (C++) prints the Python stack it happened under
+    faulthandler.enable()
     rclpy.init(args=args)
     node = executor = None
     try:
