@@ -53,6 +53,7 @@ Definitions (see ``docs/grip.md`` for the reasoning):
 
 from dataclasses import dataclass, field
 import math
+import struct
 
 import numpy as np
 
@@ -786,6 +787,9 @@ def _solve_main(cones, objective, warm, start=None):
     return x, pat, its
 
 
+_PACK27 = struct.Struct('27d').pack_into
+
+
 def _finish_single(grasp, prep, g, G, N, mu, status, best, required, its, objective,
                    warm, f=None):
     """Assemble the result of one grasp (friction, wrenches, margins) in Python floats."""
@@ -815,12 +819,13 @@ def _finish_single(grasp, prep, g, G, N, mu, status, best, required, its, object
             use[i] = fn[i] / cap[i]
         elif fn[i] > 0.0:
             use[i] = math.inf
-    # one array for all the numbers (one numpy call), the fields are views of it
-    a = np.array([n0, n1, n2,
-                  x0, y0, z0, q0 * z0 - r0 * y0, r0 * x0 - p0 * z0, p0 * y0 - q0 * x0,
-                  x1, y1, z1, q1 * z1 - r1 * y1, r1 * x1 - p1 * z1, p1 * y1 - q1 * x1,
-                  x2, y2, z2, q2 * z2 - r2 * y2, r2 * x2 - p2 * z2, p2 * y2 - q2 * x2,
-                  1.0 - use[0], 1.0 - use[1], 1.0 - use[2], use[0], use[1], use[2]])
+    # one array for all the numbers, packed into its buffer; the fields are views of it
+    a = np.empty(27)
+    _PACK27(a, 0, n0, n1, n2,
+            x0, y0, z0, q0 * z0 - r0 * y0, r0 * x0 - p0 * z0, p0 * y0 - q0 * x0,
+            x1, y1, z1, q1 * z1 - r1 * y1, r1 * x1 - p1 * z1, p1 * y1 - q1 * x1,
+            x2, y2, z2, q2 * z2 - r2 * y2, r2 * x2 - p2 * z2, p2 * y2 - q2 * x2,
+            1.0 - use[0], 1.0 - use[1], 1.0 - use[2], use[0], use[1], use[2])
     return _result(a[0:3], a[3:21].reshape(3, 6), status, a[21:24], a[24:27], bool(best),
                    int(its), objective, warm, required)
 
