@@ -271,9 +271,10 @@ def decompose(points, normals, wrench):
 
     For one grasp given as float arrays (the planner's call on a new grasp) the
     construction and eq. (11) run in one Python frame, :func:`operator` and :func:`apply`
-    fused, with the same certificate; everything else (a batch, other types, a grasp the
-    certificate cannot pass, bad input) goes to :data:`general`, which gives the same
-    answer or raises the same errors. See :func:`grasp_friction_node.decompose`.
+    fused, with the same certificate (the same answer to rounding, ~1e-15 relative);
+    everything else (a batch, other types, a grasp the certificate cannot pass, bad input)
+    goes to :data:`general`, which gives the Grasp path's answer or raises its errors. See
+    :func:`grasp_friction_node.decompose`.
     """
     # (operator()'s first lines again: a call passing its ~25 values would cost an eighth
     # of the whole, and this is the path that must beat a 6x6 solve three times over)
@@ -305,8 +306,8 @@ def decompose(points, normals, wrench):
                               + SEVEN_THIRDS * Q * N2) < D * D
               and nT2 > _K9TOL2 * Q * Q and 1e-100 < N2 < 1e100
               and _isfinite(fx + fy + fz + mx + my + mz))
-    except (AttributeError, TypeError, ValueError):
-        ok = False          # not one (3, 3), (3, 3), (6,) grasp of numbers
+    except Exception:       # noqa: B902 (not one plain grasp of numbers: the general
+        ok = False          # path decides, and raises the Grasp path's error)
     if not ok:
         return general(points, normals, wrench)
     # apply() with the operator's rows inline: X(p_1), [X|Sigma_i] and [X|S_i] over D

@@ -235,8 +235,8 @@ def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
     zl, sl : lists of components
         Multipliers and slacks of the linear rows.
     err : component
-        Relative KKT error reached (``inf`` where the iteration broke down, e.g. on an
-        infeasible member).
+        Relative KKT error of the returned iterate (``inf`` where the iteration broke
+        down, e.g. on an infeasible member).
     iterations : int or int array
 
     Notes
@@ -319,9 +319,15 @@ def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
                 done[idx[~ok]] = True
             state = _scatter(full, idx, cur)
             err = _residuals(prob, *state, ops)[4]
-            last = err < berr          # the last step's result is the best
+            # A member returns its last iterate, except one whose last step improved on
+            # its best: that one returns the iterate before it (its best until then), which
+            # is what a straggler stopped at the iteration cap goes on from. Returning the
+            # last iterate there too measured worse on the oracle's ratio problems (two
+            # failed thresholds, a batch that crawled for 60 steps on an antipodal pair).
+            # The error returned is the returned iterate's.
+            last = err < berr
             _scatter_into(best, np.nonzero(~last)[0], _take_state(state, ~last))
-            return (*_unpack(best), np.where(last, err, berr), iters)
+            return (*_unpack(best), np.where(last, berr, err), iters)
         iters = 0
         best, berr, since = state, math.inf, 0
         for _ in range(max_iter + 1):
@@ -1456,9 +1462,9 @@ def _simplex_coords(y, ops):
     return (c0, c1, E), (x0, x1)
 
 
-def _ratio_problem(cones, rho, d, zero, ops, coords):
+def _ratio_problem(cones, rho, d, zero, ops, coords, s_ref=1.0, r_ref=1.0):
     """
-    Phase-one problem of the ratio iteration in ``x = (x_0, x_1, s, t)``.
+    Phase-one problem of the ratio iteration in ``x = (x_0, x_1, sigma, tau)``.
 
     The forces are ``N = y / s`` with ``y`` on the simplex (two free coordinates, see
     :func:`_simplex_coords`) and ``s = 1 / sum(N) >= 0``: every ratio is homogeneous of
@@ -1467,35 +1473,40 @@ def _ratio_problem(cones, rho, d, zero, ops, coords):
         min t   s.t.  |s g_i + G_i y| <= rho w_i y_i + t d_i,
                       s lo_i <= y_i,  y_i <= s hi_i (finite hi_i), s >= 0.
 
-    The domain is compact, and ``s = 0`` is the limit of an unbounded squeeze, where the
-    ratios are those of the internal forces alone: no cap is needed, and an infimum
-    approached only as the forces grow is found exactly (at ``s = 0``).
+    ``y`` is compact, and ``s = 0`` is the limit of an unbounded squeeze, where the ratios
+    are those of the internal forces alone: no cap is needed, and an infimum approached
+    only as the forces grow is found exactly (at ``s = 0``). ``s = s_ref sigma`` and
+    ``t = r_ref tau`` with every cone divided by ``r_ref``: with ``s_ref = max(s, 1)`` and
+    ``r_ref = max(rho, 1)`` the data stay of order one where the forces are small against
+    the load (``s`` large) and the ratio is large.
 
     """
     c0, c1, k = coords
+    ir = 1.0 / r_ref
     a, al, B, be = [], [], [], []
     for i in range(3):
-        rw = rho * cones.w[i]
+        rw = rho * cones.w[i] * ir
         a.append([rw * c0[i] + zero, rw * c1[i] + zero, zero, zero + d[i]])
         al.append(rw * k[i] + zero)
         rows, consts = [], []
         for r in range(2):
             G = cones.G[i][r]
-            rows.append([G[0] * c0[0] + G[1] * c0[1] + G[2] * c0[2] + zero,
-                         G[0] * c1[0] + G[1] * c1[1] + G[2] * c1[2] + zero,
-                         zero + cones.g[i][r], zero])
-            consts.append(G[0] * k[0] + G[1] * k[1] + G[2] * k[2] + zero)
+            rows.append([(G[0] * c0[0] + G[1] * c0[1] + G[2] * c0[2]) * ir + zero,
+                         (G[0] * c1[0] + G[1] * c1[1] + G[2] * c1[2]) * ir + zero,
+                         cones.g[i][r] * s_ref * ir + zero, zero])
+            consts.append((G[0] * k[0] + G[1] * k[1] + G[2] * k[2]) * ir + zero)
         B.append(rows)
         be.append(consts)
     D, de = [], []
     for i in range(3):
-        D.append([c0[i] + zero, c1[i] + zero, zero - cones.lo[i], zero])
+        D.append([c0[i] + zero, c1[i] + zero, zero - cones.lo[i] * s_ref, zero])
         de.append(k[i] + zero)
         # y_i <= s hi_i, or s >= 0 where there is no upper limit
         hi = cones.hi[i]
         fin = ops.isfinite(hi)
         v = ops.where(fin, 1.0, 0.0)
-        D.append([-v * c0[i] + zero, -v * c1[i] + zero, ops.where(fin, hi, 1.0) + zero, zero])
+        D.append([-v * c0[i] + zero, -v * c1[i] + zero, ops.where(fin, hi * s_ref, 1.0) + zero,
+                  zero])
         de.append(-v * k[i] + zero)
     return ConicProblem([0.0, 0.0, 0.0, 1.0], a, al, B, be, D, de)
 
@@ -1569,9 +1580,9 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60):
     N : list of 3 components
         A minimiser.
     finite : bool or bool array
-        ``False`` where the minimiser is beyond ``CAP / 10`` (``N`` may be inf there): the
-        infimum is approached as the squeeze grows without bound. ``rho`` is exact then
-        too: it is found at ``s = 0`` (see below).
+        ``False`` where a force with no upper limit is beyond ``CAP / 10`` at the minimiser
+        (``N`` is inf there): the infimum is approached as the squeeze grows without bound.
+        ``rho`` is exact then too: it is found at ``s = 0`` (see below).
     pattern : tuple or None
         (Scalar mode) certified active set of ``x = (N, rho)``, for a warm start.
     iterations : int or int array
@@ -1609,7 +1620,8 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60):
             return _ratio_out(x1[3], x1[:3], True, pat, its, ys)
     zero = 0.0 * (cones.g[0][0] + cones.w[0])
     N = start_point(cones, SUM, ops)
-    N = [ops.maximum(v, 1e-3) for v in N]
+    N = [ops.minimum(ops.maximum(v, ops.minimum(1e-3 + zero, hi)), hi)
+         for v, hi in zip(N, cones.hi)]
     if warm is not None and not batch:
         # the previous solution, where its worst ratio is better than the cold start's
         Nw = [min(max(v, cones.lo[i]), cones.hi[i]) for i, v in enumerate(x_warm[:3])]
@@ -1677,19 +1689,18 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60):
                 y, s, rho = yn, sn, rnew
                 # the active set is usually clear long before the ratio converges: a
                 # certified Newton polish ends the iteration (a KKT point is the minimum)
-                if s * (0.1 * CAP) > max(y):        # not an unbounded squeeze
+                if not _unbounded(cones, y, s, ops):
                     N = [v / s for v in y]
                     pattern, xr = _polish_ratio(cones, N, rho, state)
                     if pattern is not None and _plausible(cones, xr, N):
                         return _ratio_out(xr[3], xr[:3], True, pattern, its, ys)
             if not rough and not gain > RATIO_GAIN * max(rho, 1e-12):
                 break
-    # the minimiser is at (or beyond a tenth of) the cap: an unbounded squeeze
-    big = ops.maximum(ops.maximum(y[0], y[1]), y[2])
-    finite = s * (0.1 * CAP) > big
+    finite = ~_unbounded(cones, y, s, ops) if batch else not _unbounded(cones, y, s, ops)
     with np.errstate(all='ignore'):
         if batch:
-            N = [np.clip(v / s, lo, hi) for v, lo, hi in zip(y, cones.lo, cones.hi)]
+            N = [np.where(finite, np.clip(v / s, lo, hi), np.inf)
+                 for v, lo, hi in zip(y, cones.lo, cones.hi)]
         else:
             N = [min(max(v / s, lo), hi) if finite else math.inf
                  for v, lo, hi in zip(y, cones.lo, cones.hi)]
@@ -1700,6 +1711,16 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60):
                     ops.maximum(ops.maximum(q[0], q[1]), q[2]))
     # every improving step was polished already: nothing certified
     return (rho, N, finite, None, its) + (((y, s),) if ys else ())
+
+
+def _unbounded(cones, y, s, ops):
+    """Whether a force with no upper limit is beyond ``CAP / 10`` at ``N = y / s``."""
+    out = False
+    for i in range(3):
+        hit = (cones.hi[i] > CAP) & (y[i] >= (0.1 * CAP) * s) if ops.batch else (
+            cones.hi[i] > CAP and y[i] >= (0.1 * CAP) * s)
+        out = (out | hit) if ops.batch else (out or hit)
+    return out
 
 
 def _ratio_out(rho, N, finite, pattern, its, ys):
@@ -1750,7 +1771,7 @@ def _finish_members(cones, act, y, s, rho, its):
         yj = [float(y[i][j]) for i in range(3)]
         if not math.isfinite(rj):
             continue
-        if sj * (0.1 * CAP) > max(yj):
+        if not _unbounded(cj, yj, sj, SCALAR):
             Nj = [v / sj for v in yj]
             out = min_max_ratio(cj, SCALAR, warm=(active_at(cj, Nj, rj), Nj + [rj]), ys=True)
         else:                   # an unbounded squeeze: nothing to polish
@@ -1778,24 +1799,27 @@ def _dinkelbach_step(cones, y, s, rho, ops, tol=1e-11, plain=False):
     dmax = ops.maximum(ops.maximum(den[0], den[1]), den[2])
     d = [ops.where(plain, dmax, ops.maximum(v, 1e-6 * dmax)) for v in den]
     coords, (x0, x1) = _simplex_coords(y, ops)
-    prob = _ratio_problem(cones, rho, d, zero, ops, coords)
+    s_ref = ops.maximum(s, 1.0)
+    prob = _ratio_problem(cones, rho, d, zero, ops, coords, s_ref, ops.maximum(rho, 1.0))
     # (a batch step waits for its slowest member: a few stragglers stop early, at their
     # best iterate, which is an improving point all the same)
-    x, Z, Zl, Sl, err, it = ipm(prob, [x0 + zero, x1 + zero, s + zero, zero], ops, tol=tol,
-                                max_iter=BATCH_RATIO_ITER if ops.batch else 40)
+    x, Z, Zl, Sl, err, it = ipm(prob, [x0 + zero, x1 + zero, s / s_ref + zero, zero], ops,
+                                tol=tol, max_iter=BATCH_RATIO_ITER if ops.batch else 40)
     c0, c1, k = coords
     yn = [ops.maximum(c0[i] * x[0] + c1[i] * x[1] + k[i], 0.0) for i in range(3)]
-    sn = ops.maximum(x[2], 0.0)
+    sn = ops.maximum(x[2], 0.0) * s_ref
     q = ratios_ys(cones, yn, sn, ops)
     rnew = ops.maximum(ops.maximum(q[0], q[1]), q[2])
     # the new point must lie in the box
-    for i in range(3):
-        tol_i = 1e-12 * (sn * (1.0 + ops.abs(cones.lo[i])) + 1e-300)
-        inside = yn[i] >= sn * cones.lo[i] - tol_i
-        hi = cones.hi[i]
-        inside = (inside & ((hi == math.inf) | (yn[i] <= sn * hi * (1.0 + 1e-12)))) \
-            if ops.batch else (inside and (hi == math.inf or yn[i] <= sn * hi * (1.0 + 1e-12)))
-        rnew = ops.where(inside, rnew, math.inf)
+    with ops.quiet():
+        for i in range(3):
+            tol_i = 1e-12 * (sn * (1.0 + ops.abs(cones.lo[i])) + 1e-300)
+            inside = yn[i] >= sn * cones.lo[i] - tol_i
+            hi = cones.hi[i]
+            inside = (inside & ((hi == math.inf) | (yn[i] <= sn * hi * (1.0 + 1e-12)))) \
+                if ops.batch else (inside and (hi == math.inf
+                                               or yn[i] <= sn * hi * (1.0 + 1e-12)))
+            rnew = ops.where(inside, rnew, math.inf)
     if ops.batch:
         rnew = np.where(np.isfinite(err), rnew, np.inf)
     return yn, sn, rnew, it, (prob, x, Z, Zl, Sl)

@@ -743,11 +743,11 @@ def decompose(points, normals, wrench):
     """
     Split ``wrench`` into its three friction parts on a new grasp, in one call.
 
-    The same as ``Grasp(points, normals).decompose(wrench)`` (the same answers, the same
-    errors), faster where no :class:`Grasp` is kept: one grasp runs the construction and
-    eq. (11) fused in one Python frame; a batch runs chunk by chunk without storing its
-    screws. Keep a :class:`Grasp` to decompose several wrenches on the same contacts, or
-    to read its screws, margin or per-member status.
+    The same as ``Grasp(points, normals).decompose(wrench)`` (the same answers, to rounding
+    for one grasp; the same errors), faster where no :class:`Grasp` is kept: one grasp
+    runs the construction and eq. (11) fused in one Python frame; a batch runs chunk by
+    chunk without storing its screws. Keep a :class:`Grasp` to decompose several wrenches
+    on the same contacts, or to read its screws, margin or per-member status.
 
     Parameters
     ----------

@@ -719,3 +719,55 @@ def test_batched_ratio_tail_one_by_one(monkeypatch):
     assert (s0 == 'infeasible').all() and (s1 == s0).all()
     np.testing.assert_allclose(u1, u0, rtol=1e-8)
     np.testing.assert_allclose(q1, q0, rtol=1e-8)
+
+
+def _ratio_cones(hi, rng=None):
+    """Cones of the min-max ratio problem (scaled units) with the upper limits ``hi``."""
+    from grasp_friction_node import _socp
+    if rng is None:             # no interaction: each ratio |g_i| / N_i falls with N_i
+        g = [[1.0, 0.0], [0.0, 1.0], [-1.0, -1.0]]
+        G = [[[0.0] * 3, [0.0] * 3] for _ in range(3)]
+    else:
+        g = [rng.normal(size=2).tolist() for _ in range(3)]
+        G = [(0.4 * rng.normal(size=(2, 3))).tolist() for _ in range(3)]
+    return _socp.Cones(g, G, [1.0] * 3, [0.0] * 3, list(hi))
+
+
+@pytest.mark.parametrize('hi', [2e5, 5e5])
+def test_best_effort_at_large_finite_limits_is_finite(hi):
+    """Forces at a finite limit far above the load's scale are no unbounded squeeze."""
+    from grasp_friction_node import _socp
+    r = _socp.min_max_ratio(_ratio_cones([hi] * 3), _socp.SCALAR)
+    assert r[2] and max(r[1]) == pytest.approx(hi, rel=1e-9)
+    assert r[0] == pytest.approx(math.sqrt(2.0) / hi, rel=1e-9)   # finger 3 at its limit
+    c = _ratio_cones([hi] * 3)
+    arr = lambda v: np.full(40, v)      # noqa: E731
+    cb = _socp.Cones([[arr(a) for a in gi] for gi in c.g],
+                     [[[arr(a) for a in r] for r in Gi] for Gi in c.G],
+                     [arr(v) for v in c.w], [arr(v) for v in c.lo], [arr(v) for v in c.hi])
+    rb = _socp.min_max_ratio(cb, _socp.BATCH)
+    assert rb[2].all() and np.allclose(rb[0], math.sqrt(2.0) / hi, rtol=1e-9)
+
+
+def test_best_effort_with_a_limit_below_the_start():
+    """
+    Check a finger limited below the iteration's start (1e-3 scaled): the start is clipped.
+
+    The start used to stay outside the box, where no step could improve on it: the ratio
+    came out up to 3.6 times too large. Limits this far below the load's scale leave the
+    answer uncertified, good to ~1e-5 relative (docs/grip.md).
+    """
+    from grasp_friction_node import _socp
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        c = _ratio_cones([2e-4, 5e-4, math.inf], rng)
+        rho, N, finite = _socp.min_max_ratio(c, _socp.SCALAR)[:3]
+        assert finite and all(lo <= n <= h for n, lo, h in zip(N, c.lo, c.hi))
+        # no point of a grid over the box is better
+        best = math.inf
+        for a in np.linspace(0, 1, 9)[1:]:
+            for b in np.linspace(0, 1, 9)[1:]:
+                for t in np.geomspace(1e-3, 1e3, 13):
+                    q = _socp.ratios(c, [a * c.hi[0], b * c.hi[1], t], _socp.SCALAR)
+                    best = min(best, max(q))
+        assert rho <= best * (1 + 1e-5)
