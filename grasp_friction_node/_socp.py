@@ -1568,7 +1568,8 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60):
     warm : (pattern, x) or None
         Active set and ``x = (N, rho)`` of a previous solution (scalar mode).
     start : (y, s) or None
-        Start of the iteration in its own variables (scalar mode; see Notes).
+        Start of the iteration in its own variables (see Notes); in a batch, members
+        whose start is not finite with ``s > 0`` take the default one.
     ys : bool
         Also return the last ``(y, s)``.
     max_outer : int
@@ -1630,8 +1631,14 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60):
     tot = N[0] + N[1] + N[2]
     y = [v / tot for v in N]
     s = 1.0 / tot + zero
-    if start is not None:
+    if start is not None and not batch:
         y, s = list(start[0]), start[1]
+    elif start is not None:         # members with a start (finite, s > 0) take it
+        use = np.isfinite(start[1]) & (start[1] > 0.0)
+        for i in range(3):
+            use &= np.isfinite(start[0][i])
+        y = [np.where(use, a, b) for a, b in zip(start[0], y)]
+        s = np.where(use, start[1], s)
     q = ratios_ys(cones, y, s, ops)
     rho = ops.maximum(ops.maximum(q[0], q[1]), q[2])
     rho = ops.where(rho < 1e30, rho, 1e30)

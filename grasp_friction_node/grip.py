@@ -971,7 +971,9 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
             out = required.copy()
             ones = np.ones(work.size)
             with np.errstate(all='ignore'):
-                rho1 = _batch_ratio(cones, [ones, ones, ones], objective)[0]
+                # from this load's own answer, as for one grasp (its fingers at the
+                # worst ratio are the likely set); members without one start cold
+                rho1 = _batch_ratio(cones, [ones, ones, ones], objective, start=Nw)[0]
             out[work] = np.where(rho1 > _ZERO_MU, rho1, 0.0)
             return out.reshape(shape)
         required_out = _Lazy(compute)
@@ -1056,13 +1058,19 @@ def _cones_hold_batch(cones, x, tol=_CONE_TOL):
     return ok
 
 
-def _batch_ratio(cones, w, objective):
+def _batch_ratio(cones, w, objective, start=None):
+    """Batched min-max ratio with weights ``w``; ``start``: forces ``(B, 3)`` to begin from."""
     c = _socp.Cones(cones.g, cones.G, list(w), cones.lo, cones.hi)
     if objective == 'equal':
         rho, t = _socp.min_max_ratio_1d(c, _socp.BATCH)
         fin = np.isfinite(t)
         return rho, np.stack([t, t, t], axis=-1), fin, np.zeros(np.shape(rho), int)
-    rho, N, fin, _, its = _socp.min_max_ratio(c, _socp.BATCH)
+    ys = None
+    if start is not None:
+        with np.errstate(all='ignore'):
+            tot = start.sum(axis=-1)
+            ys = ([start[:, i] / tot for i in range(3)], 1.0 / tot)
+    rho, N, fin, _, its = _socp.min_max_ratio(c, _socp.BATCH, start=ys)
     return rho, np.stack(N, axis=-1), fin, its
 
 
