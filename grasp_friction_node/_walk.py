@@ -445,13 +445,30 @@ def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walking
             m22 = a0 * b1 - a1 * b0
             idet = 1.0 / (a0 * m00 + a1 * m01 + a2 * m02)
             size = max(unit, abs(n0), abs(n1), abs(n2))
-            if it > 1 and max(abs(ea), abs(eb), abs(ec)) <= 1e-3 * tol * size:
+            err = max(abs(ea), abs(eb), abs(ec))
+            if it > 1 and err <= 1e-3 * tol * size:
                 break       # converged: the rows, multipliers and residuals are current
             if it > max_iter:
                 return None
             d0 = (m00 * ea + m10 * eb + m20 * ec) * idet
             d1 = (m01 * ea + m11 * eb + m21 * ec) * idet
             d2 = (m02 * ea + m12 * eb + m22 * ec) * idet
+            if it > 1 and not walking and err <= 1e-1 * tol * size:
+                # the point already passes the certificate's 1e-9 (faces to 1e-10): the
+                # next step is the last one, taken without another evaluation (quadratic
+                # convergence leaves ~(1e-10)^2). f is affine in N, so it follows exactly.
+                # (An edge converges in its stationarity last; there it saves nothing.)
+                n0 -= d0
+                n1 -= d1
+                n2 -= d2
+                f0 -= A0 * d0 + A1 * d1 + A2 * d2
+                f1 -= A3 * d0 + A4 * d1 + A5 * d2
+                f2 -= B0 * d0 + B1 * d1 + B2 * d2
+                f3 -= B3 * d0 + B4 * d1 + B5 * d2
+                f4 -= C0 * d0 + C1 * d1 + C2 * d2
+                f5 -= C3 * d0 + C4 * d1 + C5 * d2
+                it += 1
+                break
             if cap is not None:
                 dm = max(abs(d0), abs(d1), abs(d2))
                 if dm > cap * size:
