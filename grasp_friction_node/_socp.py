@@ -1724,8 +1724,8 @@ def _unbounded(cones, y, s, ops):
     """Whether a force with no upper limit is beyond ``CAP / 10`` at ``N = y / s``."""
     out = False
     for i in range(3):
-        hit = (cones.hi[i] > CAP) & (y[i] >= (0.1 * CAP) * s) if ops.batch else (
-            cones.hi[i] > CAP and y[i] >= (0.1 * CAP) * s)
+        hit = ~np.isfinite(cones.hi[i]) & (y[i] >= (0.1 * CAP) * s) if ops.batch else (
+            not math.isfinite(cones.hi[i]) and y[i] >= (0.1 * CAP) * s)
         out = (out | hit) if ops.batch else (out or hit)
     return out
 
@@ -1794,7 +1794,7 @@ def _finish_members(cones, act, y, s, rho, its):
 
 def _below_cap(cones, x):
     """Whether no uncapped force of ``x`` is near :data:`CAP` (floats)."""
-    return not any(cones.hi[i] > CAP and x[i] >= 0.1 * CAP for i in range(3))
+    return not any(not math.isfinite(cones.hi[i]) and x[i] >= 0.1 * CAP for i in range(3))
 
 
 def _dinkelbach_step(cones, y, s, rho, ops, tol=1e-11, plain=False):

@@ -357,7 +357,11 @@ def min_normal_forces(grasp, load, mu, *, safety_factor=1.0, min_force=0.0,
         if warm_start is not None and (warm_start.shape != () or
                                        warm_start.objective != objective):
             warm_start = None
-        return _single(grasp, *args, objective, warm_start)
+        res = _single(grasp, *args, objective, warm_start)
+        if max(args[4]) < math.inf and not _within(res.normal_forces, args[4]):
+            # a limit treated as none (beyond CAP) is in the way after all: the true limits
+            res = _single(grasp, *args, objective, warm_start, clamp=False)
+        return res
     mu, s, lo, hi = _check(grasp, mu, safety_factor, min_force, max_force, objective,
                            warm_start)
     load = _check_load(grasp, load)
@@ -425,8 +429,14 @@ class _Prep:
                 a50 * l0 + a51 * l1 + a52 * l2 + a53 * l3 + a54 * l4 + a55 * l5]
 
 
-def _single(grasp, load, mu, s, lo, hi, objective, warm):
-    """One grasp; ``load``, ``mu``, ``lo``, ``hi`` are lists of floats."""
+def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
+    """
+    One grasp; ``load``, ``mu``, ``lo``, ``hi`` are lists of floats.
+
+    ``clamp``: a force limit beyond ``CAP`` times the load's friction scale counts as no
+    limit for the solvers (their scaling breaks down out there; such a limit used to make
+    a holdable load infeasible); the caller checks the answer against the true limits.
+    """
     prep = None
     if warm is not None and warm.grasp is grasp:
         prep = warm.prep if warm.prep is not None else _Prep(grasp)
@@ -464,6 +474,8 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm):
     gs = [v * sc for v in gf]
     los = [lo[0] * sc, lo[1] * sc, lo[2] * sc]
     his = [hi[0] * sc, hi[1] * sc, hi[2] * sc]
+    if clamp:
+        his = [v if v <= _socp.CAP else math.inf for v in his]
     # the 1 kHz path: warm start of 'sum' on the previous active set, unrolled
     if objective == 'sum' and warm is not None and warm.main is not None:
         pat, xw = warm.main
@@ -859,6 +871,12 @@ def _use(fnorm, cap):
 UNSOLVED = 'unsolved'
 
 
+def _within(N, hi):
+    """Whether the forces ``N`` ``(..., 3)`` are finite and within ``hi`` (per member)."""
+    N = np.asarray(N)
+    return np.isfinite(N).all(axis=-1) & (N <= np.asarray(hi) * (1.0 + 1e-9)).all(axis=-1)
+
+
 def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
     shape = grasp.shape
     g, G = _affine(grasp, load)
@@ -884,6 +902,7 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
     status[idle] = OPTIMAL
     required[idle] = 0.0
     work = np.nonzero(ok & (F0 > 0))[0]
+    one_by_one = np.zeros(B, bool)      # members the batch could not settle exactly
     if work.size:
         sc = 1.0 / F0[work]
         gs = g[work] * sc[:, None, None]
@@ -897,6 +916,7 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                                [h[:, i] for i in range(3)])
         los = lo[work] * sc[:, None]
         his = hi[work] * sc[:, None]
+        his = np.where(his > _socp.CAP, np.inf, his)    # as for one grasp (_single)
         cones = comps(gs, G[work], k, los, his)
         Nw = np.full((work.size, 3), np.nan)
         solved = np.zeros(work.size, bool)
@@ -939,7 +959,12 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                         st4.append(Nr[again].max(axis=-1))
                     x4, ok4, _, it = _batch_main(sub4, objective, None, start=st4)
                     its[work[rest[again]]] += it
+                    # the re-solve failed: the ratio's point is feasible, not least; those
+                    # go one by one below
+                    one_by_one[work[rest[again[~ok4]]]] = True
                     Nw[rest[again[ok4]]] = np.stack(x4[:3], axis=-1)[ok4]
+                # feasible but the least-bad point lies at an unbounded squeeze: one by one
+                one_by_one[work[rest[(rho < 1.0 - FEASIBILITY_TOLERANCE) & ~fin]]] = True
                 inf = ~feas
                 mr = mu[work[rest]]
                 common = mr.max(axis=-1) == mr.min(axis=-1)
@@ -966,6 +991,26 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
         N[work] = Nw * F0[work, None]
         status[work] = st
         best[work] = bw
+    # one by one, as one grasp (rare): members feasible by the ratio whose least forces
+    # the batch did not find, and members whose limit beyond CAP was treated as none and
+    # is in the way after all (with the true limits, as _single's caller does)
+    redo = {}
+    if work.size and settle:
+        clamped = (hi[work] > _socp.CAP * F0[work, None]) & np.isfinite(hi[work])
+        over = np.zeros(B, bool)
+        over[work[clamped.any(axis=1) & ~_within(N[work], hi[work])]] = True
+        for j in np.nonzero(one_by_one | over)[0].tolist():
+            member = type(grasp)(grasp.points.reshape(B, 3, 3)[j],
+                                 grasp.normals.reshape(B, 3, 3)[j])
+            ld = np.broadcast_to(load, shape + (6,)).reshape(B, 6)[j]
+            args = (member, ld.tolist(), mu[j].tolist(), s, lo[j].tolist(), hi[j].tolist(),
+                    objective, None)
+            r = _single(*args)
+            if not _within(r.normal_forces, hi[j]) and max(hi[j]) < math.inf:
+                r = _single(*args, clamp=False)
+            N[j], status[j], best[j] = r.normal_forces, r.status, r.best_effort
+            its[j] += r.iterations
+            redo[j] = r
     if work.size:
         def compute():
             out = required.copy()
@@ -975,6 +1020,8 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                 # worst ratio are the likely set); members without one start cold
                 rho1 = _batch_ratio(cones, [ones, ones, ones], objective, start=Nw)[0]
             out[work] = np.where(rho1 > _ZERO_MU, rho1, 0.0)
+            for j, r in redo.items():
+                out[j] = r.required_mu
             return out.reshape(shape)
         required_out = _Lazy(compute)
     else:

@@ -733,7 +733,7 @@ def _ratio_cones(hi, rng=None):
     return _socp.Cones(g, G, [1.0] * 3, [0.0] * 3, list(hi))
 
 
-@pytest.mark.parametrize('hi', [2e5, 5e5])
+@pytest.mark.parametrize('hi', [2e5, 5e5, 2e6])
 def test_best_effort_at_large_finite_limits_is_finite(hi):
     """Forces at a finite limit far above the load's scale are no unbounded squeeze."""
     from grasp_friction_node import _socp
@@ -771,3 +771,26 @@ def test_best_effort_with_a_limit_below_the_start():
                     q = _socp.ratios(c, [a * c.hi[0], b * c.hi[1], t], _socp.SCALAR)
                     best = min(best, max(q))
         assert rho <= best * (1 + 1e-5)
+
+
+@pytest.mark.parametrize('max_force', [math.inf, 3e6, 3e7, 1e9])
+def test_batch_equals_single_on_the_pinch_at_any_limit(max_force):
+    """
+    Check the antipodal-plus-one grasp in a batch and alone, with limits up to 1e8 x the load.
+
+    Its third finger idles at its apex, which the batch's solvers do not settle; the batch
+    used to report it infeasible (no limit), return a feasible but not least command at
+    the limit (3e6 N), and a limit beyond 1e6 times the load's scale made the single grasp
+    infeasible too. Now such members go one by one, and such a limit counts as none for
+    the solvers (the answer is checked against it).
+    """
+    g = antipodal_plus_one()
+    k = 0.2
+    one = min_normal_forces(g, WEIGHT, k, max_force=max_force)
+    assert one.status == 'optimal'
+    np.testing.assert_allclose(one.normal_forces, [5 / k, 5 / k, 0.0], atol=1e-8)
+    gb = Grasp(np.stack([g.points] * 3), np.stack([g.normals] * 3))
+    many = min_normal_forces(gb, WEIGHT, k, max_force=max_force)
+    assert list(many.status) == ['optimal'] * 3
+    np.testing.assert_allclose(many.normal_forces, [[5 / k, 5 / k, 0.0]] * 3, atol=1e-8)
+    np.testing.assert_allclose(many.required_mu, one.required_mu, atol=1e-9)
