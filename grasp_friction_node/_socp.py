@@ -205,8 +205,8 @@ def _chol_solve(L, b, n):
 
 
 #: The interior point stops a member whose error has not improved for this many
-#: iterations once it is below ``STALL_ERR``: rounding has taken over (it returns the best
-#: iterate, not the last).
+#: iterations once it is below ``STALL_ERR``: rounding has taken over. (One grasp then
+#: returns its best iterate; for what a batch member returns see the end of :func:`ipm`.)
 STALL, STALL_ERR = 3, 1e-9
 
 
@@ -320,11 +320,11 @@ def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
             state = _scatter(full, idx, cur)
             err = _residuals(prob, *state, ops)[4]
             # A member returns its last iterate, except one whose last step improved on
-            # its best: that one returns the iterate before it (its best until then), which
-            # is what a straggler stopped at the iteration cap goes on from. Returning the
-            # last iterate there too measured worse on the oracle's ratio problems (two
-            # failed thresholds, a batch that crawled for 60 steps on an antipodal pair).
-            # The error returned is the returned iterate's.
+            # its best: that one returns its best until then (so every member returns the
+            # worse of the two). Returning the better one, or always the last, measured
+            # worse on the oracle's ratio problems (two failed thresholds, a batch that
+            # crawled for 60 steps on an antipodal pair); why is not understood. The error
+            # returned is the returned iterate's.
             last = err < berr
             _scatter_into(best, np.nonzero(~last)[0], _take_state(state, ~last))
             return (*_unpack(best), np.where(last, berr, err), iters)
@@ -1808,8 +1808,8 @@ def _dinkelbach_step(cones, y, s, rho, ops, tol=1e-11, plain=False):
     coords, (x0, x1) = _simplex_coords(y, ops)
     s_ref = ops.maximum(s, 1.0)
     prob = _ratio_problem(cones, rho, d, zero, ops, coords, s_ref, ops.maximum(rho, 1.0))
-    # (a batch step waits for its slowest member: a few stragglers stop early, at their
-    # best iterate, which is an improving point all the same)
+    # (a batch step waits for its slowest member: a few stragglers stop at the iteration
+    # cap; their point is usually an improving one all the same)
     x, Z, Zl, Sl, err, it = ipm(prob, [x0 + zero, x1 + zero, s / s_ref + zero, zero], ops,
                                 tol=tol, max_iter=BATCH_RATIO_ITER if ops.batch else 40)
     c0, c1, k = coords
