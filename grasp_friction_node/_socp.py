@@ -1620,25 +1620,26 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60):
         if pat is not None and _plausible(cones, x1, x_warm):
             return _ratio_out(x1[3], x1[:3], True, pat, its, ys)
     zero = 0.0 * (cones.g[0][0] + cones.w[0])
-    N = start_point(cones, SUM, ops)
-    N = [ops.minimum(ops.maximum(v, ops.minimum(1e-3 + zero, hi)), hi)
-         for v, hi in zip(N, cones.hi)]
-    if warm is not None and not batch:
-        # the previous solution, where its worst ratio is better than the cold start's
-        Nw = [min(max(v, cones.lo[i]), cones.hi[i]) for i, v in enumerate(x_warm[:3])]
-        if max(ratios(cones, Nw, ops)) < max(ratios(cones, N, ops)) and min(Nw) > 0.0:
-            N = Nw
-    tot = N[0] + N[1] + N[2]
-    y = [v / tot for v in N]
-    s = 1.0 / tot + zero
     if start is not None and not batch:
         y, s = list(start[0]), start[1]
-    elif start is not None:         # members with a start (finite, s > 0) take it
-        use = np.isfinite(start[1]) & (start[1] > 0.0)
-        for i in range(3):
-            use &= np.isfinite(start[0][i])
-        y = [np.where(use, a, b) for a, b in zip(start[0], y)]
-        s = np.where(use, start[1], s)
+    else:
+        N = start_point(cones, SUM, ops)
+        N = [ops.minimum(ops.maximum(v, ops.minimum(1e-3 + zero, hi)), hi)
+             for v, hi in zip(N, cones.hi)]
+        if warm is not None and not batch:
+            # the previous solution, where its worst ratio is better than the cold start's
+            Nw = [min(max(v, cones.lo[i]), cones.hi[i]) for i, v in enumerate(x_warm[:3])]
+            if max(ratios(cones, Nw, ops)) < max(ratios(cones, N, ops)) and min(Nw) > 0.0:
+                N = Nw
+        tot = N[0] + N[1] + N[2]
+        y = [v / tot for v in N]
+        s = 1.0 / tot + zero
+        if start is not None:       # batch: members with a start (finite, s > 0) take it
+            use = np.isfinite(start[1]) & (start[1] > 0.0)
+            for i in range(3):
+                use &= np.isfinite(start[0][i])
+            y = [np.where(use, a, b) for a, b in zip(start[0], y)]
+            s = np.where(use, start[1], s)
     q = ratios_ys(cones, y, s, ops)
     rho = ops.maximum(ops.maximum(q[0], q[1]), q[2])
     rho = ops.where(rho < 1e30, rho, 1e30)

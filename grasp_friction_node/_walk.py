@@ -670,10 +670,8 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
     f = friction6(g, G, n0, n1, n2)
     N = (n0, n1, n2)
     third = sqrt(f[2 * ic] ** 2 + f[2 * ic + 1] ** 2) - kc * N[ic]
-    if walking:
-        lam = [0.0, 0.0]
-        lam[S.index(ia)], lam[S.index(ib)] = la, lb
-        return [n0, n1, n2], tuple(lam), (ic if third > 1e-12 * size else None), f, it - 1
+    if walking:             # (ia, ib) = S: the multipliers in the order of S
+        return [n0, n1, n2], (la, lb), (ic if third > 1e-12 * size else None), f, it - 1
     # certificate: off the apexes, lam >= 0, the third cone and the limits hold
     if not (ra > 1e-7 * size and rb > 1e-7 * size) or la < -tol or lb < -tol:
         return None
