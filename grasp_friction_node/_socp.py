@@ -1277,32 +1277,21 @@ WALK = True
 
 def _walk_sum(cones, start=None):
     """
-    Cold ``min sum N`` by the walk (:mod:`grasp_friction_node._walk`), certified.
+    Cold ``min sum N`` by the walk (:func:`grasp_friction_node._walk.cold_sum`), certified.
 
-    ``start`` (3 floats) is tried first, with every face active. Returns
-    ``(x, pattern, iterations)``, or ``None`` if the walk does not settle it.
+    Returns ``(x, pattern, iterations)``, or ``None`` if the walk does not settle it.
 
     """
     g = [cones.g[i][a] for i in range(3) for a in range(2)]
     G = [cones.G[i][a][j] for i in range(3) for a in range(2) for j in range(3)]
-    k = cones.w
-    if start is None:
-        t, feas = equal_forces(cones, SCALAR)
-        tries = _walk.starts(g, k, t if feas else math.nan)
-    else:
-        tries = [(tuple(start), (0, 1, 2))] + [(tuple(start), S) for S in _walk.EDGES]
-    for n, S in tries:
-        out = _walk.walk(g, G, k, n, S)
-        if out is None:
-            continue
-        N, S, it = out
-        cert = _walk.certify(g, G, k, cones.lo, cones.hi, S, N)
-        if cert is not None:
-            return cert[0], tuple((SURFACE, i) for i in S), it
-    return None
+    out = _walk.cold_sum(g, G, cones.w, cones.lo, cones.hi, start)
+    if out is None:
+        return None
+    return out[0], tuple((SURFACE, i) for i in out[2]), out[3]
 
 
-def solve_scalar(cones, kind, *, warm=None, polish=True, start=None, farkas=True):
+def solve_scalar(cones, kind, *, warm=None, polish=True, start=None, farkas=True,
+                 walk=True):
     """
     One grasp: warm Newton if possible, else interior point plus Newton polish.
 
@@ -1323,6 +1312,8 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None, farkas=True
         (``None`` is returned at once). The callers decide feasibility again by the
         min-max ratio; only a set known to be thin (the second stage of ``max``) passes
         ``False``.
+    walk : bool
+        Try the active-set walk first (cold ``sum``); ``False`` where the caller has.
 
     Returns
     -------
@@ -1353,7 +1344,7 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None, farkas=True
             if pattern is None:
                 break
             x = x1
-    if kind == SUM and start is None and WALK:
+    if kind == SUM and start is None and WALK and walk:
         out = _walk_sum(cones)
         if out is not None:
             x, pattern, it = out
@@ -1940,14 +1931,15 @@ def equal_forces(cones, ops):
     feasible : bool or bool array
 
     """
+    if not ops.batch:
+        g = [cones.g[i][a] for i in range(3) for a in range(2)]
+        G = [cones.G[i][a][j] for i in range(3) for a in range(2) for j in range(3)]
+        t = _walk.equal_force(g, G, cones.w, cones.lo, cones.hi)
+        return t, t == t
     a, L, U = _equal_data(cones, ops)
     with ops.quiet():
-        if ops.batch:
-            s_lo = np.where(np.isfinite(U), 1.0 / U, 0.0)
-            s_hi = np.where(L > 0, 1.0 / L, np.inf)
-        else:
-            s_lo = 1.0 / U if U < math.inf else 0.0
-            s_hi = 1.0 / L if L > 0.0 else math.inf
+        s_lo = np.where(np.isfinite(U), 1.0 / U, 0.0)
+        s_hi = np.where(L > 0, 1.0 / L, np.inf)
         feas = (L <= U)
         zero_ok = L <= 0.0
         for i in range(3):
@@ -1958,45 +1950,25 @@ def equal_forces(cones, ops):
             aa = a0 * a0 + a1 * a1 - cones.w[i] * cones.w[i]
             disc = ga * ga - gg * aa
             sq = ops.sqrt(ops.maximum(disc, 0.0))
-            # roots of gg s^2 + 2 ga s + aa (gg > 0); numerically stable forms
-            if ops.batch:
-                pos = gg > 0
-                qq = -(ga + np.where(ga >= 0, sq, -sq))
-                r1 = np.where(qq != 0, aa / qq, 0.0)
-                r2 = np.where(pos, qq / np.where(pos, gg, 1.0), 0.0)
-                s1 = np.where(pos, np.minimum(r1, r2), -np.inf)
-                s2 = np.where(pos, np.maximum(r1, r2), np.inf)
-                ok_i = np.where(pos, disc >= 0, aa <= 0)
-                zero_ok = zero_ok & ~pos
-            else:
-                if gg > 0.0:
-                    qq = -(ga + (sq if ga >= 0.0 else -sq))
-                    r1 = aa / qq if qq != 0.0 else 0.0
-                    r2 = qq / gg
-                    s1, s2 = min(r1, r2), max(r1, r2)
-                    ok_i = disc >= 0.0
-                    zero_ok = False
-                else:
-                    s1, s2 = -math.inf, math.inf
-                    ok_i = aa <= 0.0
-            feas = feas & ok_i if ops.batch else (feas and ok_i)
+            # roots of gg s^2 + 2 ga s + aa (gg > 0); numerically stable forms (as in
+            # _walk.equal_force, the one-grasp version)
+            pos = gg > 0
+            qq = -(ga + np.where(ga >= 0, sq, -sq))
+            r1 = np.where(qq != 0, aa / qq, 0.0)
+            r2 = np.where(pos, qq / np.where(pos, gg, 1.0), 0.0)
+            s1 = np.where(pos, np.minimum(r1, r2), -np.inf)
+            s2 = np.where(pos, np.maximum(r1, r2), np.inf)
+            ok_i = np.where(pos, disc >= 0, aa <= 0)
+            zero_ok = zero_ok & ~pos
+            feas = feas & ok_i
             s_lo = ops.maximum(s_lo, s1)
             s_hi = ops.minimum(s_hi, s2)
-        if ops.batch:
-            feas = feas & (s_lo <= s_hi) & (s_hi > 0)
-            t = np.where(feas, np.where(np.isfinite(s_hi), 1.0 / s_hi, 0.0), np.nan)
-            t = np.where(feas & np.isinf(s_hi) & ~zero_ok, np.nan, t)
-            feas = feas & np.isfinite(t)
-            t = np.where(feas, np.maximum(t, L), np.nan)
-            return t, feas
-        feas = feas and s_lo <= s_hi and s_hi > 0.0
-        if not feas:
-            return math.nan, False
-        if s_hi == math.inf:
-            if not zero_ok:
-                return math.nan, False
-            return max(0.0, L), True
-        return max(1.0 / s_hi, L), True
+        feas = feas & (s_lo <= s_hi) & (s_hi > 0)
+        t = np.where(feas, np.where(np.isfinite(s_hi), 1.0 / s_hi, 0.0), np.nan)
+        t = np.where(feas & np.isinf(s_hi) & ~zero_ok, np.nan, t)
+        feas = feas & np.isfinite(t)
+        t = np.where(feas, np.maximum(t, L), np.nan)
+        return t, feas
 
 
 def min_max_ratio_1d(cones, ops):

@@ -273,6 +273,82 @@ def walk(g, G, k, n, S=(0, 1, 2)):
     return None
 
 
+def equal_force(g, G, k, lo, hi):
+    """
+    One actuator, ``min t`` s.t. ``|g_i + t a_i| <= k_i t`` and ``t`` within the limits.
+
+    ``a_i = G_i 1``. In ``s = 1/t`` each cone is the convex quadratic inequality
+    ``|g_i|^2 s^2 + 2 g_i.a_i s + |a_i|^2 - k_i^2 <= 0``; the least ``t`` is one over the
+    largest feasible ``s``. Arguments as for :func:`certify`; returns ``t`` (NaN where
+    infeasible).
+
+    """
+    L = max(lo[0], lo[1], lo[2])
+    U = min(hi[0], hi[1], hi[2])
+    if not L <= U:
+        return math.nan
+    s_lo = 1.0 / U if U < math.inf else 0.0
+    s_hi = 1.0 / L if L > 0.0 else math.inf
+    zero_ok = L <= 0.0
+    for i in range(3):
+        g0, g1 = g[2 * i], g[2 * i + 1]
+        b = 6 * i
+        a0, a1 = G[b] + G[b + 1] + G[b + 2], G[b + 3] + G[b + 4] + G[b + 5]
+        gg = g0 * g0 + g1 * g1
+        ga = g0 * a0 + g1 * a1
+        aa = a0 * a0 + a1 * a1 - k[i] * k[i]
+        if gg > 0.0:
+            disc = ga * ga - gg * aa
+            if not disc >= 0.0:
+                return math.nan
+            # roots of gg s^2 + 2 ga s + aa, numerically stable forms
+            sq = math.sqrt(disc)
+            qq = -(ga + (sq if ga >= 0.0 else -sq))
+            r1 = aa / qq if qq != 0.0 else 0.0
+            r2 = qq / gg
+            s_lo = max(s_lo, min(r1, r2))
+            s_hi = min(s_hi, max(r1, r2))
+            zero_ok = False
+        elif not aa <= 0.0:
+            return math.nan
+    if not (s_lo <= s_hi and s_hi > 0.0):
+        return math.nan
+    if s_hi == math.inf:
+        return max(0.0, L) if zero_ok else math.nan
+    return max(1.0 / s_hi, L)
+
+
+def cold_sum(g, G, k, lo, hi, start=None):
+    """
+    Cold ``min sum N`` by the walk, certified (:func:`certify`).
+
+    Tries :func:`starts` in order, or ``start`` (3 floats) with every face and then each
+    edge. Arguments as for :func:`certify`.
+
+    Returns
+    -------
+    (N, f, S, iterations) or None
+        The certified optimum (list), the friction there (6 floats), its active faces and
+        the Newton iterations; ``None`` where the walk does not settle it (the interior
+        point decides).
+
+    """
+    if start is None:
+        tries = starts(g, k, equal_force(g, G, k, lo, hi))
+    else:
+        start = tuple(start)
+        tries = [(start, (0, 1, 2))] + [(start, S) for S in EDGES]
+    for n, S in tries:
+        out = walk(g, G, k, n, S)
+        if out is None:
+            continue
+        N, S, it = out
+        cert = certify(g, G, k, lo, hi, S, N)
+        if cert is not None:
+            return cert[0], cert[1], S, it
+    return None
+
+
 def starts(g, k, t):
     """
     Start points and faces, in the order tried.

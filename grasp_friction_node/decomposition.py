@@ -18,7 +18,7 @@ import weakref
 
 import numpy as np
 
-from . import _kernel
+from . import _kernel, grip as _grip
 from .errors import GraspError, SingularGraspError
 from .screws import cross, FORCE
 
@@ -45,6 +45,7 @@ _K9TOL2 = 9.0 * _KTOL2
 _SHAPE33 = (3, 3)
 _SHAPE6 = (6,)
 _F = np.dtype(float)
+_UNIT_WRENCHES = tuple(tuple(float(i == c) for i in range(6)) for c in range(6))
 
 
 class GraspStatus(enum.IntEnum):
@@ -544,6 +545,44 @@ class Grasp:
         """
         return -self._apply(self._loaded(load, normal_forces))
 
+    def _tangent_affine(self):
+        """
+        One grasp: ``friction_affine`` as flat lists of floats, cached (the solvers' data).
+
+        Returns ``(A, G, T, P)``: ``g_ia = sum_c A[6 (2 i + a) + c] load_c``, ``G_iaj`` at
+        ``6 i + 3 a + j``, the tangent frames ``T`` (``t_ia`` at ``6 i + 3 a``) and the
+        points ``P`` (9 each). Built in Python floats from the operator (nine applications
+        of eq. 11), so the first call on a new grasp costs little more than a solve.
+
+        """
+        data = self._cache.get('tangent_affine')
+        if data is None:
+            # tangent_frames in floats: t1_i = u_i oriented from p to p_i, t2_i = n_i x t1_i
+            b = self._full_basis()
+            P, N = self._components()
+            sign = -1.0 if b[8] >= 0 else 1.0
+            T = []
+            for i in range(3):
+                ux, uy, uz = b[9][i]
+                r = sign / math.sqrt(ux * ux + uy * uy + uz * uz)
+                ux, uy, uz = ux * r, uy * r, uz * r
+                nx, ny, nz = N[3 * i:3 * i + 3]
+                T += (ux, uy, uz, ny * uz - nz * uy, nz * ux - nx * uz, nx * uy - ny * ux)
+            op = self._op
+            # P(e_c) for the unit wrenches, then -t_ia . force_i
+            cols = [_apply(op, e) for e in _UNIT_WRENCHES]
+            nu = self._nu_list()
+            cols_nu = [_apply(op, nu[6 * j:6 * j + 6]) for j in range(3)]
+            A, G = [], []
+            for i in range(3):
+                for a in range(2):
+                    t0, t1, t2 = T[6 * i + 3 * a:6 * i + 3 * a + 3]
+                    b = 6 * i
+                    A += [-(t0 * c[b] + t1 * c[b + 1] + t2 * c[b + 2]) for c in cols]
+                    G += [-(t0 * c[b] + t1 * c[b + 1] + t2 * c[b + 2]) for c in cols_nu]
+            data = self._cache['tangent_affine'] = (A, G, T, list(P))
+        return data
+
     def _nu_list(self):
         nu = self._cache.get('nu_list')
         if nu is None:
@@ -727,10 +766,9 @@ class Grasp:
         See :func:`grasp_friction_node.grip.min_normal_forces` for the problem, the
         parameters and the returned :class:`~grasp_friction_node.grip.GripResult`.
         """
-        from .grip import min_normal_forces
-        return min_normal_forces(self, load, mu, safety_factor=safety_factor,
-                                 min_force=min_force, max_force=max_force,
-                                 objective=objective, warm_start=warm_start)
+        return _grip.min_normal_forces(self, load, mu, safety_factor=safety_factor,
+                                       min_force=min_force, max_force=max_force,
+                                       objective=objective, warm_start=warm_start)
 
     def __repr__(self):
         """Short description: batch shape, or the margin of one grasp."""

@@ -163,15 +163,13 @@ class _Lazy:
 class _Warm:
     """Warm-start token: the previous solution's active sets and points."""
 
-    __slots__ = ('shape', 'objective', 'main', 'ratio', 'grasp', 'prep')
+    __slots__ = ('shape', 'objective', 'main', 'ratio')
 
-    def __init__(self, shape, objective, main, ratio, grasp=None, prep=None):
+    def __init__(self, shape, objective, main, ratio):
         self.shape = shape
         self.objective = objective
         self.main = main        # single: (pattern, x scaled to N) or None; batch: (codes, x)
         self.ratio = ratio      # single: (pattern, x = (N, rho)) or None
-        self.grasp = grasp      # single: the grasp it was made for
-        self.prep = prep        # single: its _Prep (built on the first warm call)
 
     def __repr__(self):
         """Short description."""
@@ -394,39 +392,18 @@ def optimal_batch(grasp, load, mu, *, safety_factor=1.0, min_force=0.0, max_forc
 # ------------------------------------------------------------------------------------
 # One grasp (Python floats)
 # ------------------------------------------------------------------------------------
-class _Prep:
-    """
-    Per-grasp data of the one-grasp fast path, as flat lists of floats.
-
-    ``A`` maps the load to ``g`` (``g_ia = sum_c A[6 (2 i + a) + c] load_c``), ``G`` is
-    ``friction_affine``'s ``G`` flattened, ``T`` the tangent frames and ``P`` the points.
-    Built once per grasp (six decompositions) on the first warm-started call.
-
-    """
-
-    __slots__ = ('A', 'G', 'T', 'P')
-
-    def __init__(self, grasp):
-        T = grasp.tangent_frames
-        cols = [-np.einsum('iad,id->ia', T, grasp.decompose(e)[:, :3]).ravel()
-                for e in np.eye(6)]
-        self.A = np.stack(cols, axis=-1).ravel().tolist()
-        self.G = grasp.friction_affine(np.zeros(6))[1].ravel().tolist()
-        self.T = T.ravel().tolist()
-        self.P = grasp.points.ravel().tolist()
-
-    def g(self, load):
-        """``g`` (6 floats) for ``load`` (6 floats)."""
-        (a00, a01, a02, a03, a04, a05, a10, a11, a12, a13, a14, a15, a20, a21, a22, a23,
-         a24, a25, a30, a31, a32, a33, a34, a35, a40, a41, a42, a43, a44, a45, a50, a51,
-         a52, a53, a54, a55) = self.A
-        l0, l1, l2, l3, l4, l5 = load
-        return [a00 * l0 + a01 * l1 + a02 * l2 + a03 * l3 + a04 * l4 + a05 * l5,
-                a10 * l0 + a11 * l1 + a12 * l2 + a13 * l3 + a14 * l4 + a15 * l5,
-                a20 * l0 + a21 * l1 + a22 * l2 + a23 * l3 + a24 * l4 + a25 * l5,
-                a30 * l0 + a31 * l1 + a32 * l2 + a33 * l3 + a34 * l4 + a35 * l5,
-                a40 * l0 + a41 * l1 + a42 * l2 + a43 * l3 + a44 * l4 + a45 * l5,
-                a50 * l0 + a51 * l1 + a52 * l2 + a53 * l3 + a54 * l4 + a55 * l5]
+def _load_friction(A, load):
+    """``g`` (6 floats) for ``load`` (6 floats), ``A`` from ``Grasp._tangent_affine``."""
+    (a00, a01, a02, a03, a04, a05, a10, a11, a12, a13, a14, a15, a20, a21, a22, a23,
+     a24, a25, a30, a31, a32, a33, a34, a35, a40, a41, a42, a43, a44, a45, a50, a51,
+     a52, a53, a54, a55) = A
+    l0, l1, l2, l3, l4, l5 = load
+    return [a00 * l0 + a01 * l1 + a02 * l2 + a03 * l3 + a04 * l4 + a05 * l5,
+            a10 * l0 + a11 * l1 + a12 * l2 + a13 * l3 + a14 * l4 + a15 * l5,
+            a20 * l0 + a21 * l1 + a22 * l2 + a23 * l3 + a24 * l4 + a25 * l5,
+            a30 * l0 + a31 * l1 + a32 * l2 + a33 * l3 + a34 * l4 + a35 * l5,
+            a40 * l0 + a41 * l1 + a42 * l2 + a43 * l3 + a44 * l4 + a45 * l5,
+            a50 * l0 + a51 * l1 + a52 * l2 + a53 * l3 + a54 * l4 + a55 * l5]
 
 
 def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
@@ -437,23 +414,17 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
     limit for the solvers (their scaling breaks down out there; such a limit used to make
     a holdable load infeasible); the caller checks the answer against the true limits.
     """
-    prep = None
-    if warm is not None and warm.grasp is grasp:
-        prep = warm.prep if warm.prep is not None else _Prep(grasp)
-    if prep is not None:
-        gf = prep.g(load)
-        Gf = prep.G
-    else:
-        g_, G_ = _affine(grasp, np.asarray(load))
-        gf = g_.ravel().tolist()
-        Gf = G_.ravel().tolist()
+    # the grasp's data as floats (built on its first solve, then cached)
+    prep = grasp._tangent_affine()
+    gf = _load_friction(prep[0], load)
+    Gf = prep[1]
     k = [mu[0] / s, mu[1] / s, mu[2] / s]
     F0 = max(math.sqrt(gf[0] * gf[0] + gf[1] * gf[1]), math.sqrt(gf[2] * gf[2] + gf[3] * gf[3]),
              math.sqrt(gf[4] * gf[4] + gf[5] * gf[5]), lo[0], lo[1], lo[2])
     if F0 == 0.0:
         # no load and no minimum force: nothing to hold
         return _finish_single(grasp, prep, gf, Gf, [0.0, 0.0, 0.0], mu, OPTIMAL, False, 0.0,
-                              0, objective, _Warm((), objective, None, None, grasp, prep))
+                              0, objective, _Warm((), objective, None, None))
     if objective == 'sum' and warm is not None and warm.main is not None \
             and warm.main[0] in _FAST_WARM:
         # the 1 kHz path: all three cones (or two) were on their surfaces; unrolled Newton
@@ -465,7 +436,7 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
             out = _walk.edge(gf, Gf, k, lo, hi, _FAST_WARM[pat], warm.main[1], F0)
         if out is not None:
             N, f, its = out
-            token = _Warm((), objective, (pat, N), warm.ratio, grasp, prep)
+            token = _Warm((), objective, (pat, N), warm.ratio)
             return _finish_single(grasp, prep, gf, Gf, N, mu, OPTIMAL, False,
                                   _required_single((gf, Gf, k, lo, hi), objective, F0,
                                                    token, scaled=False),
@@ -494,11 +465,25 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
                                        [xw[0] * sc, xw[1] * sc, xw[2] * sc])
         if N is not None:
             Nu = [N[0] * F0, N[1] * F0, N[2] * F0]
-            token = _Warm((), objective, (pat, Nu), warm.ratio, grasp, prep)
+            token = _Warm((), objective, (pat, Nu), warm.ratio)
             return _finish_single(grasp, prep, gf, Gf, Nu, mu, OPTIMAL, False,
                                   _required_single((gs, Gf, k, los, his), objective, F0,
                                                    token), its, objective, token,
                                   f=[v * F0 for v in f])
+    walked = False
+    if objective == 'sum' and _socp.WALK and (warm is None or (warm.main is None
+                                                               and warm.ratio is None)):
+        # cold: the active-set walk in floats settles most loads; else the general path
+        out = _walk.cold_sum(gs, Gf, k, los, his)
+        if out is not None:
+            N, f, S, its = out
+            Nu = [N[0] * F0, N[1] * F0, N[2] * F0]
+            token = _Warm((), objective, (tuple((_socp.SURFACE, i) for i in S), Nu), None)
+            return _finish_single(grasp, prep, gf, Gf, Nu, mu, OPTIMAL, False,
+                                  _required_single((gs, Gf, k, los, his), objective, F0,
+                                                   token), its, objective, token,
+                                  f=[v * F0 for v in f])
+        walked = True
     cones = _cones_of(gs, Gf, k, los, his)
     its = 0
     main_w = None
@@ -522,7 +507,7 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
                 early = None
         N = None
         if early is None:
-            N, pat, its = _solve_main(cones, objective, mw)
+            N, pat, its = _solve_main(cones, objective, mw, walk=not walked)
         if N is not None:
             main_w = (pat, [v * F0 for v in N]) if pat is not None else None
             N = N[:3]
@@ -567,7 +552,7 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
                 Nb, it = _least_total(cones, w_b, rho_b, Nb, pat_b)
                 its += it
             N = Nb if fin_b else [math.nan] * 3
-    token = _Warm((), objective, main_w, ratio_w, grasp, prep)
+    token = _Warm((), objective, main_w, ratio_w)
     if required is None:
         required = _required_single((gs, Gf, k, los, his), objective, F0, token)
     return _finish_single(grasp, prep, gf, Gf, [v * F0 for v in N], mu, status, best,
@@ -746,10 +731,11 @@ def _cones_hold(cones, N, tol=_CONE_TOL):
     return True
 
 
-def _solve_main(cones, objective, warm, start=None):
+def _solve_main(cones, objective, warm, start=None, walk=True):
     """``sum`` or lexicographic ``(max, sum)``; returns (x, pattern, iterations)."""
     if objective == 'sum':
-        x, pat, its = _socp.solve_scalar(cones, _socp.SUM, warm=warm, start=start)
+        x, pat, its = _socp.solve_scalar(cones, _socp.SUM, warm=warm, start=start,
+                                         walk=walk)
         if x is not None and pat is None and not _cones_hold(cones, x):
             x = None
         return x, pat, its
@@ -805,11 +791,7 @@ _PACK27 = struct.Struct('27d').pack_into
 def _finish_single(grasp, prep, g, G, N, mu, status, best, required, its, objective,
                    warm, f=None):
     """Assemble the result of one grasp (friction, wrenches, margins) in Python floats."""
-    if prep is not None:
-        T, P = prep.T, prep.P
-    else:
-        T = grasp.tangent_frames.ravel().tolist()
-        P = grasp.points.ravel().tolist()
+    T, P = prep[2], prep[3]
     n0, n1, n2 = N
     if f is None:
         f = [g[r] + G[3 * r] * n0 + G[3 * r + 1] * n1 + G[3 * r + 2] * n2 for r in range(6)]

@@ -514,7 +514,7 @@ def test_walk_agrees_with_the_interior_point(kind, monkeypatch):
     polish): same status, forces to 1e-9 of their scale; then a warm chain on a drifting load
     (the unrolled vertex and edge Newton) against cold solves of the same loads.
     """
-    from grasp_friction_node import _socp
+    from grasp_friction_node import _socp, _walk
     rng = np.random.default_rng({'generic': 11, 'parallel': 12, 'infinity': 13}[kind])
     settled = 0
     for _ in range(40):
@@ -523,13 +523,12 @@ def test_walk_agrees_with_the_interior_point(kind, monkeypatch):
         mu = rng.uniform(0.6, 1.5)
         monkeypatch.setattr(_socp, 'WALK', True)
         walk_calls = []
-        real = _socp._walk_sum
-        monkeypatch.setattr(_socp, '_walk_sum',
-                            lambda c, start=None: walk_calls.append(real(c, start)) or
-                            walk_calls[-1])
+        real = _walk.cold_sum
+        monkeypatch.setattr(_walk, 'cold_sum',
+                            lambda *a: walk_calls.append(real(*a)) or walk_calls[-1])
         r1 = min_normal_forces(g, load, mu)
         settled += bool(walk_calls and walk_calls[0] is not None)
-        monkeypatch.setattr(_socp, '_walk_sum', real)
+        monkeypatch.setattr(_walk, 'cold_sum', real)
         monkeypatch.setattr(_socp, 'WALK', False)
         r2 = min_normal_forces(g, load, mu)
         assert r1.status == r2.status
