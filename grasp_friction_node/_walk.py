@@ -719,6 +719,11 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
             qbz = qb0 * z0 + qb1 * z1 + qb2 * z2
             qbp = qb0 * p0 + qb1 * p1 + qb2 * p2
             zhz = wa * qaz * qaz + wb * qbz * qbz
+            if not zhz > 0.0 and walking:
+                # far from the edge's lowest point a multiplier can be negative, the
+                # model along the edge concave: take the convex one (|lam|) instead
+                wa, wb = abs(wa), abs(wb)
+                zhz = wa * qaz * qaz + wb * qbz * qbz
             zhp = wa * qaz * qap + wb * qbz * qbp
             if not zhz > 0.0:
                 return None
