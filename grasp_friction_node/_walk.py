@@ -699,11 +699,15 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
             sb = -(gaa * cb - gab * ca) * idet
             st = max(abs(1.0 + a0 * sa + b0 * sb), abs(1.0 + a1 * sa + b1 * sb),
                      abs(1.0 + a2 * sa + b2 * sb))
-            if it > 1 and max(abs(ea), abs(eb)) <= 1e-3 * tol * size and st <= 1e-3 * tol:
+            err = max(abs(ea), abs(eb))
+            if it > 1 and err <= 1e-3 * tol * size and st <= 1e-3 * tol:
                 la, lb = sa, sb
                 break
             if it > max_iter:
                 return None
+            # as in vertex: where the point passes the certificate already, the next
+            # step is the last one (no evaluation after it)
+            last = it > 1 and not walking and err <= 1e-1 * tol * size and st <= 1e-1 * tol
             ya = -(gbb * ea - gab * eb) * idet
             yb = -(gaa * eb - gab * ea) * idet
             p0, p1, p2 = a0 * ya + b0 * yb, a1 * ya + b1 * yb, a2 * ya + b2 * yb
@@ -746,6 +750,9 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
             n0 += d0
             n1 += d1
             n2 += d2
+            if last:
+                it += 1
+                break
     except (ZeroDivisionError, OverflowError, ValueError):
         return None
     f = friction6(g, G, n0, n1, n2)

@@ -766,9 +766,8 @@ class Grasp:
         See :func:`grasp_friction_node.grip.min_normal_forces` for the problem, the
         parameters and the returned :class:`~grasp_friction_node.grip.GripResult`.
         """
-        return _grip.min_normal_forces(self, load, mu, safety_factor=safety_factor,
-                                       min_force=min_force, max_force=max_force,
-                                       objective=objective, warm_start=warm_start)
+        return _grip._solve(self, load, mu, safety_factor, min_force, max_force, objective,
+                            warm_start)
 
     def __repr__(self):
         """Short description: batch shape, or the margin of one grasp."""

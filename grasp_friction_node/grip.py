@@ -349,16 +349,21 @@ def min_normal_forces(grasp, load, mu, *, safety_factor=1.0, min_force=0.0,
     ('optimal', array([6.666667, 6.666667, 6.666667]))
 
     """
-    if not grasp.shape:
-        args = _check_single(grasp, load, mu, safety_factor, min_force, max_force,
-                             objective, warm_start)
+    return _solve(grasp, load, mu, safety_factor, min_force, max_force, objective, warm_start)
+
+
+def _solve(grasp, load, mu, safety_factor, min_force, max_force, objective, warm_start):
+    """:func:`min_normal_forces` with positional arguments (``Grasp``'s method calls it)."""
+    if not grasp._shape:
+        ld, mu3, s, lo3, hi3 = _check_single(grasp, load, mu, safety_factor, min_force,
+                                             max_force, objective, warm_start)
         if warm_start is not None and (warm_start.shape != () or
                                        warm_start.objective != objective):
             warm_start = None
-        res = _single(grasp, *args, objective, warm_start)
-        if max(args[4]) < math.inf and not _within(res.normal_forces, args[4]):
+        res = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm_start)
+        if hi3[0] + hi3[1] + hi3[2] < math.inf and not _within(res.normal_forces, hi3):
             # a limit treated as none (beyond CAP) is in the way after all: the true limits
-            res = _single(grasp, *args, objective, warm_start, clamp=False)
+            res = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm_start, clamp=False)
         return res
     mu, s, lo, hi = _check(grasp, mu, safety_factor, min_force, max_force, objective,
                            warm_start)
@@ -801,18 +806,17 @@ def _finish_single(grasp, prep, g, G, N, mu, status, best, required, its, object
     x1, y1, z1 = f2 * c0 + f3 * d0, f2 * c1 + f3 * d1, f2 * c2 + f3 * d2
     x2, y2, z2 = f4 * e0 + f5 * h0, f4 * e1 + f5 * h1, f4 * e2 + f5 * h2
     p0, q0, r0, p1, q1, r1, p2, q2, r2 = P
-    fn = (math.sqrt(f0 * f0 + f1 * f1), math.sqrt(f2 * f2 + f3 * f3),
-          math.sqrt(f4 * f4 + f5 * f5))
-    cap = (mu[0] * n0, mu[1] * n1, mu[2] * n2)
-    big = max(fn[0], fn[1], fn[2], cap[0], cap[1], cap[2])
-    use = [0.0, 0.0, 0.0]
-    for i in range(3):
-        if fn[i] <= IDLE * big and cap[i] <= IDLE * big:
-            pass
-        elif cap[i] > 0.0:
-            use[i] = fn[i] / cap[i]
-        elif fn[i] > 0.0:
-            use[i] = math.inf
+    sqrt = math.sqrt
+    fa, fb, fc = sqrt(f0 * f0 + f1 * f1), sqrt(f2 * f2 + f3 * f3), sqrt(f4 * f4 + f5 * f5)
+    ca, cb, cc = mu[0] * n0, mu[1] * n1, mu[2] * n2
+    if ca > 0.0 and cb > 0.0 and cc > 0.0:
+        # every finger pressing (the usual case): the ratios, unless idle
+        idle = IDLE * max(fa, fb, fc, ca, cb, cc)
+        use = [0.0 if fa <= idle and ca <= idle else fa / ca,
+               0.0 if fb <= idle and cb <= idle else fb / cb,
+               0.0 if fc <= idle and cc <= idle else fc / cc]
+    else:
+        use = _use_floats((fa, fb, fc), (ca, cb, cc))
     # one array for all the numbers, packed into its buffer; the fields are views of it
     a = np.empty(27)
     _PACK27(a, 0, n0, n1, n2,
@@ -833,6 +837,20 @@ def _result(*values):
     r = object.__new__(GripResult)
     r.__dict__.update(zip(_FIELDS, values))
     return r
+
+
+def _use_floats(fn, cap):
+    """:func:`_use` for one grasp (3 floats each)."""
+    big = max(max(fn), max(cap))
+    use = [0.0, 0.0, 0.0]
+    for i in range(3):
+        if fn[i] <= IDLE * big and cap[i] <= IDLE * big:
+            pass
+        elif cap[i] > 0.0:
+            use[i] = fn[i] / cap[i]
+        elif fn[i] > 0.0:
+            use[i] = math.inf
+    return use
 
 
 def _use(fnorm, cap):
