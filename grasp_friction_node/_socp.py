@@ -49,7 +49,7 @@ best efforts with only some fingers at the worst ratio). Stationarity is
 import contextlib
 import math
 
-from grasp_friction_node import _ipm3, _walk
+from grasp_friction_node import _batch_sum, _ipm3, _walk
 import numpy as np
 
 #: Element kinds of an active-set pattern (see the module docstring).
@@ -2141,18 +2141,16 @@ def guess_codes_batch(cones, kind, prob, x, Z, Zl, Sl):
     return out
 
 
-#: The vertex and the edges tried first by :func:`_fast_batch`, as pattern codes.
-_FAST_CODES = tuple(encode(tuple((SURFACE, i) for i in S)) for S in ((0, 1, 2),) + _walk.EDGES)
+#: Pattern codes of :data:`._batch_sum.PATTERNS` (the vertex and the edges).
+_FAST_CODES = np.array([encode(tuple((SURFACE, i) for i in S)) for S in _batch_sum.PATTERNS])
 
 
 def _fast_batch(cones):
     """
-    Cold batch ``min sum N``: Newton on the vertex, then on each edge, certified.
+    Cold batch ``min sum N`` by :func:`._batch_sum.solve` (vertex and edge Newton, certified).
 
-    The batch counterpart of :func:`_walk_sum` (without its active-set changes): every
-    member starts at the one-actuator point (or the friction-free guess). Whatever is not
-    certified is left to the interior point. (The lean interior point of
-    :mod:`grasp_friction_node._ipm3` was measured slower here than :func:`ipm` on arrays.)
+    Every member starts at the one-actuator point (or the friction-free guess). Whatever is
+    not certified is left to the interior point.
 
     Returns
     -------
@@ -2165,29 +2163,21 @@ def _fast_batch(cones):
 
     """
     B = np.shape(cones.w[0] + 0.0 * cones.g[0][0])[0]
-    x = [np.full(B, np.nan) for _ in range(3)]
-    ok = np.zeros(B, bool)
-    codes = np.full(B, -1, np.int64)
-    its = np.zeros(B, int)
+
+    def rows(vs):
+        return np.stack([np.broadcast_to(np.asarray(v, float), (B,)) for v in vs])
+
     with np.errstate(all='ignore'):
         t, feas = equal_forces(cones, BATCH)
         naive = start_point(cones, SUM, BATCH)
         use = feas & (t > 0) & np.isfinite(t)
-        x0 = [np.where(use, t, naive[i]) for i in range(3)]
-        for code in _FAST_CODES:
-            todo = np.nonzero(~ok)[0]
-            if not todo.size:
-                break
-            xp, good, it = polish_batch(cones_subset(cones, todo), SUM,
-                                        np.full(todo.size, code), [v[todo] for v in x0],
-                                        max_iter=12)
-            its[todo] += it
-            sel = todo[good]
-            for j in range(3):
-                x[j][sel] = xp[j][good]
-            ok[sel] = True
-            codes[sel] = code
-    return x, ok, codes, its
+        x0 = rows([np.where(use, t, naive[i]) for i in range(3)])
+    g = rows([cones.g[i][a] for i in range(3) for a in range(2)])
+    G = rows([cones.G[i][a][j] for i in range(3) for a in range(2) for j in range(3)])
+    N, pat, its = _batch_sum.solve(g, G, rows(cones.w), rows(cones.lo), rows(cones.hi), x0)
+    ok = pat >= 0
+    codes = np.where(ok, _FAST_CODES[np.maximum(pat, 0)], -1)
+    return [N[0], N[1], N[2]], ok, codes, its
 
 
 def solve_batch(cones, kind, *, warm=None, start=None, max_iter=40):
@@ -2354,9 +2344,9 @@ def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9):
             n0 += d0
             n1 += d1
             n2 += d2
-            # Newton converges quadratically: after a step this small the error is below
-            # ~1e-11 relative, which the certificate's residual check confirms
-            if max(abs(d0), abs(d1), abs(d2)) <= 3e-6 * max(1.0, abs(n0), abs(n1), abs(n2)):
+            # a step this small leaves an error at rounding level (an edge's multipliers
+            # converge a little slower than quadratically: a step of 3e-6 left 2e-10)
+            if max(abs(d0), abs(d1), abs(d2)) <= 1e-9 * max(1.0, abs(n0), abs(n1), abs(n2)):
                 break
         # certificate at the final point
         rows, res, hs = _fast_rows(g, G, k, lo, hi, pattern, n0, n1, n2)

@@ -86,9 +86,8 @@ def _newton(g, G, k, S, n, lam, c=(1.0, 1.0, 1.0)):
         n0 += d0
         n1 += d1
         n2 += d2
-        # quadratic convergence: after a step this small the error is ~1e-11 relative,
-        # which the certificate's residual test confirms
-        if dm <= 3e-6 * size:
+        # a step this small leaves an error at rounding level (as in _socp.fast_sum)
+        if dm <= 1e-9 * size:
             break
     else:
         if not dm <= 1e-8 * max(1.0, abs(n0), abs(n1), abs(n2)):
@@ -140,6 +139,12 @@ def vertex_step(rows, res):
             -(m02 * ra + m12 * rb + m22 * rc) * idet)
 
 
+#: Rows whose determinant is below this fraction of the product of their norms count as
+#: dependent: the multipliers would be rounding noise (a finger whose friction depends on
+#: its own force alone has a face gradient along e_i, parallel to a force-limit row).
+SINGULAR = 1e-10
+
+
 def vertex_multipliers(rows, c=(1.0, 1.0, 1.0)):
     """Multipliers of three active rows, ``R^T lam = -c`` by Cramer's rule (``None``: singular)."""
     (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rows
@@ -148,7 +153,9 @@ def vertex_multipliers(rows, c=(1.0, 1.0, 1.0)):
     m01 = b2 * c0 - b0 * c2
     m02 = b0 * c1 - b1 * c0
     det = a0 * m00 + a1 * m01 + a2 * m02
-    if det == 0.0:
+    if not abs(det) > SINGULAR * math.sqrt((a0 * a0 + a1 * a1 + a2 * a2)
+                                           * (b0 * b0 + b1 * b1 + b2 * b2)
+                                           * (c0 * c0 + c1 * c1 + c2 * c2)):
         return None
     idet = 1.0 / det
     return (-(m00 * cx + m01 * cy + m02 * cz) * idet,
@@ -522,18 +529,16 @@ def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walking
             idet = 1.0 / (a0 * m00 + a1 * m01 + a2 * m02)
             size = max(unit, abs(n0), abs(n1), abs(n2))
             err = max(abs(ea), abs(eb), abs(ec))
-            if it > 1 and err <= 1e-3 * tol * size:
-                break       # converged: the rows, multipliers and residuals are current
             if it > max_iter:
                 return None
             d0 = (m00 * ea + m10 * eb + m20 * ec) * idet
             d1 = (m01 * ea + m11 * eb + m21 * ec) * idet
             d2 = (m02 * ea + m12 * eb + m22 * ec) * idet
-            if it > 1 and not walking and err <= 1e-1 * tol * size:
+            if it > 1 and err <= 1e-1 * tol * size:
                 # the point already passes the certificate's 1e-9 (faces to 1e-10): the
                 # next step is the last one, taken without another evaluation (quadratic
-                # convergence leaves ~(1e-10)^2). f is affine in N, so it follows exactly.
-                # (An edge converges in its stationarity last; there it saves nothing.)
+                # convergence leaves rounding errors). f is affine in N, so it follows
+                # exactly; the rows and multipliers are those of the point before it.
                 n0 -= d0
                 n1 -= d1
                 n2 -= d2
@@ -700,14 +705,11 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
             st = max(abs(1.0 + a0 * sa + b0 * sb), abs(1.0 + a1 * sa + b1 * sb),
                      abs(1.0 + a2 * sa + b2 * sb))
             err = max(abs(ea), abs(eb))
-            if it > 1 and err <= 1e-3 * tol * size and st <= 1e-3 * tol:
-                la, lb = sa, sb
-                break
             if it > max_iter:
                 return None
             # as in vertex: where the point passes the certificate already, the next
-            # step is the last one (no evaluation after it)
-            last = it > 1 and not walking and err <= 1e-1 * tol * size and st <= 1e-1 * tol
+            # step is the last one (no evaluation after it; it leaves rounding errors)
+            last = it > 1 and err <= 1e-1 * tol * size and st <= 1e-1 * tol
             ya = -(gbb * ea - gab * eb) * idet
             yb = -(gaa * eb - gab * ea) * idet
             p0, p1, p2 = a0 * ya + b0 * yb, a1 * ya + b1 * yb, a2 * ya + b2 * yb

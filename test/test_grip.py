@@ -236,6 +236,49 @@ def test_batch_equals_loop(objective):
             check_solution(Grasp(P[b], n[b]), load[b], r1, mu[b], 1.2, 0.05, hi[b])
 
 
+def test_batched_walk_is_certified_and_equals_one_grasp():
+    """
+    The batch's cold path (``_batch_sum``) decides most members, each one exactly.
+
+    On 600 grasps of the three kinds without force limits: at least 90 % of the feasible
+    members are certified there, every one of those passes the one-grasp certificate
+    (``_walk.certify``, in floats) on the same faces, and its forces equal the one-grasp
+    answer to 1e-9 of their scale (the certificate's tolerance: a flat edge pins its lowest
+    point less tightly than its total, which agrees to 1e-10: both stop
+    at residuals near 1e-12).
+    """
+    from grasp_friction_node import _batch_sum, _socp, _walk
+    rng = np.random.default_rng(21)
+    cases = [random_case(rng, kind) for kind in ('generic', 'parallel', 'infinity') * 200]
+    g = Grasp(np.stack([c[0] for c in cases]), np.stack([c[1] for c in cases]))
+    load = np.stack([c[2] for c in cases])
+    mu = rng.uniform(0.4, 1.5, size=len(cases))
+    gl, Gl = g.friction_affine(load)
+    F0 = np.linalg.norm(gl, axis=-1).max(axis=-1)
+    gs = gl / F0[:, None, None]
+    B = len(cases)
+    cones = _socp.Cones([[gs[:, i, a] for a in range(2)] for i in range(3)],
+                        [[[Gl[:, i, a, j] for j in range(3)] for a in range(2)]
+                         for i in range(3)], [mu, mu, mu], [np.zeros(B)] * 3,
+                        [np.full(B, np.inf)] * 3)
+    x, ok, codes, _ = _socp._fast_batch(cones)
+    res = min_normal_forces(g, load, mu[:, None])
+    feasible = res.status == 'optimal'
+    assert ok.sum() >= 0.9 * feasible.sum() and feasible.sum() >= 400
+    assert not (ok & ~feasible).any()
+    for b in np.flatnonzero(ok):
+        S = _batch_sum.PATTERNS[list(_socp._FAST_CODES).index(codes[b])]
+        gf, Gf = gs[b].ravel().tolist(), Gl[b].ravel().tolist()
+        N = [x[0][b], x[1][b], x[2][b]]
+        assert _walk.certify(gf, Gf, [mu[b]] * 3, [0.0] * 3, [math.inf] * 3, S, N) \
+            is not None
+        r1 = min_normal_forces(Grasp(*cases[b][:2]), load[b], float(mu[b]))
+        scale = np.abs(r1.normal_forces).max()
+        np.testing.assert_allclose(np.array(N) * F0[b], r1.normal_forces, rtol=0,
+                                   atol=1e-9 * scale)
+        assert sum(N) * F0[b] == pytest.approx(r1.normal_forces.sum(), rel=1e-12)
+
+
 @pytest.mark.parametrize('objective', OBJECTIVES)
 def test_warm_equals_cold(objective):
     """A slowly varying load: every warm-started answer equals the cold one."""

@@ -268,11 +268,24 @@ def test_required_mu_is_threshold(solved, objective):
         if not np.isfinite(c['hi']).all() or not ZERO_MU < mu_c < 100 or checked >= 60:
             continue
         checked += 1
-        assert oracle_solve(c, objective, mu=np.full(3, mu_c * (1 + MARGIN)), s=1.0)[0] \
-            == 'optimal'
-        assert oracle_solve(c, objective, mu=np.full(3, mu_c * (1 - MARGIN)), s=1.0)[0] \
-            == 'infeasible'
+        assert probe(c, objective, mu_c, +1) == 'optimal'
+        assert probe(c, objective, mu_c, -1) == 'infeasible'
     assert checked >= 20
+
+
+def probe(case, objective, mu_c, side):
+    """
+    Return the oracle's status at ``mu_c (1 + side MARGIN)`` (common mu, no safety factor).
+
+    Clarabel sometimes fails outright (a solver error, no status) that close to a
+    threshold, depending on the last digits of its input; a failure is no evidence either
+    way, so the probe is repeated ten times farther out.
+    """
+    for m in (MARGIN, 10 * MARGIN):
+        st = oracle_solve(case, objective, mu=np.full(3, mu_c * (1 + side * m)), s=1.0)[0]
+        if st != 'error':
+            return st
+    return st
 
 
 @pytest.mark.parametrize('objective', ['sum', 'max'])
