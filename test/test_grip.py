@@ -383,6 +383,32 @@ def assert_same_forces(N2, N1, objective, atol):
         np.testing.assert_allclose(N2, N1, atol=atol)
 
 
+def test_dependent_rows_do_not_certify():
+    """
+    Rows that are linearly dependent give no multipliers, so no certificate.
+
+    On this grasp finger 3's friction depends on its own force alone where the least
+    largest force is reached, so its face gradient lies along ``e_3``, parallel to the
+    second stage's limit ``N_3 <= t``. Cramer's rule then returned multipliers of 1e16 (of
+    either sign) and the ``'max'`` second stage was certified at a point whose total is 11 %
+    above the least one, for the load times 325 but not for the load itself.
+    """
+    from grasp_friction_node import _walk
+    assert _walk.vertex_multipliers([[0.13, 0.10, -0.24], [-5.6e-17, -5.6e-17, -0.041],
+                                     [0.0, 0.0, 1.0]]) is None
+    assert _walk.vertex_multipliers([[0.13, 0.10, -0.24], [0.02, -0.03, -0.041],
+                                     [0.0, 0.0, 1.0]]) is not None
+    rng = np.random.default_rng(196838)
+    P, n, load = random_case(rng, 'generic')
+    g = Grasp(P, n)
+    r1 = min_normal_forces(g, load, 0.9, objective='max')
+    r2 = min_normal_forces(g, 325.0 * load, 0.9, objective='max')
+    assert r1.status == r2.status == 'optimal'
+    assert r2.normal_forces.max() / 325.0 == pytest.approx(r1.normal_forces.max(), rel=1e-9)
+    # the second stage is thin (docs/grip.md): its total to 1e-5, not 11 %
+    assert r2.normal_forces.sum() / 325.0 == pytest.approx(r1.normal_forces.sum(), rel=1e-5)
+
+
 @settings(deadline=None, max_examples=30)
 @given(seed=st.integers(0, 2**31), factor=st.floats(1e-3, 1e3),
        objective=st.sampled_from(OBJECTIVES))
