@@ -635,12 +635,20 @@ def _all_pinned(cones, w, rho, N):
 def _least_total_batch(cones, w, rho, N):
     """:func:`_least_total` for a batch (``N`` an array ``(B, 3)``, ``rho`` ``(B,)``)."""
     pinned = _all_pinned(cones, w, rho, [N[:, 0], N[:, 1], N[:, 2]])
-    r = rho * (1.0 + BEST_EFFORT_SLACK)
-    c2 = _socp.Cones(cones.g, cones.G, [r * v for v in w], cones.lo, cones.hi)
-    x, solved, _, its = _socp.solve_batch(c2, _socp.SUM)
+    its = np.zeros(len(rho), int)
+    out = np.array(N, dtype=float)
+    idx = np.flatnonzero(~pinned)       # all three pinned: N is the answer (as one grasp)
+    if not idx.size:
+        return out, its
+    sub = _socp.cones_subset(cones, idx)
+    r = rho[idx] * (1.0 + BEST_EFFORT_SLACK)
+    c2 = _socp.Cones(sub.g, sub.G, [r * v for v in _socp._take(list(w), idx)], sub.lo, sub.hi)
+    x, solved, _, it = _socp.solve_batch(c2, _socp.SUM)
     x = np.stack(x[:3], axis=-1)
-    good = solved & _cones_hold_batch(c2, [x[:, 0], x[:, 1], x[:, 2]]) & ~pinned
-    return np.where(good[:, None], x, N), its
+    good = solved & _cones_hold_batch(c2, [x[:, 0], x[:, 1], x[:, 2]])
+    out[idx[good]] = x[good]
+    its[idx] = it
+    return out, its
 
 
 #: The vertex pattern: every cone on its surface.
