@@ -30,14 +30,15 @@ certificate).
 
 import numpy as np
 
+# the walk's step cap (relative to max(1, |N|)) and its test for dependent rows
+from ._walk import SINGULAR, STEP_CAP
+
 #: Members per chunk: the temporaries of one chunk stay in cache.
 CHUNK = 8192
 #: Newton steps per vertex or edge attempt.
 NEWTON_STEPS = 7
 #: Iterations of the lean interior point before the pattern is guessed.
 IPM_STEPS = 5
-#: Largest Newton step relative to ``max(1, |N|)`` (as :data:`._walk.STEP_CAP`).
-STEP_CAP = 0.5
 #: Relative tolerance of the certificate (as :func:`._walk.certify`).
 TOL = 1e-9
 #: The faces of each pattern index: the vertex, then the edges of :data:`._walk.EDGES`.
@@ -295,7 +296,12 @@ def certify(g, G, k, lo, hi, N, S):
         m00 = b1 * c2 - b2 * c1
         m01 = b2 * c0 - b0 * c2
         m02 = b0 * c1 - b1 * c0
-        idet = 1.0 / (a0 * m00 + a1 * m01 + a2 * m02)
+        det = a0 * m00 + a1 * m01 + a2 * m02
+        # dependent rows give no multipliers (as _walk.vertex_multipliers)
+        ok &= _abs(det) > SINGULAR * _sqrt((a0 * a0 + a1 * a1 + a2 * a2)
+                                           * (b0 * b0 + b1 * b1 + b2 * b2)
+                                           * (c0 * c0 + c1 * c1 + c2 * c2))
+        idet = 1.0 / det
         lam = (-(m00 + m01 + m02) * idet,
                -((c1 * a2 - c2 * a1) + (c2 * a0 - c0 * a2) + (c0 * a1 - c1 * a0)) * idet,
                -((a1 * b2 - a2 * b1) + (a2 * b0 - a0 * b2) + (a0 * b1 - a1 * b0)) * idet)
