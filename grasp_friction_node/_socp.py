@@ -1405,6 +1405,13 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None, farkas=True
         if pattern is None:
             break
         xp = x1
+    if kind == SUM:
+        # the walk from the interior point's answer (vertex, then each edge): it certifies
+        # some optima that the guessed active set missed (the cold walk had started
+        # elsewhere); a plain interior-point answer was 4e-7 off in the total there
+        out = _walk_sum(cones, start=x[:3])
+        if out is not None:
+            return out[0], out[1], its + out[2]
     if err > 1e-10:
         # no certified active set (a degenerate optimum): the interior point alone, pushed
         # to full accuracy (the unrolled one for 'sum', whose iterations stay accurate

@@ -435,7 +435,7 @@ def certify(g, G, k, lo, hi, S, n, tol=1e-9, c=(1.0, 1.0, 1.0)):
         r = sqrt(f0 * f0 + f1 * f1)
         v = r - k[i] * N[i]
         if i in S:
-            if abs(v) > ptol or not r > 1e-7 * scale:
+            if not (abs(v) <= ptol and r > 1e-7 * scale):
                 return None
             u0, u1 = f0 / r, f1 / r
             b = 6 * i
@@ -443,9 +443,9 @@ def certify(g, G, k, lo, hi, S, n, tol=1e-9, c=(1.0, 1.0, 1.0)):
                    G[b + 2] * u0 + G[b + 5] * u1]
             row[i] -= k[i]
             rows.append(row)
-        elif v > ptol:
+        elif not v <= ptol:
             return None
-        if lo[i] - N[i] > ptol or N[i] - hi[i] > ptol:
+        if not (lo[i] - N[i] <= ptol and N[i] - hi[i] <= ptol):
             return None
     if len(rows) == 3:
         lam = vertex_multipliers(rows, c)
@@ -463,12 +463,12 @@ def certify(g, G, k, lo, hi, S, n, tol=1e-9, c=(1.0, 1.0, 1.0)):
         ca, cb = a0 * cx + a1 * cy + a2 * cz, b0 * cx + b1 * cy + b2 * cz
         la = -(gbb * ca - gab * cb) * idet
         lb = -(gaa * cb - gab * ca) * idet
-        if max(abs(cx + a0 * la + b0 * lb), abs(cy + a1 * la + b1 * lb),
-               abs(cz + a2 * la + b2 * lb)) > tol:
+        if not (abs(cx + a0 * la + b0 * lb) <= tol and abs(cy + a1 * la + b1 * lb) <= tol
+                and abs(cz + a2 * la + b2 * lb) <= tol):
             return None
         lam = (la, lb)
     for v in lam:
-        if v < -tol:
+        if not v >= -tol:
             return None
     return [n0, n1, n2], f
 
@@ -567,12 +567,13 @@ def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walking
     # certificate: off the apexes, R^T lam = -1 with lam >= 0, within the limits
     if not (ra > 1e-7 * size and rb > 1e-7 * size and rc > 1e-7 * size):
         return None
-    if ((m00 + m01 + m02) * idet > tol or (m10 + m11 + m12) * idet > tol
-            or (m20 + m21 + m22) * idet > tol):
+    # (comparisons written so that NaN fails them)
+    if not ((m00 + m01 + m02) * idet <= tol and (m10 + m11 + m12) * idet <= tol
+            and (m20 + m21 + m22) * idet <= tol):
         return None
     ptol = tol * size
-    if (lo[0] - n0 > ptol or lo[1] - n1 > ptol or lo[2] - n2 > ptol
-            or n0 - hi[0] > ptol or n1 - hi[1] > ptol or n2 - hi[2] > ptol):
+    if not (lo[0] - n0 <= ptol and lo[1] - n1 <= ptol and lo[2] - n2 <= ptol
+            and n0 - hi[0] <= ptol and n1 - hi[1] <= ptol and n2 - hi[2] <= ptol):
         return None
     return [n0, n1, n2], [f0, f1, f2, f3, f4, f5], it - 1
 
@@ -763,12 +764,12 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
     if walking:             # (ia, ib) = S: the multipliers in the order of S
         return [n0, n1, n2], (la, lb), (ic if third > 1e-12 * size else None), f, it - 1
     # certificate: off the apexes, lam >= 0, the third cone and the limits hold
-    if not (ra > 1e-7 * size and rb > 1e-7 * size) or la < -tol or lb < -tol:
+    if not (ra > 1e-7 * size and rb > 1e-7 * size and la >= -tol and lb >= -tol):
         return None
     ptol = tol * size
-    if third > ptol:
+    if not third <= ptol:
         return None
-    if (lo[0] - n0 > ptol or lo[1] - n1 > ptol or lo[2] - n2 > ptol
-            or n0 - hi[0] > ptol or n1 - hi[1] > ptol or n2 - hi[2] > ptol):
+    if not (lo[0] - n0 <= ptol and lo[1] - n1 <= ptol and lo[2] - n2 <= ptol
+            and n0 - hi[0] <= ptol and n1 - hi[1] <= ptol and n2 - hi[2] <= ptol):
         return None
     return [n0, n1, n2], f, it - 1

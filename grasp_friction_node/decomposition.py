@@ -720,6 +720,7 @@ class Grasp:
         if t is None:
             t1 = self.xi[..., FORCE]
             t = np.stack([t1, cross(self.normals, t1)], axis=-2)
+            t.setflags(write=False)         # cached: a caller's edit must not reach it
             self._cache['frames'] = t
         return t
 
@@ -752,6 +753,7 @@ class Grasp:
                 nus = [nu[j].tolist() for j in range(3)]
             *cols, f = self._apply(*nus, W)
             G = -(T @ np.stack(cols, -1)[..., FORCE, :])      # (.., 3, 2, 3) @ (.., 3, 3, 3)
+            G.setflags(write=False)
             self._cache['G'] = G
         else:
             f = self._apply(W)

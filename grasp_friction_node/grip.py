@@ -227,6 +227,9 @@ def _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start
 
 
 _NUMBER = (int, float)
+#: Largest load component accepted [N, N·m]: far beyond any physical load, and small enough
+#: that the solvers' squares of it stay finite (at ~1e155 they overflowed to inf or NaN).
+LOAD_MAX = 1e100
 
 
 def _check_single(grasp, load, mu, safety_factor, min_force, max_force, objective,
@@ -252,8 +255,9 @@ def _check_single(grasp, load, mu, safety_factor, min_force, max_force, objectiv
         ld = load.tolist()
     else:
         ld = _check_load(grasp, load).tolist()
-    if not (math.isfinite(ld[0] + ld[1] + ld[2] + ld[3] + ld[4] + ld[5])):
-        raise GraspError('`load` must be finite.')
+    if not max(abs(ld[0]), abs(ld[1]), abs(ld[2]), abs(ld[3]), abs(ld[4]), abs(ld[5])) \
+            <= LOAD_MAX:
+        _load_error(ld)
     return ld, mu3, s, lo3, hi3
 
 
@@ -271,9 +275,17 @@ def _check_load(grasp, load):
     except ValueError:
         raise GraspError(f'Expected `load` to have shape (6,) or {shape + (6,)}, '
                          f'got {w.shape}.') from None
+    if not (np.abs(w) <= LOAD_MAX).all():
+        _load_error(w)
+    return w
+
+
+def _load_error(w):
+    w = np.asarray(w, dtype=float)
     if not np.isfinite(w).all():
         raise GraspError('`load` must be finite.')
-    return w
+    raise GraspError(f'`load` components must be at most {LOAD_MAX:g} in magnitude (N, N·m), '
+                     f'got {float(np.abs(w).max()):g}.')
 
 
 def _affine(grasp, load):

@@ -553,6 +553,20 @@ def test_bad_load(load):
         min_normal_forces(cylinder(), load, 0.5)
 
 
+@pytest.mark.parametrize('batch', [False, True])
+def test_load_beyond_the_range_is_an_error(batch):
+    """A load of 1e200 N overflowed the solvers' squares (inf, NaN or ZeroDivisionError)."""
+    g = cylinder()
+    if batch:
+        g = Grasp(g.points[None], g.normals[None])
+    load = np.array([0.0, 0.0, -1e200, 0.0, 0.0, 0.0])
+    for hi in (math.inf, 5.0):
+        with pytest.raises(GraspError, match=r'`load` components must be at most 1e\+100'):
+            min_normal_forces(g, load, 0.9, max_force=hi)
+    r = min_normal_forces(g, load * 1e-103, 0.9)      # 1e97 N: still solved, homogeneous
+    np.testing.assert_allclose(np.ravel(r.normal_forces), 1e97 / 3 / 0.9, rtol=1e-12)
+
+
 def test_grasp_method_delegates():
     g = cylinder()
     a = g.min_normal_forces(WEIGHT, 0.5, objective='max')
