@@ -383,6 +383,33 @@ def assert_same_forces(N2, N1, objective, atol):
         np.testing.assert_allclose(N2, N1, atol=atol)
 
 
+def test_uncertified_interior_point_answer_is_walked_to_the_optimum():
+    """
+    Where the cold walk fails and the interior point's guessed active set does not certify,
+    the walk from the interior point's answer does: the optimum is the edge of fingers 2
+    and 3 (the batch certifies it too). Before, the plain interior-point answer came back,
+    4e-7 above the least total and 5e-5 off in the forces.
+    """
+    P = np.array([[0.00118853384773788, -0.14452115421184367, 0.20379156158611714],
+                  [0.4340351126755974, -0.00394590522783275, 0.23817306295556043],
+                  [-0.02348377260236256, 0.23191638817781238, -0.03550889457988751]])
+    n = np.array([[-0.24865027579825397, 0.3805832532201983, 0.8906904219277215],
+                  [0.1203711041903833, 0.68770283577174, 0.7159438573990946],
+                  [-0.5466649970593959, -0.01535979014122586, 0.8372105218144765]])
+    load = np.array([0.8623974243561581, -1.605834389829698, -3.45641989114836,
+                     0.29059001917578753, 0.2741983496573838, -0.2931842563943846])
+    mu = np.array([0.5881469771521581, 0.6849855802009162, 1.3744732144232208])
+    r1 = min_normal_forces(Grasp(P, n), load, mu, safety_factor=1.2)
+    rb = min_normal_forces(Grasp(P[None], n[None]), load[None], mu[None], safety_factor=1.2)
+    assert r1.status == rb.status[0] == 'optimal'
+    assert r1.warm_start.main is not None      # certified (an active set was found)
+    np.testing.assert_allclose(r1.normal_forces, rb.normal_forces[0], rtol=1e-12)
+    check_solution(Grasp(P, n), load, r1, mu, 1.2)
+    # fingers 2 and 3 on their cones, finger 1 with friction to spare
+    np.testing.assert_allclose(r1.slip_margin[1:], 1.0 - 1.0 / 1.2, atol=1e-12)
+    assert r1.slip_margin[0] > 1.0 - 1.0 / 1.2 + 1e-3
+
+
 def test_dependent_rows_do_not_certify():
     """
     Rows that are linearly dependent give no multipliers, so no certificate.
