@@ -951,7 +951,8 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                     wc, wx = warm.main
                     wx = wx[work] * np.where(np.arange(wx.shape[1]) < 4, 1.0, 1.0)
                     wm = (wc[work], [wx[:, j] * sc for j in range(wx.shape[1])])
-                x, solved, cw, it = _batch_main(cones, objective, wm)
+                x, solved, cw, it, loose = _batch_main(cones, objective, wm)
+                one_by_one[work[loose]] = True
                 its[work] += it
                 Nw = np.stack(x[:3], axis=-1)
                 codes[work] = cw
@@ -977,11 +978,11 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                     st4 = [Nr[again, i] for i in range(3)]
                     if objective == 'max':
                         st4.append(Nr[again].max(axis=-1))
-                    x4, ok4, _, it = _batch_main(sub4, objective, None, start=st4)
+                    x4, ok4, _, it, loose4 = _batch_main(sub4, objective, None, start=st4)
                     its[work[rest[again]]] += it
                     # the re-solve failed: the ratio's point is feasible, not least; those
                     # go one by one below
-                    one_by_one[work[rest[again[~ok4]]]] = True
+                    one_by_one[work[rest[again[~ok4 | loose4]]]] = True
                     Nw[rest[again[ok4]]] = np.stack(x4[:3], axis=-1)[ok4]
                 # feasible but the least-bad point lies at an unbounded squeeze: one by one
                 one_by_one[work[rest[(rho < 1.0 - FEASIBILITY_TOLERANCE) & ~fin]]] = True
@@ -1067,13 +1068,19 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
 
 
 def _batch_main(cones, objective, warm, start=None):
-    """Batch ``sum`` or lexicographic ``(max, sum)``: (x list, solved, codes, its)."""
+    """
+    Batch ``sum`` or lexicographic ``(max, sum)``: (x list, solved, codes, its, loose).
+
+    ``loose``: solved members of ``max`` whose second stage (least total among the least
+    largest) the batch did not settle; the caller solves them one by one, as one grasp
+    (which has more ways to settle it: ``least_largest_edge``, a ladder of relaxations).
+    """
     mi = 40 if start is None else 80
     if objective == 'sum':
         x, solved, codes, its = _socp.solve_batch(cones, _socp.SUM, warm=warm, start=start,
                                                   max_iter=mi)
         solved &= _cones_hold_batch(cones, x) | (codes >= 0)
-        return x, solved, codes, its
+        return x, solved, codes, its, np.zeros(solved.shape, bool)
     if warm is not None:
         wc, wx = warm
         warm = (wc, wx[:4]) if len(wx) >= 4 else None
@@ -1110,9 +1117,11 @@ def _batch_main(cones, objective, warm, start=None):
         ok3 &= (cc3 >= 0) | _cones_hold_batch(sub, x3)
         for j in range(3):
             x[j][again[ok3]] = x3[j][ok3]
+        done2[again[ok3]] = True
     x[3] = np.maximum(np.maximum(x[0], x[1]), x[2])
     solved &= _cones_hold_batch(cones, x[:3]) | (codes >= 0)
-    return x, solved, codes, its
+    # (the first stage's point was kept: its total could be 20 % above the least one)
+    return x, solved, codes, its, solved & ~done2
 
 
 def _cones_hold_batch(cones, x, tol=_CONE_TOL):

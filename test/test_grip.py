@@ -383,12 +383,43 @@ def assert_same_forces(N2, N1, objective, atol):
         np.testing.assert_allclose(N2, N1, atol=atol)
 
 
+def test_batch_max_second_stage_equals_one_grasp():
+    """
+    ``'max'`` in a batch: the least total among the least largest, as for one grasp.
+
+    Where both of the batch's second-stage tries fail, the member goes one by one. Before,
+    it kept the first stage's point: 18 of these 66 optimal members had a total up to 21 %
+    above the one-grasp (and Clarabel's) least total. The second stage is thin, so totals
+    are compared to 1e-3 (docs/grip.md, "Known issues"), the largest force to 1e-7.
+    """
+    rng = np.random.default_rng(4)
+    cases = [random_case(rng, ('generic', 'parallel', 'infinity')[i % 3]) for i in range(100)]
+    rng.uniform()
+    mu = rng.uniform(0.3, 1.5, size=(100, 3))
+    P, n = np.stack([c[0] for c in cases]), np.stack([c[1] for c in cases])
+    load = np.stack([c[2] for c in cases])
+    rb = min_normal_forces(Grasp(P, n), load, mu, safety_factor=1.2, objective='max')
+    checked = 0
+    for b in range(100):
+        r1 = min_normal_forces(Grasp(P[b], n[b]), load[b], mu[b], safety_factor=1.2,
+                               objective='max')
+        assert r1.status == rb.status[b]
+        if r1.status != 'optimal':
+            continue
+        checked += 1
+        assert rb.normal_forces[b].max() == pytest.approx(r1.normal_forces.max(), rel=1e-7)
+        assert rb.normal_forces[b].sum() == pytest.approx(r1.normal_forces.sum(), rel=1e-3)
+    assert checked >= 50
+
+
 def test_uncertified_interior_point_answer_is_walked_to_the_optimum():
     """
-    Where the cold walk fails and the interior point's guessed active set does not certify,
-    the walk from the interior point's answer does: the optimum is the edge of fingers 2
-    and 3 (the batch certifies it too). Before, the plain interior-point answer came back,
-    4e-7 above the least total and 5e-5 off in the forces.
+    An interior-point answer that no guessed active set certifies is walked to the optimum.
+
+    Here the cold walk fails and the guessed set does not certify; the walk from the
+    interior point's answer does: the optimum is the edge of fingers 2 and 3 (the batch
+    certifies it too). Before, the plain interior-point answer came back, 4e-7 above the
+    least total and 5e-5 off in the forces.
     """
     P = np.array([[0.00118853384773788, -0.14452115421184367, 0.20379156158611714],
                   [0.4340351126755974, -0.00394590522783275, 0.23817306295556043],
