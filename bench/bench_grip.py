@@ -10,7 +10,8 @@ Rows (all in the same run, so the ratios are comparable):
 - both again with ``required_mu`` read (it is solved on first access);
 - Clarabel called directly on the reduced problem (3 variables, 3 cones; set-up + solve);
 - CVXPY + Clarabel on the full formulation (9 unknowns, parametrised, canonicalised once);
-- a batch of grasps (default 100 000) in one call.
+- a batch of grasps (default 100 000) in one call, and its feasible members alone (a batch
+  with nothing to do for best efforts).
 
 Usage: ``python bench/bench_grip.py [--batch 100000] [--grasps 40] [--repeat 200]``.
 Needs the test extras (cvxpy, clarabel, scipy) for the reference rows.
@@ -144,7 +145,14 @@ def bench_batch(B, mu, rng, req_batch=2000):
     t = time.perf_counter()
     res = g.min_normal_forces(loads, mu)
     t_solve = time.perf_counter() - t
-    feasible = float(np.mean(res.status == 'optimal'))
+    ok = res.status == 'optimal'
+    feasible = float(np.mean(ok))
+    # the same batch without its infeasible members (no best efforts to compute)
+    gf = Grasp(P[ok], N[ok])
+    gf.friction_affine(loads[ok])
+    t = time.perf_counter()
+    gf.min_normal_forces(loads[ok], mu)
+    t_feas = time.perf_counter() - t
     # required_mu (a second, quasi-convex problem, solved on access) on a sub-batch
     b = min(B, req_batch)
     sub = Grasp(P[:b], N[:b])
@@ -153,7 +161,7 @@ def bench_batch(B, mu, rng, req_batch=2000):
     t = time.perf_counter()
     rs.required_mu
     t_req = (time.perf_counter() - t) / b
-    return t_grasp, t_basis, t_solve, t_req, feasible
+    return t_grasp, t_basis, t_solve, t_req, feasible, (int(ok.sum()), t_feas)
 
 
 def main(argv=None):
@@ -188,12 +196,15 @@ def main(argv=None):
     print(f'speed-up of cold over Clarabel direct: {clar / cold:.1f}x, '
           f'over CVXPY full: {cvx / cold:.0f}x')
     if args.batch:
-        t_grasp, t_basis, t_solve, t_req, feas = bench_batch(args.batch, args.mu, rng)
+        out = bench_batch(args.batch, args.mu, rng)
+        t_grasp, t_basis, t_solve, t_req, feas, (nf, t_feas) = out
         B = args.batch
         print(f'batch of {B}: {feas:.1%} feasible')
         print(f'{"  Grasp(points, normals)":38s} {t_grasp:8.3f} s')
         print(f'{"  friction_affine (basis, first call)":38s} {t_basis:8.3f} s')
         print(f'{"  min_normal_forces":38s} {t_solve:8.3f} s  {B / t_solve:10.0f} grasps/s')
+        print(f'{"  the feasible members alone":38s} {t_feas:8.3f} s  {nf / t_feas:10.0f} grasps/s'
+              f'  ({nf} members)')
         print(f'{"  required_mu on access (2000 members)":38s} {t_req * 1e6:8.0f} µs per member')
 
 
