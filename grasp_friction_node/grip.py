@@ -620,7 +620,7 @@ def _least_total(cones, w, rho, N, pattern=None):
     if _all_pinned(cones, w, rho, N):
         # every finger at the worst ratio: the minimiser is (generically) that single
         # point, and the iteration's value is the accurate one
-        return N, 0
+        return _scaled_down(cones, w, rho, N), 0
     # at the least-bad ratio itself the set is often a single vertex, which the walk's
     # Newton steps reach exactly; the interior point needs the slack
     out = _socp._walk_sum(c0, start=N)
@@ -632,6 +632,33 @@ def _least_total(cones, w, rho, N, pattern=None):
     if x is None or (pat is None and not _cones_hold(c2, x)):
         return N, its
     return list(x[:3]), its
+
+
+def _scaled_down(cones, w, rho, N):
+    """
+    Scale ``N`` down to its lower limits where every ratio stays at ``rho`` (floats or arrays).
+
+    Where the load's friction is negligible against the squeeze's, the ratios do not change
+    when all forces are scaled: the least-bad forces form a ray, not a point, and its least
+    total is where a lower limit binds (``t = max_i lo_i / N_i``). Kept only where the
+    worst ratio at ``t N`` stays within ``1e-12`` of ``rho`` (exactly so for a zero load).
+    """
+    with np.errstate(all='ignore'):
+        t = np.maximum(np.maximum(np.divide(cones.lo[0], N[0]), np.divide(cones.lo[1], N[1])),
+                       np.divide(cones.lo[2], N[2]))
+        t = np.where(np.isfinite(t) & (t > 0.0), np.minimum(t, 1.0), 1.0)
+        Nt = [t * v for v in N]
+        c = _socp.Cones(cones.g, cones.G, list(w), cones.lo, cones.hi)
+        ops = _socp.BATCH if np.ndim(t) else _socp.SCALAR
+        if not np.ndim(t):
+            if not t < 1.0:
+                return N
+            Nt = [float(v) for v in Nt]
+            q = _socp.ratios(c, Nt, ops)
+            return Nt if max(q) <= rho * (1.0 + 1e-12) else N
+        q = _socp.ratios(c, Nt, ops)
+        keep = (t < 1.0) & (np.maximum(np.maximum(q[0], q[1]), q[2]) <= rho * (1.0 + 1e-12))
+        return [np.where(keep, a, b) for a, b in zip(Nt, N)]
 
 
 def _all_pinned(cones, w, rho, N):
@@ -648,8 +675,10 @@ def _least_total_batch(cones, w, rho, N):
     """:func:`_least_total` for a batch (``N`` an array ``(B, 3)``, ``rho`` ``(B,)``)."""
     pinned = _all_pinned(cones, w, rho, [N[:, 0], N[:, 1], N[:, 2]])
     its = np.zeros(len(rho), int)
-    out = np.array(N, dtype=float)
-    idx = np.flatnonzero(~pinned)       # all three pinned: N is the answer (as one grasp)
+    # all three pinned: N is the answer (as one grasp), scaled down where it is a ray
+    out = np.stack(_scaled_down(cones, w, rho, [N[:, 0], N[:, 1], N[:, 2]]), axis=-1)
+    out = np.where(pinned[:, None], out, N)
+    idx = np.flatnonzero(~pinned)
     if not idx.size:
         return out, its
     sub = _socp.cones_subset(cones, idx)

@@ -412,6 +412,37 @@ def test_batch_max_second_stage_equals_one_grasp():
     assert checked >= 50
 
 
+def test_best_effort_at_zero_load_is_the_least_squeeze():
+    """
+    With no load the friction ratios do not change when all forces are scaled.
+
+    The least-bad forces then form a ray, and the best effort is its least total: the point
+    where a lower force limit binds. Before, a batch and a loop of single calls returned
+    different points of the ray (totals up to 30 times apart on these members).
+    """
+    rng = np.random.default_rng(9)
+    cases = [random_case(rng, ('generic', 'parallel', 'infinity')[i % 3]) for i in range(24)]
+    P, n = np.stack([c[0] for c in cases]), np.stack([c[1] for c in cases])
+    zero = np.zeros((24, 6))
+    rb = min_normal_forces(Grasp(P, n), zero, 0.9, min_force=0.5)
+    checked = 0
+    for b in range(24):
+        r1 = min_normal_forces(Grasp(P[b], n[b]), zero[b], 0.9, min_force=0.5)
+        assert r1.status == rb.status[b]
+        if r1.status != 'infeasible':
+            continue
+        assert r1.best_effort and rb.best_effort[b]
+        assert np.isfinite(r1.normal_forces).all() == np.isfinite(rb.normal_forces[b]).all()
+        if not np.isfinite(r1.normal_forces).all():
+            continue        # reported at an unbounded squeeze (docs/grip.md, "Known issues")
+        np.testing.assert_allclose(rb.friction_use[b].max(), r1.friction_use.max(), rtol=1e-9)
+        np.testing.assert_allclose(rb.normal_forces[b], r1.normal_forces, rtol=1e-5)
+        # the least squeeze: a lower limit binds
+        assert r1.normal_forces.min() == pytest.approx(0.5, rel=1e-6)
+        checked += 1
+    assert checked >= 3
+
+
 def test_uncertified_interior_point_answer_is_walked_to_the_optimum():
     """
     An interior-point answer that no guessed active set certifies is walked to the optimum.
