@@ -481,12 +481,8 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
             N, f, its = _socp.fast_sum(gs, Gf, k, los, his, pat,
                                        [xw[0] * sc, xw[1] * sc, xw[2] * sc])
         if N is not None:
-            Nu = [N[0] * F0, N[1] * F0, N[2] * F0]
-            token = _Warm((), objective, (pat, Nu), warm.ratio)
-            return _finish_single(grasp, prep, gf, Gf, Nu, mu, OPTIMAL, False,
-                                  _required_single((gs, Gf, k, los, his), objective, F0,
-                                                   token), its, objective, token,
-                                  f=[v * F0 for v in f])
+            return _scaled_answer(grasp, prep, gf, Gf, (gs, Gf, k, los, his), mu, F0,
+                                  objective, pat, N, f, its, warm.ratio)
     walked = False
     if objective == 'sum' and _socp.WALK and (warm is None or (warm.main is None
                                                                and warm.ratio is None)):
@@ -494,12 +490,9 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
         out = _walk.cold_sum(gs, Gf, k, los, his)
         if out is not None:
             N, f, S, its = out
-            Nu = [N[0] * F0, N[1] * F0, N[2] * F0]
-            token = _Warm((), objective, (tuple((_socp.SURFACE, i) for i in S), Nu), None)
-            return _finish_single(grasp, prep, gf, Gf, Nu, mu, OPTIMAL, False,
-                                  _required_single((gs, Gf, k, los, his), objective, F0,
-                                                   token), its, objective, token,
-                                  f=[v * F0 for v in f])
+            return _scaled_answer(grasp, prep, gf, Gf, (gs, Gf, k, los, his), mu, F0,
+                                  objective, tuple((_socp.SURFACE, i) for i in S), N, f, its,
+                                  None)
         walked = True
     cones = _cones_of(gs, Gf, k, los, his)
     its = 0
@@ -576,6 +569,15 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
                           required, its, objective, token)
 
 
+def _scaled_answer(grasp, prep, gf, Gf, data, mu, F0, objective, pattern, N, f, its, ratio):
+    """Return the result of a certified ``'sum'`` answer ``N``, friction ``f`` (both in 1/F0)."""
+    Nu = [N[0] * F0, N[1] * F0, N[2] * F0]
+    token = _Warm((), objective, (pattern, Nu), ratio)
+    return _finish_single(grasp, prep, gf, Gf, Nu, mu, OPTIMAL, False,
+                          _required_single(data, objective, F0, token), its, objective, token,
+                          f=[v * F0 for v in f])
+
+
 #: The least-total stage of a best effort allows the worst friction ratio to exceed its
 #: minimum by this much (relative): the set where it is met exactly may have no interior.
 BEST_EFFORT_SLACK = 1e-11
@@ -643,22 +645,16 @@ def _scaled_down(cones, w, rho, N):
     total is where a lower limit binds (``t = max_i lo_i / N_i``). Kept only where the
     worst ratio at ``t N`` stays within ``1e-12`` of ``rho`` (exactly so for a zero load).
     """
+    ops = _socp.BATCH if np.ndim(N[0]) else _socp.SCALAR
     with np.errstate(all='ignore'):
-        t = np.maximum(np.maximum(np.divide(cones.lo[0], N[0]), np.divide(cones.lo[1], N[1])),
-                       np.divide(cones.lo[2], N[2]))
+        t = np.max([np.divide(lo, v) for lo, v in zip(cones.lo, N)], axis=0)
         t = np.where(np.isfinite(t) & (t > 0.0), np.minimum(t, 1.0), 1.0)
-        Nt = [t * v for v in N]
-        c = _socp.Cones(cones.g, cones.G, list(w), cones.lo, cones.hi)
-        ops = _socp.BATCH if np.ndim(t) else _socp.SCALAR
-        if not np.ndim(t):
-            if not t < 1.0:
-                return N
-            Nt = [float(v) for v in Nt]
-            q = _socp.ratios(c, Nt, ops)
-            return Nt if max(q) <= rho * (1.0 + 1e-12) else N
-        q = _socp.ratios(c, Nt, ops)
-        keep = (t < 1.0) & (np.maximum(np.maximum(q[0], q[1]), q[2]) <= rho * (1.0 + 1e-12))
-        return [np.where(keep, a, b) for a, b in zip(Nt, N)]
+        Nt = [t * v for v in N] if ops.batch else [float(t) * v for v in N]
+        q = _socp.ratios(_socp.Cones(cones.g, cones.G, list(w), cones.lo, cones.hi), Nt, ops)
+        keep = (t < 1.0) & (np.max(q, axis=0) <= rho * (1.0 + 1e-12))
+    if not ops.batch:
+        return Nt if keep else N
+    return [np.where(keep, a, b) for a, b in zip(Nt, N)]
 
 
 def _all_pinned(cones, w, rho, N):
