@@ -40,8 +40,8 @@ active constraints (written ``c_k(x) <= 0``) and a multiplier per row:
 
 With ``m`` rows and ``n`` variables the solver handles ``m = n`` (a vertex: ``x`` from
 the rows alone) and ``m = n - 1`` (a curve: one null direction, second-order step along
-it), and on floats also ``m <= n - 2`` (full Lagrange-Newton steps: the ratio problem's
-best efforts with only some fingers at the worst ratio). Stationarity is
+it), and ``m <= n - 2`` (full Lagrange-Newton steps: the ratio problem's best efforts
+with only some fingers at the worst ratio). Stationarity is
 ``c + R^T lam = 0``.
 
 """
@@ -49,7 +49,7 @@ best efforts with only some fingers at the worst ratio). Stationarity is
 import contextlib
 import math
 
-from grasp_friction_node import _batch_sum, _ipm3, _walk
+from grasp_friction_node import _batch_sum, _ipm3, _ratio_newton, _walk
 import numpy as np
 
 #: Element kinds of an active-set pattern (see the module docstring).
@@ -858,6 +858,45 @@ def _kkt_step(cones, kind, rows, res, surf, lam, c):
     return sol[:n], sol[n:]
 
 
+def _kkt_step_batch(cones, kind, rows, res, surf, lam, c):
+    """
+    :func:`_kkt_step` on arrays ``(B,)``: one ``(n + m)``-square solve per member.
+
+    Members whose system is singular or not finite get NaN (their certificate then fails).
+
+    """
+    n, m = len(c), len(rows)
+    B = np.size(res[0])
+
+    def col(v):
+        return np.broadcast_to(v, (B,))
+    K = np.zeros((B, n + m, n + m))
+    for (k, i, qG, r) in surf:
+        q = np.stack([col(v) for v in qG], -1)
+        K[:, :3, :3] += (lam[k] / r)[:, None, None] * q[:, :, None] * q[:, None, :]
+        if kind == RATIO:
+            v = col(lam[k] * cones.w[i])
+            K[:, i, 3] -= v
+            K[:, 3, i] -= v
+    R = np.stack([np.stack([col(v) for v in rw], -1) for rw in rows], 1)
+    K[:, n:, :n] = R
+    K[:, :n, n:] = R.transpose(0, 2, 1)
+    rhs = np.empty((B, n + m))
+    rhs[:, :n] = [-v for v in c]
+    rhs[:, n:] = -np.stack([col(r) for r in res], -1)
+    bad = ~(np.isfinite(K).all(axis=(1, 2)) & np.isfinite(rhs).all(axis=1))
+    K[bad] = np.eye(n + m)
+    try:
+        sol = np.linalg.solve(K, rhs[..., None])[..., 0]
+    except np.linalg.LinAlgError:       # an exactly singular member (rare): one by one
+        sol = np.full((B, n + m), np.nan)
+        for b in range(B):
+            with contextlib.suppress(np.linalg.LinAlgError):
+                sol[b] = np.linalg.solve(K[b], rhs[b])
+    sol[bad] = np.nan
+    return [sol[:, j] for j in range(n)], [sol[:, n + k] for k in range(m)]
+
+
 def newton(cones, kind, pattern, x, ops, *, lam=None, max_iter=20, tol=1e-13):
     """
     Newton's method on the KKT system of the active set ``pattern``.
@@ -869,8 +908,7 @@ def newton(cones, kind, pattern, x, ops, *, lam=None, max_iter=20, tol=1e-13):
     kind : {'sum', 'max', 'ratio'}
         Which problem (see :data:`SUM`).
     pattern : tuple of elements
-        With ``m`` rows (:func:`pattern_rows`), ``m == n`` or ``m == n - 1``; with floats
-        also ``0 < m <= n - 2``.
+        With ``m`` rows (:func:`pattern_rows`), ``0 < m <= n``.
     x : list of n components
         Starting point (the previous solution when warm).
     ops : _Ops
@@ -905,7 +943,7 @@ def newton(cones, kind, pattern, x, ops, *, lam=None, max_iter=20, tol=1e-13):
     c = _C[kind]
     n = len(c)
     m = pattern_rows(pattern)
-    if m not in (n, n - 1) and (ops.batch or not 0 < m < n):
+    if not 0 < m <= n:
         raise ValueError(f'pattern {pattern} has {m} rows for {n} variables')
     x = list(x)
     it = 0
@@ -915,7 +953,8 @@ def newton(cones, kind, pattern, x, ops, *, lam=None, max_iter=20, tol=1e-13):
         if m < n - 1:
             if lam is None:
                 lam = _multipliers(rows, c, ops)
-            dx, lam = _kkt_step(cones, kind, rows, res, surf, lam, c)
+            dx, lam = (_kkt_step_batch if ops.batch else _kkt_step)(cones, kind, rows, res,
+                                                                    surf, lam, c)
         else:
             y = _gram_solve(rows, [-r for r in res], ops)
             dx = [_dot([rw[j] for rw in rows], y) for j in range(n)]
@@ -1542,6 +1581,12 @@ def ratios(cones, N, ops):
 ROUGH_TOL, ROUGH_STEPS = 1e-6, 3
 
 
+#: A batch member's ratio iterate is polished once a step gains less than this (relative):
+#: the iteration converges superlinearly, so Newton's start is then close.
+POLISH_GAIN = 1e-2
+#: The ratio patterns of surfaces only (the limits inactive), tried by the batched polish.
+SURFACE_PATTERNS = tuple(tuple((SURFACE, i) for i in S)
+                         for S in ((0, 1, 2), (0, 1), (0, 2), (1, 2)))
 #: Interior-point iterations of a batched ratio step.
 BATCH_RATIO_ITER = 25
 #: The ratio iteration stops after a step that gains less than this (relative). It
@@ -1553,7 +1598,8 @@ RATIO_GAIN = 1e-9
 WARM_RATIO_ITER = 20
 
 
-def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60):
+def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
+                  polish=True):
     """
     ``rho* = min over N in [lo, hi] of max_i |f_i(N)| / (w_i N_i)``.
 
@@ -1648,6 +1694,10 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60):
         its = np.array(its)
         finished = np.zeros(np.shape(zero), bool)
         plain = np.zeros(np.shape(zero), bool)
+        # members settled by the batched polish: their exact point and active set
+        Xc = [np.full(np.shape(zero), np.nan) for _ in range(4)]
+        codes = np.full(np.shape(zero), -1, np.int64)
+        tried = np.zeros(np.shape(zero), bool)
     rough_steps = ROUGH_STEPS
     for outer in range(max_outer):
         if batch:
@@ -1673,6 +1723,19 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60):
             weak = ~(gain > RATIO_GAIN * np.maximum(rho[act], 1e-12)) & (outer >= ROUGH_STEPS)
             finished[act] = weak & plain[act]
             plain[act] = weak & ~plain[act]
+            if polish:
+                # as for one grasp, a certified Newton polish ends a member's iteration; only
+                # near the end (a small gain: the iteration converges superlinearly), where
+                # Newton's start is close enough; every pattern the first time
+                near = better & (gain < POLISH_GAIN * rho[act])
+                # and a point that has just reached an unbounded squeeze (s = 0)
+                unb = _unbounded(cones_subset(cones, act), [v[act] for v in y], s[act], ops)
+                near |= unb & ~tried[act]
+                near = act[near]
+                first = near[~tried[near]]
+                tried[first] = True
+                _polish_members(cones, first, y, s, rho, finished, Xc, codes, full=True)
+                _polish_members(cones, near, y, s, rho, finished, Xc, codes, full=False)
             if finished.all():
                 break
         else:
@@ -1715,8 +1778,126 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60):
         qN = ratios(cones, N, ops) if (batch or finite) else q
     rho = ops.where(finite, ops.maximum(ops.maximum(qN[0], qN[1]), qN[2]),
                     ops.maximum(ops.maximum(q[0], q[1]), q[2]))
+    if batch:
+        # the polished members: their exact point (no round trip through y / s)
+        done = codes >= 0
+        N = [np.where(done, Xc[j], N[j]) for j in range(3)]
+        rho = np.where(done, Xc[3], rho)
+        return (rho, N, finite, codes, its) + (((y, s),) if ys else ())
     # every improving step was polished already: nothing certified
     return (rho, N, finite, None, its) + (((y, s),) if ys else ())
+
+
+def _polish_members(cones, idx, y, s, rho, finished, Xc, codes, full):
+    """
+    Batched Newton polish of ratio iterates ``idx``; the certified ones are settled in place.
+
+    Each member is tried on the constraints active at its point (to 1e-3), and if ``full``
+    also on each pattern of surfaces only (:data:`SURFACE_PATTERNS`), all in one
+    :mod:`._batch_ratio` system: at ``N = y / s`` where that is finite, and at an unbounded
+    squeeze (``s = 0``, :func:`._ratio_newton.sigma`) where it is not, or, if ``full``, where
+    no upper limit is set. Kept where certified and plausible (as :func:`_plausible`:
+    forces in range, the ratio no worse than the member's). Settled members get their
+    exact point in ``Xc`` and pattern in ``codes`` (finite) or ``s = 0``.
+
+    """
+    idx = idx[~finished[idx]]
+    if not idx.size:
+        return
+    sub = cones_subset(cones, idx)
+    g, G, w, lo, hi = _ratio_newton.stack(sub)
+    B = idx.size
+    Y = np.stack([v[idx] for v in y], -1)
+    sv, rv = s[idx], rho[idx]
+    with np.errstate(all='ignore'):
+        far = _unbounded(sub, [Y[:, 0], Y[:, 1], Y[:, 2]], sv, BATCH)
+        fin = ~far & (sv > 0.0)
+        zer = (far | (sv == 0.0) | full) & np.isinf(hi).all(axis=1)
+        # finite tries: x = (N, rho), the activity at N (limits included) first
+        N = Y / sv[:, None]
+        scale = np.maximum(1.0, np.abs(N).max(axis=1))[:, None]
+        f = g + np.einsum('biaj,bj->bia', G, N)
+        q = np.hypot(f[..., 0], f[..., 1]) / (w * N)
+        S0 = q >= rv[:, None] * (1.0 - 1e-3)
+        low = (lo > 0.0) & (N <= lo + 1e-3 * scale)
+        L0 = np.stack([low, ~low & (N >= hi - 1e-3 * scale)], -1).reshape(B, 6)
+        # s = 0 tries: g = 0, y scaled to y_e = 1 (a lower limit), no upper limits
+        e = np.argmax(Y, axis=1)
+        one = np.eye(3)[e]
+        Yz = Y / Y[np.arange(B), e][:, None]
+        fz = np.einsum('biaj,bj->bia', G, Yz)
+        qz = np.hypot(fz[..., 0], fz[..., 1]) / (w * Yz)
+        rz = qz.max(axis=1)
+        Sz = qz >= rz[:, None] * (1.0 - 1e-3)
+        Lz = np.stack([one > 0, np.zeros((B, 3), bool)], -1).reshape(B, 6)
+        x0 = [np.concatenate([N, rv[:, None]], 1), np.concatenate([Yz, rz[:, None]], 1)]
+        data = [(g, lo, hi), (np.zeros_like(g), one, np.full_like(hi, np.inf))]
+        pats = []
+        for pat in SURFACE_PATTERNS:
+            Sp = np.zeros((B, 3), bool)
+            Sp[:, [el[1] for el in pat]] = True
+            pats.append(Sp)
+        none = np.zeros((B, 6), bool)
+        # the activity first (finite where the point is, s = 0 where it is unbounded), then
+        # (full) every surface pattern for the members not settled, finite and at s = 0
+        # (an unbounded point gets every pattern each time: it is rarely polished twice)
+        unb = (far | (sv == 0.0)) & zer
+        stages = [[(0, fin, S0, L0), (1, unb, Sz, Lz)],
+                  ([(0, fin, Sp, none) for Sp in pats] if full else [])
+                  + [(1, zer if full else unb, Sp, Lz) for Sp in pats + ([Sz] if full else [])]]
+        done = np.zeros(B, bool)
+        for stage in stages:
+            rows = []
+            for kind, use, S_, L_ in stage:
+                nr = S_.sum(axis=1) + L_.sum(axis=1)
+                # two to four rows (one surface alone is a degenerate minimum at best)
+                m = np.flatnonzero(use & ~done & S_.any(axis=1) & (nr >= 2) & (nr <= 4))
+                rows.append((kind, m, S_[m], L_[m]))
+            owner = np.concatenate([r[1] for r in rows])
+            if not owner.size:
+                continue
+            kinds = np.concatenate([np.full(r[1].size, r[0]) for r in rows])
+            St = np.concatenate([r[2] for r in rows])
+            Lt = np.concatenate([r[3] for r in rows])
+            fk = kinds == 0
+            xt = np.where(fk[:, None], x0[0][owner], x0[1][owner])
+            gt, lot, hit = (np.where(fk.reshape((-1,) + (1,) * (a.ndim - 1)), a[owner],
+                                     b[owner]) for a, b in zip(data[0], data[1]))
+            Gt, wt = G[owner], w[owner]
+            xt = _ratio_newton.newton(gt, Gt, wt, lot, hit, xt, St, Lt)
+            ok, lam, surf = _ratio_newton.certify(gt, Gt, wt, lot, hit, xt, St, Lt)[:3]
+            top = np.maximum(1.0, np.abs(xt[:, :3]).max(axis=1))
+            ok &= (xt[:, :3] >= -1e-12 * top[:, None]).all(axis=1)
+            ok &= (xt[:, :3] < CAP).all(axis=1)
+            ok &= (np.isfinite(hit) | (xt[:, :3] < 0.1 * CAP)).all(axis=1)
+            ok &= xt[:, 3] <= rv[owner] * (1.0 + 1e-9)
+            ok[~fk] &= _ratio_newton.sigma(g[owner[~fk]], lam[~fk], surf[2][~fk],
+                                          St[~fk]) > 1e-9
+            # the first certified try of each member (finite before s = 0)
+            first = np.flatnonzero(ok)
+            first = first[np.unique(owner[first], return_index=True)[1]]
+            done[owner[first]] = True
+            _settle(first, kinds, owner, idx, xt, St, Lt, y, s, rho, finished, Xc, codes)
+
+
+def _settle(first, kinds, owner, idx, xt, St, Lt, y, s, rho, finished, Xc, codes):
+    """Write the certified tries ``first`` of :func:`_polish_members` into the iteration."""
+    for kind in (0, 1):
+        t = first[kinds[first] == kind]
+        j = idx[owner[t]]
+        X = xt[t]
+        tot = X[:, :3].sum(axis=1)
+        for i in range(3):
+            y[i][j] = X[:, i] / tot
+        rho[j] = X[:, 3]
+        finished[j] = True
+        if kind == 0:
+            s[j] = 1.0 / tot
+            for i in range(4):
+                Xc[i][j] = X[:, i]
+            codes[j] = _ratio_newton.codes_of(St[t], Lt[t], _BIT)
+        else:
+            s[j] = 0.0
 
 
 def _unbounded(cones, y, s, ops):
@@ -2086,7 +2267,7 @@ def cones_subset(cones, idx):
                  _take(cones.lo, idx), _take(cones.hi, idx))
 
 
-def polish_batch(cones, kind, codes, x, *, max_iter=20):
+def polish_batch(cones, kind, codes, x, *, max_iter=20, lagrange=False):
     """
     Newton on each member's active set (grouped by pattern) and certify.
 
@@ -2102,6 +2283,9 @@ def polish_batch(cones, kind, codes, x, *, max_iter=20):
         Starting points.
     max_iter : int
         Newton iteration limit.
+    lagrange : bool
+        Also patterns of ``m <= n - 2`` rows (full Lagrange-Newton steps); else those
+        members are left uncertified.
 
     Returns
     -------
@@ -2119,7 +2303,8 @@ def polish_batch(cones, kind, codes, x, *, max_iter=20):
     with np.errstate(all='ignore'):
         for code in np.unique(codes):
             pattern = decode(int(code))
-            if pattern_rows(pattern) not in (n, n - 1):
+            m = pattern_rows(pattern)
+            if not (m in (n, n - 1) or (lagrange and 0 < m < n)):
                 continue
             idx = np.nonzero(codes == code)[0]
             sub = cones_subset(cones, idx)

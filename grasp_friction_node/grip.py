@@ -57,7 +57,7 @@ import struct
 
 import numpy as np
 
-from . import _socp, _walk
+from . import _ratio_newton, _socp, _walk
 from .errors import GraspError
 
 #: The objectives :func:`min_normal_forces` offers.
@@ -667,13 +667,25 @@ def _all_pinned(cones, w, rho, N):
     return out
 
 
-def _least_total_batch(cones, w, rho, N):
-    """:func:`_least_total` for a batch (``N`` an array ``(B, 3)``, ``rho`` ``(B,)``)."""
+def _least_total_batch(cones, w, rho, N, codes=None):
+    """
+    :func:`_least_total` for a batch (``N`` an array ``(B, 3)``, ``rho`` ``(B,)``).
+
+    ``codes``: the ratio problem's certified active sets (-1 where none); where one makes
+    ``N`` a strict minimum, the minimiser is unique and ``N`` the answer, as for one grasp.
+    """
     pinned = _all_pinned(cones, w, rho, [N[:, 0], N[:, 1], N[:, 2]])
     its = np.zeros(len(rho), int)
     # all three pinned: N is the answer (as one grasp), scaled down where it is a ray
     out = np.stack(_scaled_down(cones, w, rho, [N[:, 0], N[:, 1], N[:, 2]]), axis=-1)
     out = np.where(pinned[:, None], out, N)
+    if codes is not None:
+        cand = np.flatnonzero(~pinned & (codes >= 0))
+        if cand.size:
+            c1 = _socp.cones_subset(_socp.Cones(cones.g, cones.G, list(w), cones.lo,
+                                                cones.hi), cand)
+            unique = _ratio_newton.strict_at(c1, codes[cand], N[cand], rho[cand], _socp._BIT)
+            pinned[cand[unique]] = True         # settled: N itself
     idx = np.flatnonzero(~pinned)
     if not idx.size:
         return out, its
@@ -990,7 +1002,8 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                 Nw[rest] = np.nan
             elif rest.size:
                 sub = _socp.cones_subset(cones, rest)
-                rho, Nr, fin, it = _batch_ratio(sub, [v[rest] for v in cones.w], objective)
+                rho, Nr, fin, it, rcodes = _batch_ratio(sub, [v[rest] for v in cones.w],
+                                                        objective)
                 its[work[rest]] += it
                 feas = (rho <= 1.0 + FEASIBILITY_TOLERANCE) & fin
                 Nw[rest[feas]] = Nr[feas]
@@ -1021,16 +1034,16 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                 other = np.nonzero(inf & ~common)[0]
                 if other.size:
                     sub2 = _socp.cones_subset(sub, other)
-                    rb, Nb2, fb2, it = _batch_ratio(sub2, [mr[other, i] for i in range(3)],
-                                                    objective)
+                    rb, Nb2, fb2, it, rc2 = _batch_ratio(sub2, [mr[other, i] for i in range(3)],
+                                                         objective)
                     its[work[rest[other]]] += it
-                    Nb[other], fb[other], rb_all[other] = Nb2, fb2, rb
+                    Nb[other], fb[other], rb_all[other], rcodes[other] = Nb2, fb2, rb, rc2
                     wb[other] = mr[other]
                 lt = np.nonzero(inf & fb)[0]
                 if lt.size and objective != 'equal':
                     sub3 = _socp.cones_subset(sub, lt)
                     Nb[lt], it = _least_total_batch(sub3, [wb[lt, i] for i in range(3)],
-                                                    rb_all[lt], Nb[lt])
+                                                    rb_all[lt], Nb[lt], rcodes[lt])
                     its[work[rest[lt]]] += it
                 Nw[rest[inf]] = np.where(fb[inf, None], Nb[inf], np.nan)
                 bw[rest[inf]] = True
@@ -1165,14 +1178,15 @@ def _batch_ratio(cones, w, objective, start=None):
     if objective == 'equal':
         rho, t = _socp.min_max_ratio_1d(c, _socp.BATCH)
         fin = np.isfinite(t)
-        return rho, np.stack([t, t, t], axis=-1), fin, np.zeros(np.shape(rho), int)
+        return (rho, np.stack([t, t, t], axis=-1), fin, np.zeros(np.shape(rho), int),
+                np.full(np.shape(rho), -1, np.int64))
     ys = None
     if start is not None:
         with np.errstate(all='ignore'):
             tot = start.sum(axis=-1)
             ys = ([start[:, i] / tot for i in range(3)], 1.0 / tot)
-    rho, N, fin, _, its = _socp.min_max_ratio(c, _socp.BATCH, start=ys)
-    return rho, np.stack(N, axis=-1), fin, its
+    rho, N, fin, codes, its = _socp.min_max_ratio(c, _socp.BATCH, start=ys)
+    return rho, np.stack(N, axis=-1), fin, its, codes
 
 
 def _second_stage_pattern(pattern):
