@@ -115,7 +115,7 @@ def multipliers(R, act):
 
 
 def _rows(L):
-    """The rows in use: the three cones and the limits active for some member."""
+    """Return the rows in use: the three cones and the limits active for some member."""
     return np.r_[0:3, 3 + np.flatnonzero(L.any(axis=0))]
 
 

@@ -40,8 +40,9 @@ active constraints (written ``c_k(x) <= 0``) and a multiplier per row:
 
 With ``m`` rows and ``n`` variables the solver handles ``m = n`` (a vertex: ``x`` from
 the rows alone) and ``m = n - 1`` (a curve: one null direction, second-order step along
-it), and ``m <= n - 2`` (full Lagrange-Newton steps: the ratio problem's best efforts
-with only some fingers at the worst ratio). Stationarity is
+it), and on floats also ``m <= n - 2`` (full Lagrange-Newton steps: the ratio problem's
+best efforts with only some fingers at the worst ratio; :mod:`._ratio_newton` does these
+for a batch). Stationarity is
 ``c + R^T lam = 0``.
 
 """
@@ -858,45 +859,6 @@ def _kkt_step(cones, kind, rows, res, surf, lam, c):
     return sol[:n], sol[n:]
 
 
-def _kkt_step_batch(cones, kind, rows, res, surf, lam, c):
-    """
-    :func:`_kkt_step` on arrays ``(B,)``: one ``(n + m)``-square solve per member.
-
-    Members whose system is singular or not finite get NaN (their certificate then fails).
-
-    """
-    n, m = len(c), len(rows)
-    B = np.size(res[0])
-
-    def col(v):
-        return np.broadcast_to(v, (B,))
-    K = np.zeros((B, n + m, n + m))
-    for (k, i, qG, r) in surf:
-        q = np.stack([col(v) for v in qG], -1)
-        K[:, :3, :3] += (lam[k] / r)[:, None, None] * q[:, :, None] * q[:, None, :]
-        if kind == RATIO:
-            v = col(lam[k] * cones.w[i])
-            K[:, i, 3] -= v
-            K[:, 3, i] -= v
-    R = np.stack([np.stack([col(v) for v in rw], -1) for rw in rows], 1)
-    K[:, n:, :n] = R
-    K[:, :n, n:] = R.transpose(0, 2, 1)
-    rhs = np.empty((B, n + m))
-    rhs[:, :n] = [-v for v in c]
-    rhs[:, n:] = -np.stack([col(r) for r in res], -1)
-    bad = ~(np.isfinite(K).all(axis=(1, 2)) & np.isfinite(rhs).all(axis=1))
-    K[bad] = np.eye(n + m)
-    try:
-        sol = np.linalg.solve(K, rhs[..., None])[..., 0]
-    except np.linalg.LinAlgError:       # an exactly singular member (rare): one by one
-        sol = np.full((B, n + m), np.nan)
-        for b in range(B):
-            with contextlib.suppress(np.linalg.LinAlgError):
-                sol[b] = np.linalg.solve(K[b], rhs[b])
-    sol[bad] = np.nan
-    return [sol[:, j] for j in range(n)], [sol[:, n + k] for k in range(m)]
-
-
 def newton(cones, kind, pattern, x, ops, *, lam=None, max_iter=20, tol=1e-13):
     """
     Newton's method on the KKT system of the active set ``pattern``.
@@ -908,7 +870,8 @@ def newton(cones, kind, pattern, x, ops, *, lam=None, max_iter=20, tol=1e-13):
     kind : {'sum', 'max', 'ratio'}
         Which problem (see :data:`SUM`).
     pattern : tuple of elements
-        With ``m`` rows (:func:`pattern_rows`), ``0 < m <= n``.
+        With ``m`` rows (:func:`pattern_rows`), ``m == n`` or ``m == n - 1``; with floats
+        also ``0 < m <= n - 2`` (a batch: :mod:`._ratio_newton`).
     x : list of n components
         Starting point (the previous solution when warm).
     ops : _Ops
@@ -943,7 +906,7 @@ def newton(cones, kind, pattern, x, ops, *, lam=None, max_iter=20, tol=1e-13):
     c = _C[kind]
     n = len(c)
     m = pattern_rows(pattern)
-    if not 0 < m <= n:
+    if m not in (n, n - 1) and (ops.batch or not 0 < m < n):
         raise ValueError(f'pattern {pattern} has {m} rows for {n} variables')
     x = list(x)
     it = 0
@@ -953,8 +916,7 @@ def newton(cones, kind, pattern, x, ops, *, lam=None, max_iter=20, tol=1e-13):
         if m < n - 1:
             if lam is None:
                 lam = _multipliers(rows, c, ops)
-            dx, lam = (_kkt_step_batch if ops.batch else _kkt_step)(cones, kind, rows, res,
-                                                                    surf, lam, c)
+            dx, lam = _kkt_step(cones, kind, rows, res, surf, lam, c)
         else:
             y = _gram_solve(rows, [-r for r in res], ops)
             dx = [_dot([rw[j] for rw in rows], y) for j in range(n)]
@@ -1618,6 +1580,9 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
         Also return the last ``(y, s)``.
     max_outer : int
         Dinkelbach iterations.
+    polish : bool
+        (Batch) polish members near the end of their iteration by Newton's method
+        (:func:`_polish_members`); certified members stop there.
 
     Returns
     -------
@@ -1628,8 +1593,10 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
         ``False`` where a force with no upper limit is beyond ``CAP / 10`` at the minimiser
         (``N`` is inf there): the infimum is approached as the squeeze grows without bound.
         ``rho`` is exact then too: it is found at ``s = 0`` (see below).
-    pattern : tuple or None
-        (Scalar mode) certified active set of ``x = (N, rho)``, for a warm start.
+    pattern : tuple or None, or int array
+        Certified active set of ``x = (N, rho)``, for a warm start; in a batch, the codes
+        (:func:`encode`) of the members settled at a finite point by the polish, -1 for
+        the others (not certified, or at an unbounded squeeze).
     iterations : int or int array
 
     Notes
@@ -1871,8 +1838,8 @@ def _polish_members(cones, idx, y, s, rho, finished, Xc, codes, full):
             ok &= (xt[:, :3] < CAP).all(axis=1)
             ok &= (np.isfinite(hit) | (xt[:, :3] < 0.1 * CAP)).all(axis=1)
             ok &= xt[:, 3] <= rv[owner] * (1.0 + 1e-9)
-            ok[~fk] &= _ratio_newton.sigma(g[owner[~fk]], lam[~fk], surf[2][~fk],
-                                          St[~fk]) > 1e-9
+            zk = ~fk
+            ok[zk] &= _ratio_newton.sigma(g[owner[zk]], lam[zk], surf[2][zk], St[zk]) > 1e-9
             # the first certified try of each member (finite before s = 0)
             first = np.flatnonzero(ok)
             first = first[np.unique(owner[first], return_index=True)[1]]
@@ -2267,7 +2234,7 @@ def cones_subset(cones, idx):
                  _take(cones.lo, idx), _take(cones.hi, idx))
 
 
-def polish_batch(cones, kind, codes, x, *, max_iter=20, lagrange=False):
+def polish_batch(cones, kind, codes, x, *, max_iter=20):
     """
     Newton on each member's active set (grouped by pattern) and certify.
 
@@ -2283,9 +2250,6 @@ def polish_batch(cones, kind, codes, x, *, max_iter=20, lagrange=False):
         Starting points.
     max_iter : int
         Newton iteration limit.
-    lagrange : bool
-        Also patterns of ``m <= n - 2`` rows (full Lagrange-Newton steps); else those
-        members are left uncertified.
 
     Returns
     -------
@@ -2303,8 +2267,7 @@ def polish_batch(cones, kind, codes, x, *, max_iter=20, lagrange=False):
     with np.errstate(all='ignore'):
         for code in np.unique(codes):
             pattern = decode(int(code))
-            m = pattern_rows(pattern)
-            if not (m in (n, n - 1) or (lagrange and 0 < m < n)):
+            if pattern_rows(pattern) not in (n, n - 1):
                 continue
             idx = np.nonzero(codes == code)[0]
             sub = cones_subset(cones, idx)

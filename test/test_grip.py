@@ -965,3 +965,161 @@ def test_batch_equals_single_on_the_pinch_at_any_limit(max_force):
     assert list(many.status) == ['optimal'] * 3
     np.testing.assert_allclose(many.normal_forces, [[5 / k, 5 / k, 0.0]] * 3, atol=1e-8)
     np.testing.assert_allclose(many.required_mu, one.required_mu, atol=1e-9)
+
+
+def _infeasible_batch(rng, count, hi=math.inf):
+    """Draw a batch of grasps and loads that ``mu = 0.5`` cannot hold (no or finite limits)."""
+    P, n, L = [], [], []
+    kinds = ('generic', 'parallel', 'infinity')
+    while len(P) < count:
+        p, nn = random_grasp(rng, kinds[len(P) % 3], scale=0.1)
+        g = Grasp(p, nn)
+        load = -(rng.uniform(0.5, 2.0, size=3) @ g.nu) + rng.normal(size=6) * np.r_[
+            1, 1, 1, 0.05, 0.05, 0.05]
+        if min_normal_forces(g, load, 0.5, max_force=hi).status == 'infeasible':
+            P.append(p)
+            n.append(nn)
+            L.append(load)
+    return np.stack(P), np.stack(n), np.stack(L)
+
+
+@pytest.mark.parametrize('hi', [math.inf, 15.0])
+def test_batched_ratio_polish_equals_one_grasp(hi):
+    """
+    Best efforts of a batch equal those of one grasp (the batched ratio polish).
+
+    Batch members whose ratio iteration nears its end are polished by Newton's method on
+    all their candidate active sets at once (``_ratio_newton``), at a finite point or at an
+    unbounded squeeze (``s = 0``); certified members stop, and a certified strict minimum
+    skips the least-total stage. Before, the batch iterated every member to convergence
+    and ran the least-total stage with widened cones: totals up to 1.8 % apart from one
+    grasp's. Now the worst ratios agree to 1e-11 and the forces to 1e-8, and the polish
+    settles most members.
+    """
+    from grasp_friction_node import _socp
+    P, n, L = _infeasible_batch(np.random.default_rng(11), 60, hi)
+    real = _socp.min_max_ratio
+    seen = []
+
+    def spy(cones, ops, **kw):
+        out = real(cones, ops, **kw)
+        if ops is _socp.BATCH:
+            seen.append(out)
+        return out
+    _socp.min_max_ratio = spy
+    try:
+        rb = min_normal_forces(Grasp(P, n), L, 0.5, max_force=hi)
+    finally:
+        _socp.min_max_ratio = real
+    codes, finite = seen[0][3], seen[0][2]
+    assert (codes >= 0).sum() >= 0.4 * finite.sum()
+    unbounded = 0
+    for j in range(len(P)):
+        r1 = min_normal_forces(Grasp(P[j], n[j]), L[j], 0.5, max_force=hi)
+        assert r1.status == rb.status[j] == 'infeasible' and rb.best_effort[j]
+        if not np.isfinite(r1.normal_forces).all():
+            unbounded += 1
+            assert np.isnan(rb.normal_forces[j]).all()
+            continue
+        # a certified member agrees to rounding; the others to the iteration's stop (a
+        # gain of 1e-9 in the ratio, which moves a degenerate minimiser by its root)
+        tight = codes[j] >= 0
+        np.testing.assert_allclose(rb.friction_use[j].max(), r1.friction_use.max(),
+                                   rtol=1e-11 if tight else 1e-8)
+        np.testing.assert_allclose(rb.normal_forces[j], r1.normal_forces,
+                                   rtol=1e-8 if tight else 1e-4,
+                                   atol=(1e-8 if tight else 1e-4) * r1.normal_forces.max())
+    assert hi < math.inf or unbounded >= 5
+
+
+def test_batched_ratio_at_an_unbounded_squeeze():
+    """The batch's least worst ratio where it is approached as the squeeze grows (s = 0)."""
+    from grasp_friction_node import _socp
+    P, n, L = _infeasible_batch(np.random.default_rng(12), 60)
+    g = Grasp(P, n)
+    r = min_normal_forces(g, L, 0.5)
+    cones = _socp.cones_subset(_batch_cones(g, L, 0.5), np.arange(len(P)))
+    settled = []
+    real = _socp._settle
+
+    def spy(first, kinds, owner, idx, *args):
+        settled.extend(idx[owner[first[kinds[first] == 1]]].tolist())
+        return real(first, kinds, owner, idx, *args)
+    _socp._settle = spy
+    try:
+        rho, N, fin, codes, _ = _socp.min_max_ratio(cones, _socp.BATCH)
+    finally:
+        _socp._settle = real
+    assert (~fin).sum() >= 5 and (np.isnan(r.normal_forces).all(axis=1) == ~fin).all()
+    assert len(settled) >= 5 and not fin[settled].any()
+    # one grasp's iteration stops at a gain of 1e-9 (its infimum at s = 0 is not
+    # certified): they agree to that, and the certified batch members are as low (to the
+    # certificate's 1e-9 tolerance, in practice 1e-11)
+    for j in np.flatnonzero(~fin):
+        one = _socp.min_max_ratio(_socp.cones_member(cones, j), _socp.SCALAR)
+        assert not one[2] and one[0] == pytest.approx(rho[j], rel=1e-8)
+        if j in settled:
+            assert rho[j] <= one[0] * (1 + 1e-10)
+    # and with the polish off, the plain iteration agrees
+    rho0, _, fin0 = _socp.min_max_ratio(cones, _socp.BATCH, polish=False)[:3]
+    assert (fin0 == fin).all()
+    np.testing.assert_allclose(rho, rho0, rtol=1e-8)
+    assert (rho[settled] <= rho0[settled] * (1 + 1e-10)).all()
+
+
+def _batch_cones(g, L, mu):
+    """Build the scaled :class:`_socp.Cones` of a batch, as ``grip._batch`` does."""
+    from grasp_friction_node import _socp
+    gg, GG = g.friction_affine(L)
+    F0 = np.linalg.norm(gg, axis=-1).max(axis=-1)
+    gs = gg / F0[:, None, None]
+    B = len(L)
+    return _socp.Cones([[gs[:, i, a] for a in range(2)] for i in range(3)],
+                       [[[GG[:, i, a, j] for j in range(3)] for a in range(2)]
+                        for i in range(3)],
+                       [np.full(B, mu)] * 3, [np.zeros(B)] * 3, [np.full(B, np.inf)] * 3)
+
+
+def test_ratio_newton_certificate_agrees_with_one_grasp():
+    """
+    The batched certificate passes one grasp's certified ratio answers, fails perturbed ones.
+
+    Two-way: ``_ratio_newton.certify`` on the active sets and points that the one-grasp
+    ``_socp.certify`` passed; a ratio 1e-6 too low breaks stationarity and feasibility;
+    ``strict_at`` agrees with ``_socp.strict_minimum`` member by member.
+    """
+    from grasp_friction_node import _ratio_newton as rn, _socp
+    P, n, L = _infeasible_batch(np.random.default_rng(13), 40, 15.0)
+    g = Grasp(P, n)
+    cones = _batch_cones(g, L, 0.5)
+    cones = _socp.Cones(cones.g, cones.G, cones.w, cones.lo,
+                        [np.full(len(L), 15.0) / np.linalg.norm(
+                            g.friction_affine(L)[0], axis=-1).max(axis=-1)] * 3)
+    rows, xs, strict = [], [], []
+    for j in range(len(L)):
+        cj = _socp.cones_member(cones, j)
+        rho, N, fin, pat = _socp.min_max_ratio(cj, _socp.SCALAR)[:4]
+        if pat is None or any(el[0] not in (_socp.SURFACE, _socp.LOWER, _socp.UPPER)
+                              for el in pat):
+            continue
+        rows.append((j, _socp.encode(pat)))
+        xs.append(list(N) + [rho])
+        strict.append(_socp.strict_minimum(cj, _socp.RATIO, pat, list(N) + [rho]))
+    assert len(rows) >= 25 and 0 < sum(strict) < len(strict) + 1
+    idx = np.array([r[0] for r in rows])
+    codes = np.array([r[1] for r in rows])
+    x = np.array(xs)
+    sub = _socp.cones_subset(cones, idx)
+    arrays = rn.stack(sub)
+    S, Lm = rn.masks(codes, _socp._BIT)
+    assert (rn.codes_of(S, Lm, _socp._BIT) == codes).all()
+    assert rn.certify(*arrays, x, S, Lm)[0].all()
+    low = x.copy()
+    low[:, 3] *= 1 - 1e-6
+    assert not rn.certify(*arrays, low, S, Lm)[0].any()
+    got = rn.strict_at(sub, codes, x[:, :3], x[:, 3], _socp._BIT)
+    assert (got == np.array(strict)).all()
+    # Newton from a perturbed start comes back to the same point
+    x1 = rn.newton(*arrays, x * (1 + 1e-6 * np.random.default_rng(1).normal(size=x.shape)),
+                   S, Lm)
+    np.testing.assert_allclose(x1, x, rtol=1e-9, atol=1e-12)
