@@ -55,6 +55,9 @@ import numpy as np
 
 #: Element kinds of an active-set pattern (see the module docstring).
 SURFACE, APEX, LOWER, UPPER, TOP = 's', 'a', 'l', 'u', 't'
+#: First item of a ratio "pattern" that certifies an infimum at an unbounded squeeze:
+#: ``(ZERO, faces, y)`` with the active cones and the squeeze's direction.
+ZERO = 'z'
 
 
 class _Ops:
@@ -1594,7 +1597,9 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
         (``N`` is inf there): the infimum is approached as the squeeze grows without bound.
         ``rho`` is exact then too: it is found at ``s = 0`` (see below).
     pattern : tuple or None, or int array
-        Certified active set of ``x = (N, rho)``, for a warm start; in a batch, the codes
+        Certified active set of ``x = (N, rho)``, for a warm start, or ``(ZERO, faces,
+        y)`` where the infimum is certified at an unbounded squeeze (:func:`zero_certificate`;
+        ``N`` is inf there, ``y`` the direction); in a batch, the codes
         (:func:`encode`) of the members settled at a finite point by the polish, -1 for
         the others (not certified, or at an unbounded squeeze).
     iterations : int or int array
@@ -1620,6 +1625,15 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
     """
     batch = ops.batch
     its = 0 if not batch else np.zeros(np.shape(cones.w[0] + 0.0 * cones.g[0][0]), int)
+    if warm is not None and not batch and warm[0] and warm[0][0] == ZERO:
+        # the previous load's infimum at an unbounded squeeze: that problem does not
+        # depend on the load, only its certificate's sign does
+        out = zero_certificate(cones, warm[0][2], math.inf, warm[0][1])
+        if out is None:         # (a multiplier near zero: another set from there)
+            out = zero_certificate(cones, warm[0][2], math.inf)
+        if out is not None:
+            return _zero_out(out, 1, ys)
+        warm = None
     if warm is not None and not batch:
         pattern, x = warm
         x_warm = x
@@ -1730,6 +1744,11 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
                     pattern, xr = _polish_ratio(cones, N, rho, state)
                     if pattern is not None and _plausible(cones, xr, N):
                         return _ratio_out(xr[3], xr[:3], True, pattern, its, ys)
+                else:
+                    # at an unbounded squeeze: the s = 0 certificate (as a batch's polish)
+                    out = zero_certificate(cones, y, rho)
+                    if out is not None:
+                        return _zero_out(out, its, ys)
             if not rough and not gain > RATIO_GAIN * max(rho, 1e-12):
                 break
     finite = ~_unbounded(cones, y, s, ops) if batch else not _unbounded(cones, y, s, ops)
@@ -1755,13 +1774,85 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
     return (rho, N, finite, None, its) + (((y, s),) if ys else ())
 
 
+def _zero_start(G, w, Y):
+    """
+    Prepare the ``s = 0`` tries for directions ``Y`` ``(B, 3)``.
+
+    Returns ``Yz`` (``Y`` with its largest ``y_e`` scaled to one), the worst ratio ``rz``
+    there, the surfaces active to 1e-3 ``Sz``, the one-hot ``e`` (the lower limit that
+    fixes ``y_e = 1``) and its limit mask ``Lz``.
+    """
+    B = len(Y)
+    e = np.argmax(Y, axis=1)
+    one = np.eye(3)[e]
+    with np.errstate(all='ignore'):
+        Yz = Y / Y[np.arange(B), e][:, None]
+        fz = np.einsum('biaj,bj->bia', G, Yz)
+        qz = np.hypot(fz[..., 0], fz[..., 1]) / (w * Yz)
+        rz = qz.max(axis=1)
+    Sz = qz >= rz[:, None] * (1.0 - 1e-3)
+    Lz = np.stack([one > 0, np.zeros((B, 3), bool)], -1).reshape(B, 6)
+    return Yz, rz, Sz, one, Lz
+
+
+def _surface_masks(B):
+    """Return the masks of :data:`SURFACE_PATTERNS` for ``B`` members."""
+    out = []
+    for pat in SURFACE_PATTERNS:
+        Sp = np.zeros((B, 3), bool)
+        Sp[:, [el[1] for el in pat]] = True
+        out.append(Sp)
+    return out
+
+
+def _run_stage(g, G, w, data, x0, rv, stage, done):
+    """
+    Newton and certificate on one stage of tries; the first certified try of each member.
+
+    ``data[kind] = (g, lo, hi)`` and ``x0[kind]`` per member for ``kind`` 0 (a finite point)
+    and 1 (``s = 0``), ``stage`` a list of ``(kind, members mask, S, L)``. Tries with two
+    to four active rows only (one surface alone is a degenerate minimum at best), of
+    members not ``done`` (updated). Returns ``(first, kinds, owner, xt, St, Lt)``.
+    """
+    rows = []
+    for kind, use, S_, L_ in stage:
+        nr = S_.sum(axis=1) + L_.sum(axis=1)
+        m = np.flatnonzero(use & ~done & S_.any(axis=1) & (nr >= 2) & (nr <= 4))
+        rows.append((kind, m, S_[m], L_[m]))
+    owner = np.concatenate([r[1] for r in rows])
+    kinds = np.concatenate([np.full(r[1].size, r[0]) for r in rows])
+    St = np.concatenate([r[2] for r in rows])
+    Lt = np.concatenate([r[3] for r in rows])
+    if not owner.size:
+        return owner, kinds, owner, np.zeros((0, 4)), St, Lt
+    fk = kinds == 0
+    with np.errstate(all='ignore'):
+        xt = np.where(fk[:, None], x0[0][owner], x0[1][owner])
+        gt, lot, hit = (np.where(fk.reshape((-1,) + (1,) * (a.ndim - 1)), a[owner], b[owner])
+                        for a, b in zip(data[0], data[1]))
+        Gt, wt = G[owner], w[owner]
+        xt = _ratio_newton.newton(gt, Gt, wt, lot, hit, xt, St, Lt)
+        ok, lam, surf = _ratio_newton.certify(gt, Gt, wt, lot, hit, xt, St, Lt)[:3]
+        top = np.maximum(1.0, np.abs(xt[:, :3]).max(axis=1))
+        ok &= (xt[:, :3] >= -1e-12 * top[:, None]).all(axis=1)
+        ok &= (xt[:, :3] < CAP).all(axis=1)
+        ok &= (np.isfinite(hit) | (xt[:, :3] < 0.1 * CAP)).all(axis=1)
+        ok &= xt[:, 3] <= rv[owner] * (1.0 + 1e-9)
+        zk = ~fk
+        ok[zk] &= _ratio_newton.sigma(g[owner[zk]], lam[zk], surf[2][zk], St[zk]) > 1e-9
+    first = np.flatnonzero(ok)
+    first = first[np.unique(owner[first], return_index=True)[1]]
+    done[owner[first]] = True
+    return first, kinds, owner, xt, St, Lt
+
+
 def _polish_members(cones, idx, y, s, rho, finished, Xc, codes, full):
     """
     Batched Newton polish of ratio iterates ``idx``; the certified ones are settled in place.
 
     Each member is tried on the constraints active at its point (to 1e-3), and if ``full``
     also on each pattern of surfaces only (:data:`SURFACE_PATTERNS`), all in one
-    :mod:`._batch_ratio` system: at ``N = y / s`` where that is finite, and at an unbounded
+    :mod:`._ratio_newton` system: at ``N = y / s`` where that is finite, and at an unbounded
     squeeze (``s = 0``, :func:`._ratio_newton.sigma`) where it is not, or, if ``full``, where
     no upper limit is set. Kept where certified and plausible (as :func:`_plausible`:
     forces in range, the ratio no worse than the member's). Settled members get their
@@ -1788,66 +1879,63 @@ def _polish_members(cones, idx, y, s, rho, finished, Xc, codes, full):
         S0 = q >= rv[:, None] * (1.0 - 1e-3)
         low = (lo > 0.0) & (N <= lo + 1e-3 * scale)
         L0 = np.stack([low, ~low & (N >= hi - 1e-3 * scale)], -1).reshape(B, 6)
-        # s = 0 tries: g = 0, y scaled to y_e = 1 (a lower limit), no upper limits
-        e = np.argmax(Y, axis=1)
-        one = np.eye(3)[e]
-        Yz = Y / Y[np.arange(B), e][:, None]
-        fz = np.einsum('biaj,bj->bia', G, Yz)
-        qz = np.hypot(fz[..., 0], fz[..., 1]) / (w * Yz)
-        rz = qz.max(axis=1)
-        Sz = qz >= rz[:, None] * (1.0 - 1e-3)
-        Lz = np.stack([one > 0, np.zeros((B, 3), bool)], -1).reshape(B, 6)
-        x0 = [np.concatenate([N, rv[:, None]], 1), np.concatenate([Yz, rz[:, None]], 1)]
-        data = [(g, lo, hi), (np.zeros_like(g), one, np.full_like(hi, np.inf))]
-        pats = []
-        for pat in SURFACE_PATTERNS:
-            Sp = np.zeros((B, 3), bool)
-            Sp[:, [el[1] for el in pat]] = True
-            pats.append(Sp)
-        none = np.zeros((B, 6), bool)
-        # the activity first (finite where the point is, s = 0 where it is unbounded), then
-        # (full) every surface pattern for the members not settled, finite and at s = 0
-        # (an unbounded point gets every pattern each time: it is rarely polished twice)
-        unb = (far | (sv == 0.0)) & zer
-        stages = [[(0, fin, S0, L0), (1, unb, Sz, Lz)],
-                  ([(0, fin, Sp, none) for Sp in pats] if full else [])
-                  + [(1, zer if full else unb, Sp, Lz) for Sp in pats + ([Sz] if full else [])]]
-        done = np.zeros(B, bool)
-        for stage in stages:
-            rows = []
-            for kind, use, S_, L_ in stage:
-                nr = S_.sum(axis=1) + L_.sum(axis=1)
-                # two to four rows (one surface alone is a degenerate minimum at best)
-                m = np.flatnonzero(use & ~done & S_.any(axis=1) & (nr >= 2) & (nr <= 4))
-                rows.append((kind, m, S_[m], L_[m]))
-            owner = np.concatenate([r[1] for r in rows])
-            if not owner.size:
-                continue
-            kinds = np.concatenate([np.full(r[1].size, r[0]) for r in rows])
-            St = np.concatenate([r[2] for r in rows])
-            Lt = np.concatenate([r[3] for r in rows])
-            fk = kinds == 0
-            xt = np.where(fk[:, None], x0[0][owner], x0[1][owner])
-            gt, lot, hit = (np.where(fk.reshape((-1,) + (1,) * (a.ndim - 1)), a[owner],
-                                     b[owner]) for a, b in zip(data[0], data[1]))
-            Gt, wt = G[owner], w[owner]
-            xt = _ratio_newton.newton(gt, Gt, wt, lot, hit, xt, St, Lt)
-            ok, lam, surf = _ratio_newton.certify(gt, Gt, wt, lot, hit, xt, St, Lt)[:3]
-            top = np.maximum(1.0, np.abs(xt[:, :3]).max(axis=1))
-            ok &= (xt[:, :3] >= -1e-12 * top[:, None]).all(axis=1)
-            ok &= (xt[:, :3] < CAP).all(axis=1)
-            ok &= (np.isfinite(hit) | (xt[:, :3] < 0.1 * CAP)).all(axis=1)
-            ok &= xt[:, 3] <= rv[owner] * (1.0 + 1e-9)
-            zk = ~fk
-            ok[zk] &= _ratio_newton.sigma(g[owner[zk]], lam[zk], surf[2][zk], St[zk]) > 1e-9
-            # the first certified try of each member (finite before s = 0)
-            first = np.flatnonzero(ok)
-            first = first[np.unique(owner[first], return_index=True)[1]]
-            done[owner[first]] = True
-            _settle(first, kinds, owner, idx, xt, St, Lt, y, s, rho, finished, Xc, codes)
+    # s = 0 tries: g = 0, y scaled to y_e = 1 (a lower limit), no upper limits
+    Yz, rz, Sz, one, Lz = _zero_start(G, w, Y)
+    x0 = [np.concatenate([N, rv[:, None]], 1), np.concatenate([Yz, rz[:, None]], 1)]
+    data = [(g, lo, hi), (np.zeros_like(g), one, np.full_like(hi, np.inf))]
+    pats = _surface_masks(B)
+    none = np.zeros((B, 6), bool)
+    # the activity first (finite where the point is, s = 0 where it is unbounded), then
+    # (full) every surface pattern for the members not settled, finite and at s = 0
+    # (an unbounded point gets every pattern each time: it is rarely polished twice)
+    unb = (far | (sv == 0.0)) & zer
+    stages = [[(0, fin, S0, L0), (1, unb, Sz, Lz)],
+              ([(0, fin, Sp, none) for Sp in pats] if full else [])
+              + [(1, zer if full else unb, Sp, Lz) for Sp in pats + ([Sz] if full else [])]]
+    done = np.zeros(B, bool)
+    for stage in stages:
+        out = _run_stage(g, G, w, data, x0, rv, stage, done)
+        _settle(*out, idx, y, s, rho, finished, Xc, codes)
 
 
-def _settle(first, kinds, owner, idx, xt, St, Lt, y, s, rho, finished, Xc, codes):
+def zero_certificate(cones, y, rho, pattern=None):
+    """
+    One grasp: certify that the least worst ratio is approached at an unbounded squeeze.
+
+    ``y`` (3 floats) is the direction of the squeeze (``N = y / s`` with ``s -> 0``), ``rho``
+    the worst ratio known. Tries ``pattern`` (surfaces, a tuple of cone indices) if given,
+    else the surfaces active at ``y`` and each of :data:`SURFACE_PATTERNS`, as the batch's
+    polish does (:func:`_polish_members`). Returns ``(rho*, y*, faces)`` or ``None``. The
+    ``s = 0`` problem does not depend on the load (only ``sigma`` does): a warm start on a
+    drifting load is one Newton step and a certificate.
+    """
+    if any(math.isfinite(v) for v in cones.hi):
+        return None
+    cb = Cones([[np.array([v]) for v in gi] for gi in cones.g],
+               [[[np.array([v]) for v in r] for r in Gi] for Gi in cones.G],
+               [np.array([v]) for v in cones.w], [np.array([v]) for v in cones.lo],
+               [np.array([v]) for v in cones.hi])
+    g, G, w, lo, hi = _ratio_newton.stack(cb)
+    Yz, rz, Sz, one, Lz = _zero_start(G, w, np.array([y], dtype=float))
+    if pattern is not None:
+        Sp = np.zeros((1, 3), bool)
+        Sp[0, list(pattern)] = True
+        tries = [Sp]
+    else:
+        tries = [Sz] + _surface_masks(1)
+    yes = np.ones(1, bool)
+    x0 = [np.concatenate([Yz, rz[:, None]], 1)] * 2
+    data = [(g, lo, hi), (np.zeros_like(g), one, np.full_like(hi, np.inf))]
+    first, _, owner, xt, St, _ = _run_stage(g, G, w, data, x0, np.array([rho]),
+                                            [(1, yes, S_, Lz) for S_ in tries],
+                                            np.zeros(1, bool))
+    if not first.size:
+        return None
+    X = xt[first[0]]
+    return float(X[3]), X[:3].tolist(), tuple(np.flatnonzero(St[first[0]]).tolist())
+
+
+def _settle(first, kinds, owner, xt, St, Lt, idx, y, s, rho, finished, Xc, codes):
     """Write the certified tries ``first`` of :func:`_polish_members` into the iteration."""
     for kind in (0, 1):
         t = first[kinds[first] == kind]
@@ -1875,6 +1963,15 @@ def _unbounded(cones, y, s, ops):
             not math.isfinite(cones.hi[i]) and y[i] >= (0.1 * CAP) * s)
         out = (out | hit) if ops.batch else (out or hit)
     return out
+
+
+def _zero_out(cert, its, ys):
+    """Return what :func:`min_max_ratio` returns at a certified infimum at ``s = 0``."""
+    rho, y, faces = cert
+    tot = y[0] + y[1] + y[2]
+    y = [v / tot for v in y]
+    out = (rho, [math.inf] * 3, False, (ZERO, faces, tuple(y)), its)
+    return out + (((y, 0.0),) if ys else ())
 
 
 def _ratio_out(rho, N, finite, pattern, its, ys):

@@ -513,7 +513,8 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
             # the previous load was infeasible: its warm ratio decides this one first (a
             # drifting infeasible load skips the main solve)
             early = _ratio(cones, k, objective, _ratio_warm(warm.ratio, sc, k))
-            if not (early[0] > 1.0 + FEASIBILITY_TOLERANCE and early[2]):
+            zero = early[3] is not None and early[3][0] == _socp.ZERO
+            if not (early[0] > 1.0 + FEASIBILITY_TOLERANCE and (early[2] or zero)):
                 early = None
         N = None
         if early is None:

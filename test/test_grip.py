@@ -1042,9 +1042,9 @@ def test_batched_ratio_at_an_unbounded_squeeze():
     settled = []
     real = _socp._settle
 
-    def spy(first, kinds, owner, idx, *args):
+    def spy(first, kinds, owner, xt, St, Lt, idx, *args):
         settled.extend(idx[owner[first[kinds[first] == 1]]].tolist())
-        return real(first, kinds, owner, idx, *args)
+        return real(first, kinds, owner, xt, St, Lt, idx, *args)
     _socp._settle = spy
     try:
         rho, N, fin, codes, _ = _socp.min_max_ratio(cones, _socp.BATCH)
@@ -1123,3 +1123,37 @@ def test_ratio_newton_certificate_agrees_with_one_grasp():
     x1 = rn.newton(*arrays, x * (1 + 1e-6 * np.random.default_rng(1).normal(size=x.shape)),
                    S, Lm)
     np.testing.assert_allclose(x1, x, rtol=1e-9, atol=1e-12)
+
+
+def test_unbounded_best_effort_warm_start():
+    """
+    One grasp: an infimum at an unbounded squeeze is certified, and warm starts reuse it.
+
+    The ``s = 0`` problem does not depend on the load (only the sign of the certificate's
+    ``sigma`` does): a drifting infeasible load starts from the previous direction and
+    settles in one Newton step (it used to run the cold ratio iteration on every call,
+    ~30 ms). Its least worst ratio equals the cold solve's, and ``required_mu`` too. (A
+    degenerate optimum, a multiplier within the certificate's tolerance of zero, can miss
+    the warm certificate and run the cold iteration: one of 13 grasps here.)
+    """
+    from grasp_friction_node import _socp
+    P, n, L = _infeasible_batch(np.random.default_rng(12), 60)
+    warmed = fast = 0
+    for j in range(len(P)):
+        g = Grasp(P[j], n[j])
+        r0 = min_normal_forces(g, L[j], 0.5)
+        pat = r0.warm_start.ratio and r0.warm_start.ratio[0]
+        if not pat or pat[0] != _socp.ZERO:
+            continue
+        assert np.isnan(r0.normal_forces).all() and r0.best_effort
+        ws = r0.warm_start
+        for q in range(1, 6):
+            load = L[j] * (1 + 1e-3 * q)
+            r1 = min_normal_forces(g, load, 0.5, warm_start=ws)
+            cold = min_normal_forces(g, load, 0.5)
+            assert r1.status == cold.status == 'infeasible' and np.isnan(r1.normal_forces).all()
+            fast += r1.iterations <= 2 < cold.iterations
+            assert r1.required_mu == pytest.approx(cold.required_mu, rel=1e-10)
+            ws = r1.warm_start
+            warmed += 1
+    assert warmed >= 40 and fast >= 0.9 * warmed
