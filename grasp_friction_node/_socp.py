@@ -1716,7 +1716,8 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
                 first = near[~tried[near]]
                 tried[first] = True
                 _polish_members(cones, first, y, s, rho, finished, Xc, codes, full=True)
-                _polish_members(cones, near, y, s, rho, finished, Xc, codes, full=False)
+                again = near[~np.isin(near, first)]     # (the others were just tried)
+                _polish_members(cones, again, y, s, rho, finished, Xc, codes, full=False)
             if finished.all():
                 break
         else:
