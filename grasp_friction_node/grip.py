@@ -698,6 +698,16 @@ def _least_total_batch(cones, w, rho, N, codes=None):
     good = solved & _cones_hold_batch(c2, [x[:, 0], x[:, 1], x[:, 2]])
     out[idx[good]] = x[good]
     its[idx] = it
+    # where the widened problem fails too (its set can be thin: one finger at the worst
+    # ratio), one by one as one grasp, whose walk finds the least total exactly; it had
+    # kept the ratio iteration's point, up to 9 % above the least total
+    wl = list(w)
+    for j in idx[~good].tolist():
+        cj = _socp.cones_member(cones, j)
+        Nj, itj = _least_total(cj, [float(np.broadcast_to(v, rho.shape)[j]) for v in wl],
+                               float(rho[j]), N[j].tolist())
+        out[j] = Nj
+        its[j] += itj
     return out, its
 
 
