@@ -1157,3 +1157,43 @@ def test_unbounded_best_effort_warm_start():
             ws = r1.warm_start
             warmed += 1
     assert warmed >= 40 and fast >= 0.9 * warmed
+
+
+def test_batch_best_efforts_with_limits_and_per_finger_mu_equal_one_grasp():
+    """
+    Batch and loop agree on best efforts with per-finger mu and both force limits.
+
+    Worst ratios (the best effort's objective) agree to 1e-8 for every member; the totals
+    (the tie-break among least-bad forces) to 1e-5, the widened tie-break's accuracy
+    (``BEST_EFFORT_SLACK``), for all but a few, where the least-bad forces form a face
+    that batch and loop leave at different points (docs/grip.md).
+    """
+    rng = np.random.default_rng(5)
+    kinds = ('generic', 'parallel', 'infinity')
+    rows = []
+    while len(rows) < 60:
+        p, nn = random_grasp(rng, kinds[len(rows) % 3], scale=0.1)
+        g = Grasp(p, nn)
+        load = -(rng.uniform(0.5, 2.0, size=3) @ g.nu) + rng.normal(size=6) * np.r_[
+            2, 2, 2, 0.1, 0.1, 0.1]
+        mu = rng.uniform(0.3, 1.0, 3) if rng.uniform() < 0.5 else np.full(3, rng.uniform(0.3, 1))
+        lo, hi = rng.choice([0.0, 0.5]), rng.choice([math.inf, 20.0, 5.0])
+        r = min_normal_forces(g, load, mu, min_force=lo, max_force=hi)
+        if r.status == 'infeasible':
+            rows.append((p, nn, load, mu, lo, hi, r))
+    P, n, L, MU = (np.stack([r[k] for r in rows]) for k in range(4))
+    LO = np.array([[r[4]] * 3 for r in rows])
+    HI = np.array([[r[5]] * 3 for r in rows])
+    rb = min_normal_forces(Grasp(P, n), L, MU, min_force=LO, max_force=HI)
+    apart = 0
+    for j, row in enumerate(rows):
+        r1 = row[6]
+        assert rb.status[j] == 'infeasible' and rb.best_effort[j]
+        if np.isnan(r1.normal_forces).any():
+            assert np.isnan(rb.normal_forces[j]).all()
+            continue
+        np.testing.assert_allclose(rb.friction_use[j].max(), r1.friction_use.max(), rtol=1e-8)
+        assert (rb.normal_forces[j] >= LO[j] * (1 - 1e-9)).all()
+        assert (rb.normal_forces[j] <= HI[j] * (1 + 1e-9)).all()
+        apart += abs(rb.normal_forces[j].sum() / r1.normal_forces.sum() - 1) > 1e-5
+    assert apart <= 2
