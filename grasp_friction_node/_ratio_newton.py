@@ -194,10 +194,14 @@ def sigma(g0, lam, u, S):
 
     ``g0`` is the load's friction ``(B, 3, 2)``, ``u`` the unit friction directions at the
     point (``surf[2]`` of :func:`certify`): the derivative of each active constraint in
-    ``s`` at ``s = 0``.
+    ``s`` at ``s = 0``. Returns ``(sigma, scale)`` with ``scale = sum_k |lam_k| |g0_k|``,
+    its largest possible magnitude (for a test that does not depend on the load's size).
     """
     with np.errstate(all='ignore'):
-        return np.where(S, lam[:, :3] * np.einsum('bia,bia->bi', g0, u), 0.0).sum(axis=1)
+        lk = np.where(S, lam[:, :3], 0.0)
+        sig = (lk * np.einsum('bia,bia->bi', g0, u)).sum(axis=1)
+        scale = (np.abs(lk) * np.hypot(g0[..., 0], g0[..., 1])).sum(axis=1)
+    return sig, scale
 
 
 def strict(w, R, act, lam, surf, S):

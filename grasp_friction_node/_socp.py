@@ -1549,6 +1549,9 @@ ROUGH_TOL, ROUGH_STEPS = 1e-6, 3
 #: A batch member's ratio iterate is polished once a step gains less than this (relative):
 #: the iteration converges superlinearly, so Newton's start is then close.
 POLISH_GAIN = 1e-2
+#: Least share ``lam_k w_k N_k`` of an active cone in a polished finite ratio certificate,
+#: and least ``sigma`` relative to ``sum_k |lam_k| |g_k|`` at ``s = 0``.
+MIN_SHARE = 1e-7
 #: The ratio patterns of surfaces only (the limits inactive), tried by the batched polish.
 SURFACE_PATTERNS = tuple(tuple((SURFACE, i) for i in S)
                          for S in ((0, 1, 2), (0, 1), (0, 2), (1, 2)))
@@ -1839,8 +1842,16 @@ def _run_stage(g, G, w, data, x0, rv, stage, done):
         ok &= (xt[:, :3] < CAP).all(axis=1)
         ok &= (np.isfinite(hit) | (xt[:, :3] < 0.1 * CAP)).all(axis=1)
         ok &= xt[:, 3] <= rv[owner] * (1.0 + 1e-9)
+        # at a finite point every active cone must carry its share of the multipliers
+        # (sum lam_k w_k N_k = 1): the certificate's bound on a better point scales with
+        # it, and a blindly tried pattern with a cone at a ~0 multiplier let a plateau pass
+        # (2.8x the least ratio, on a load ~1e-8 of min_force). (At s = 0 a cone with no
+        # share is common: one finger alone sets the infimum; the tests bound those.)
+        share = np.where(St, lam[:, :3] * wt * xt[:, :3], np.inf).min(axis=1)
+        ok &= ~fk | (share > MIN_SHARE)
         zk = ~fk
-        ok[zk] &= _ratio_newton.sigma(g[owner[zk]], lam[zk], surf[2][zk], St[zk]) > 1e-9
+        sig, big = _ratio_newton.sigma(g[owner[zk]], lam[zk], surf[2][zk], St[zk])
+        ok[zk] &= sig > MIN_SHARE * big
     first = np.flatnonzero(ok)
     first = first[np.unique(owner[first], return_index=True)[1]]
     done[owner[first]] = True
@@ -1851,13 +1862,14 @@ def _polish_members(cones, idx, y, s, rho, finished, Xc, codes, full):
     """
     Batched Newton polish of ratio iterates ``idx``; the certified ones are settled in place.
 
-    Each member is tried on the constraints active at its point (to 1e-3), and if ``full``
-    also on each pattern of surfaces only (:data:`SURFACE_PATTERNS`), all in one
-    :mod:`._ratio_newton` system: at ``N = y / s`` where that is finite, and at an unbounded
-    squeeze (``s = 0``, :func:`._ratio_newton.sigma`) where it is not, or, if ``full``, where
-    no upper limit is set. Kept where certified and plausible (as :func:`_plausible`:
-    forces in range, the ratio no worse than the member's). Settled members get their
-    exact point in ``Xc`` and pattern in ``codes`` (finite) or ``s = 0``.
+    Each member is tried on the constraints active at its point (to 1e-3), then on each
+    pattern of surfaces only (:data:`SURFACE_PATTERNS`; finite points only if ``full``),
+    all in one :mod:`._ratio_newton` system: at ``N = y / s`` where that is finite, and at
+    an unbounded squeeze (``s = 0``, :func:`._ratio_newton.sigma`; no upper limit) where the
+    iterate has reached one, as for one grasp. Kept where certified, every active cone of
+    a finite point with a share ``lam_k w_k N_k > MIN_SHARE``, and plausible (as
+    :func:`_plausible`: forces in range, the ratio no worse than the member's). Settled
+    members get their exact point in ``Xc`` and pattern in ``codes`` (finite) or ``s = 0``.
 
     """
     idx = idx[~finished[idx]]
@@ -1871,7 +1883,10 @@ def _polish_members(cones, idx, y, s, rho, finished, Xc, codes, full):
     with np.errstate(all='ignore'):
         far = _unbounded(sub, [Y[:, 0], Y[:, 1], Y[:, 2]], sv, BATCH)
         fin = ~far & (sv > 0.0)
-        zer = (far | (sv == 0.0) | full) & np.isinf(hi).all(axis=1)
+        # s = 0 only where the iterate has got there (as one grasp): at a finite iterate
+        # the two can be within the tolerance of each other (a load ~1e-8 of min_force),
+        # and the finite point is the useful command
+        zer = (far | (sv == 0.0)) & np.isinf(hi).all(axis=1)
         # finite tries: x = (N, rho), the activity at N (limits included) first
         N = Y / sv[:, None]
         scale = np.maximum(1.0, np.abs(N).max(axis=1))[:, None]
@@ -1887,12 +1902,11 @@ def _polish_members(cones, idx, y, s, rho, finished, Xc, codes, full):
     pats = _surface_masks(B)
     none = np.zeros((B, 6), bool)
     # the activity first (finite where the point is, s = 0 where it is unbounded), then
-    # (full) every surface pattern for the members not settled, finite and at s = 0
-    # (an unbounded point gets every pattern each time: it is rarely polished twice)
-    unb = (far | (sv == 0.0)) & zer
-    stages = [[(0, fin, S0, L0), (1, unb, Sz, Lz)],
+    # every surface pattern for the members not settled: finite ones the first time (full),
+    # unbounded ones each time (they are rarely polished twice)
+    stages = [[(0, fin, S0, L0), (1, zer, Sz, Lz)],
               ([(0, fin, Sp, none) for Sp in pats] if full else [])
-              + [(1, zer if full else unb, Sp, Lz) for Sp in pats + ([Sz] if full else [])]]
+              + [(1, zer, Sp, Lz) for Sp in pats]]
     done = np.zeros(B, bool)
     for stage in stages:
         out = _run_stage(g, G, w, data, x0, rv, stage, done)

@@ -1197,3 +1197,36 @@ def test_batch_best_efforts_with_limits_and_per_finger_mu_equal_one_grasp():
         assert (rb.normal_forces[j] <= HI[j] * (1 + 1e-9)).all()
         apart += abs(rb.normal_forces[j].sum() / r1.normal_forces.sum() - 1) > 1e-5
     assert apart <= 2
+
+
+def test_batched_polish_does_not_certify_a_plateau():
+    """
+    A near-homogeneous ratio problem: the polish must not settle on a plateau.
+
+    A load ~1e-8 of ``min_force`` (found by a review): a blindly tried pattern, one cone at
+    a ~0 multiplier, passed the certificate at 2.8 times the least worst ratio. Active
+    cones must now carry a share of the multipliers; the batch equals the unpolished
+    iteration and one grasp.
+    """
+    from grasp_friction_node import _socp
+    g = [[-9.249318421713929e-09, 3.801329863842829e-09],
+         [-1.8857426445495557e-09, -3.7792447524955336e-10],
+         [8.448988943284345e-09, -1.7430345165204594e-09]]
+    G = [[[1.8044668288849142, -1.382082443719492, 2.273061673170281],
+          [-0.699367641820138, 0.6176066585037049, -1.015755630873541]],
+         [[-0.45526475865683635, 0.0328803734914143, 0.2248140066811411],
+          [-0.20344267276258926, 0.12168168944615618, 0.10046189942005335]],
+         [[-1.3492020702280778, 1.3492020702280778, -2.4978756798514223],
+          [1.1162175302935944, -1.1162175302935944, 0.49592496905754874]]]
+    w, lo, hi = [0.5174202145174236] * 3, [0.0, 0.5139885987131156, 0.0], [math.inf] * 3
+    one = _socp.min_max_ratio(_socp.Cones(g, G, w, lo, hi), _socp.SCALAR)[0]
+
+    def rep(v):
+        return np.full(40, v)
+    cb = _socp.Cones([[rep(v) for v in gi] for gi in g],
+                     [[[rep(v) for v in r] for r in Gi] for Gi in G],
+                     [rep(v) for v in w], [rep(v) for v in lo], [rep(v) for v in hi])
+    rho = _socp.min_max_ratio(cb, _socp.BATCH)[0]
+    plain = _socp.min_max_ratio(cb, _socp.BATCH, polish=False)[0]
+    np.testing.assert_allclose(rho, plain, rtol=1e-9)
+    np.testing.assert_allclose(rho, one, rtol=1e-8)
