@@ -1602,7 +1602,8 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
     pattern : tuple or None, or int array
         Certified active set of ``x = (N, rho)``, for a warm start, or ``(ZERO, faces,
         y)`` where the infimum is certified at an unbounded squeeze (:func:`zero_certificate`;
-        ``N`` is inf there, ``y`` the direction); in a batch, the codes
+        ``N`` is inf there, ``y`` the direction; ``faces`` is None where it is not certified,
+        a hint for the next warm start); in a batch, the codes
         (:func:`encode`) of the members settled at a finite point by the polish, -1 for
         the others (not certified, or at an unbounded squeeze).
     iterations : int or int array
@@ -1631,11 +1632,17 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
     if warm is not None and not batch and warm[0] and warm[0][0] == ZERO:
         # the previous load's infimum at an unbounded squeeze: that problem does not
         # depend on the load, only its certificate's sign does
-        out = zero_certificate(cones, warm[0][2], math.inf, warm[0][1])
+        out = None
+        if warm[0][1] is not None:
+            out = zero_certificate(cones, warm[0][2], math.inf, warm[0][1])
         if out is None:         # (a multiplier near zero: another set from there)
             out = zero_certificate(cones, warm[0][2], math.inf)
         if out is not None:
             return _zero_out(out, 1, ys)
+        if start is None:
+            # not certified (a finger whose force stays finite, a degenerate optimum): the
+            # iteration goes on from there, a few steps instead of a cold start's 5-11
+            start = (list(warm[0][2]), 0.0)
         warm = None
     if warm is not None and not batch:
         pattern, x = warm
@@ -1774,8 +1781,13 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
         N = [np.where(done, Xc[j], N[j]) for j in range(3)]
         rho = np.where(done, Xc[3], rho)
         return (rho, N, finite, codes, its) + (((y, s),) if ys else ())
-    # every improving step was polished already: nothing certified
-    return (rho, N, finite, None, its) + (((y, s),) if ys else ())
+    # every improving step was polished already: nothing certified. At an unbounded
+    # squeeze the direction is kept (no faces: a hint, not a certificate) for a warm start
+    hint = None
+    if not finite:
+        tot = y[0] + y[1] + y[2]
+        hint = (ZERO, None, tuple(v / tot for v in y)) if tot > 0.0 else None
+    return (rho, N, finite, hint, its) + (((y, s),) if ys else ())
 
 
 def _zero_start(G, w, Y):

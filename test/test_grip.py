@@ -1134,16 +1134,29 @@ def test_unbounded_best_effort_warm_start():
     settles in one Newton step (it used to run the cold ratio iteration on every call,
     ~30 ms). Its least worst ratio equals the cold solve's, and ``required_mu`` too. (A
     degenerate optimum, a multiplier within the certificate's tolerance of zero, can miss
-    the warm certificate and run the cold iteration: one of 13 grasps here.)
+    the warm certificate and iterate: one of 13 grasps here. Where the infimum is not
+    certified at all, the token keeps the direction and the iteration starts there.)
     """
     from grasp_friction_node import _socp
     P, n, L = _infeasible_batch(np.random.default_rng(12), 60)
-    warmed = fast = 0
+    warmed = fast = hints = 0
     for j in range(len(P)):
         g = Grasp(P[j], n[j])
         r0 = min_normal_forces(g, L[j], 0.5)
         pat = r0.warm_start.ratio and r0.warm_start.ratio[0]
         if not pat or pat[0] != _socp.ZERO:
+            continue
+        if pat[1] is None:
+            # not certified (a finger's force stays finite): the token keeps the direction,
+            # and the next call's iteration starts there; as good as a cold start, to the
+            # iteration's stop
+            hints += 1
+            load = L[j] * 1.001
+            r1 = min_normal_forces(g, load, 0.5, warm_start=r0.warm_start)
+            cold = min_normal_forces(g, load, 0.5)
+            assert np.isnan(r1.normal_forces).all() and r1.status == 'infeasible'
+            assert r1.required_mu <= cold.required_mu * (1 + 1e-8)
+            assert r1.required_mu == pytest.approx(cold.required_mu, rel=1e-7)
             continue
         assert np.isnan(r0.normal_forces).all() and r0.best_effort
         ws = r0.warm_start
@@ -1156,7 +1169,7 @@ def test_unbounded_best_effort_warm_start():
             assert r1.required_mu == pytest.approx(cold.required_mu, rel=1e-10)
             ws = r1.warm_start
             warmed += 1
-    assert warmed >= 40 and fast >= 0.9 * warmed
+    assert warmed >= 40 and fast >= 0.9 * warmed and hints >= 2
 
 
 def test_batch_best_efforts_with_limits_and_per_finger_mu_equal_one_grasp():
