@@ -10,8 +10,8 @@ Rows (all in the same run, so the ratios are comparable):
 - both again with ``required_mu`` read (it is solved on first access);
 - Clarabel called directly on the reduced problem (3 variables, 3 cones; set-up + solve);
 - CVXPY + Clarabel on the full formulation (9 unknowns, parametrised, canonicalised once);
-- a batch of grasps (default 100 000) in one call, and its feasible members alone (a batch
-  with nothing to do for best efforts).
+- a batch of grasps (default 100 000) in one call, its feasible members alone (a batch
+  with nothing to do for best efforts) and its infeasible members alone (best efforts only).
 
 Usage: ``python bench/bench_grip.py [--batch 100000] [--grasps 40] [--repeat 200]``.
 Needs the test extras (cvxpy, clarabel, scipy) for the reference rows.
@@ -153,6 +153,12 @@ def bench_batch(B, mu, rng, req_batch=2000):
     t = time.perf_counter()
     gf.min_normal_forces(loads[ok], mu)
     t_feas = time.perf_counter() - t
+    # and its infeasible members alone (best efforts: the ratio iteration and its polish)
+    gi = Grasp(P[~ok], N[~ok])
+    gi.friction_affine(loads[~ok])
+    t = time.perf_counter()
+    gi.min_normal_forces(loads[~ok], mu)
+    t_inf = time.perf_counter() - t
     # required_mu (a second, quasi-convex problem, solved on access) on a sub-batch
     b = min(B, req_batch)
     sub = Grasp(P[:b], N[:b])
@@ -161,7 +167,8 @@ def bench_batch(B, mu, rng, req_batch=2000):
     t = time.perf_counter()
     rs.required_mu
     t_req = (time.perf_counter() - t) / b
-    return t_grasp, t_basis, t_solve, t_req, feasible, (int(ok.sum()), t_feas)
+    return t_grasp, t_basis, t_solve, t_req, feasible, (int(ok.sum()), t_feas), \
+        (int((~ok).sum()), t_inf)
 
 
 def main(argv=None):
@@ -197,7 +204,7 @@ def main(argv=None):
           f'over CVXPY full: {cvx / cold:.0f}x')
     if args.batch:
         out = bench_batch(args.batch, args.mu, rng)
-        t_grasp, t_basis, t_solve, t_req, feas, (nf, t_feas) = out
+        t_grasp, t_basis, t_solve, t_req, feas, (nf, t_feas), (ni, t_inf) = out
         B = args.batch
         print(f'batch of {B}: {feas:.1%} feasible')
         print(f'{"  Grasp(points, normals)":38s} {t_grasp:8.3f} s')
@@ -205,6 +212,8 @@ def main(argv=None):
         print(f'{"  min_normal_forces":38s} {t_solve:8.3f} s  {B / t_solve:10.0f} grasps/s')
         print(f'{"  the feasible members alone":38s} {t_feas:8.3f} s  {nf / t_feas:10.0f} grasps/s'
               f'  ({nf} members)')
+        print(f'{"  its infeasible members alone":38s} {t_inf:8.3f} s  {ni / t_inf:10.0f} grasps/s'
+              f'  ({ni} members, best efforts)')
         print(f'{"  required_mu on access (2000 members)":38s} {t_req * 1e6:8.0f} µs per member')
 
 
