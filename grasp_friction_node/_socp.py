@@ -1567,7 +1567,7 @@ WARM_RATIO_ITER = 20
 
 
 def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
-                  polish=True):
+                  polish=True, alt=None):
     """
     ``rho* = min over N in [lo, hi] of max_i |f_i(N)| / (w_i N_i)``.
 
@@ -1589,6 +1589,9 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
     polish : bool
         (Batch) polish members near the end of their iteration by Newton's method
         (:func:`_polish_members`); certified members stop there.
+    alt : (pattern, x) or None
+        (Scalar mode) a second warm start, tried where ``warm`` fails: an earlier solution
+        with another active set (the least-bad point can jump between two minimisers).
 
     Returns
     -------
@@ -1654,6 +1657,12 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
         its += it
         if pat is not None and _plausible(cones, x1, x_warm):
             return _ratio_out(x1[3], x1[:3], True, pat, its, ys)
+        if alt is not None and alt[0] and alt[0][0] != ZERO and alt[0] != pattern:
+            pat, x1, it = active_newton(cones, RATIO, alt[0], alt[1], 2, WARM_RATIO_ITER,
+                                        fewest=1)
+            its += it
+            if pat is not None and _plausible(cones, x1, x_warm):
+                return _ratio_out(x1[3], x1[:3], True, pat, its, ys)
     zero = 0.0 * (cones.g[0][0] + cones.w[0])
     if start is not None and not batch:
         y, s = list(start[0]), start[1]

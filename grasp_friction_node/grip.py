@@ -163,13 +163,16 @@ class _Lazy:
 class _Warm:
     """Warm-start token: the previous solution's active sets and points."""
 
-    __slots__ = ('shape', 'objective', 'main', 'ratio')
+    __slots__ = ('shape', 'objective', 'main', 'ratio', 'ratio_alt')
 
-    def __init__(self, shape, objective, main, ratio):
+    def __init__(self, shape, objective, main, ratio, ratio_alt=None):
         self.shape = shape
         self.objective = objective
         self.main = main        # single: (pattern, x scaled to N) or None; batch: (codes, x)
         self.ratio = ratio      # single: (pattern, x = (N, rho)) or None
+        # single: the ratio solution before the last one with another active set; the
+        # least-bad point can jump between two distant minimisers as the load moves
+        self.ratio_alt = ratio_alt
 
     def __repr__(self):
         """Short description."""
@@ -512,7 +515,8 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
                 and max(mu) == min(mu)):
             # the previous load was infeasible: its warm ratio decides this one first (a
             # drifting infeasible load skips the main solve)
-            early = _ratio(cones, k, objective, _ratio_warm(warm.ratio, sc, k))
+            early = _ratio(cones, k, objective, _ratio_warm(warm.ratio, sc, k),
+                           _ratio_warm(warm.ratio_alt, sc, k))
             zero = early[3] is not None and early[3][0] == _socp.ZERO
             if not (early[0] > 1.0 + FEASIBILITY_TOLERANCE and (early[2] or zero)):
                 early = None
@@ -528,13 +532,14 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
         # feasibility (and best effort) from the min-max ratio with weights mu/s; with a
         # common mu it is the required-friction problem scaled, so it shares its warm start
         common = max(mu) == min(mu)
-        rw = None
+        rw = ra = None
         if common and ratio_w is not None:
             rw = _ratio_warm(ratio_w, sc, k)
+            ra = _ratio_warm(warm.ratio_alt, sc, k)
         if early is not None:
             rho, Nr, finite, rpat, it = early
         else:
-            rho, Nr, finite, rpat, it = _ratio(cones, k, objective, rw)
+            rho, Nr, finite, rpat, it = _ratio(cones, k, objective, rw, ra)
         its += it
         if common and rpat is not None:
             ratio_w = (rpat, [Nr[0] * F0, Nr[1] * F0, Nr[2] * F0, rho * k[0]])
@@ -563,7 +568,13 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
                 Nb, it = _least_total(cones, w_b, rho_b, Nb, pat_b)
                 its += it
             N = Nb if fin_b else [math.nan] * 3
-    token = _Warm((), objective, main_w, ratio_w)
+    alt = None
+    if warm is not None:
+        # keep the other minimiser: the previous ratio solution if the active set changed
+        old_r = warm.ratio
+        changed = old_r is not None and ratio_w is not None and old_r[0] != ratio_w[0]
+        alt = old_r if changed else warm.ratio_alt
+    token = _Warm((), objective, main_w, ratio_w, alt)
     if required is None:
         required = _required_single((gs, Gf, k, los, his), objective, F0, token)
     return _finish_single(grasp, prep, gf, Gf, [v * F0 for v in N], mu, status, best,
@@ -729,6 +740,8 @@ def _faces(pattern):
 
 def _ratio_warm(ratio_w, sc, k):
     """Scale the ratio problem's warm start ``(pattern, (N, rho))`` by ``sc``, slopes ``k``."""
+    if ratio_w is None:
+        return None
     pat_r, xr = ratio_w
     return (pat_r, [xr[0] * sc, xr[1] * sc, xr[2] * sc, xr[3] / k[0]])
 
@@ -782,14 +795,14 @@ def _required_single(data, objective, F0, token, scaled=True):
     return _Lazy(compute)
 
 
-def _ratio(cones, w, objective, warm):
+def _ratio(cones, w, objective, warm, alt=None):
     """Min-max ratio with weights ``w`` on the scaled cones (see :func:`_socp.min_max_ratio`)."""
     c = _socp.Cones(cones.g, cones.G, list(w), cones.lo, cones.hi)
     if objective == 'equal':
         rho, t = _socp.min_max_ratio_1d(c, _socp.SCALAR)
         finite = t < math.inf
         return rho, [t, t, t], finite, None, 0
-    return _socp.min_max_ratio(c, _socp.SCALAR, warm=warm)
+    return _socp.min_max_ratio(c, _socp.SCALAR, warm=warm, alt=alt)
 
 
 def _cones_hold(cones, N, tol=_CONE_TOL):

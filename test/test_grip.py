@@ -1243,3 +1243,41 @@ def test_batched_polish_does_not_certify_a_plateau():
     plain = _socp.min_max_ratio(cb, _socp.BATCH, polish=False)[0]
     np.testing.assert_allclose(rho, plain, rtol=1e-9)
     np.testing.assert_allclose(rho, one, rtol=1e-8)
+
+
+def test_warm_best_effort_keeps_the_other_minimiser(monkeypatch):
+    """
+    A warm chain through infeasible spans where the least-bad point jumps between two.
+
+    On the demo's tilted, shaken grasp (mu = 0.5, 100 N limit) the minimiser of the worst
+    ratio jumps between two distant points from one wrench to the next (fingers 1 and 2 at
+    the limit, or all three cones at the worst ratio). The token keeps the other one and
+    tries it where the last one fails (before, those calls restarted the iteration: up to
+    ~40 ms). Warm answers equal cold ones.
+    """
+    from grasp_friction_node import _socp
+    from grasp_friction_node.scenario import generate
+    sc = generate(duration=8.0, rate=100.0, contacts_rate=25.0, tilt_deg=50.0,
+                  shake_accel=8.0)
+    g = Grasp(sc.points, sc.normals)
+    real = _socp.active_newton
+    alt_hits = []
+
+    def spy(cones, kind, pattern, x, tries, *args, **kwargs):
+        out = real(cones, kind, pattern, x, tries, *args, **kwargs)
+        if kind == _socp.RATIO and tries == 2:     # the second warm start
+            alt_hits.append(out[0] is not None)
+        return out
+    monkeypatch.setattr(_socp, 'active_newton', spy)
+    prev, checked = None, 0
+    for w in sc.wrenches[320:380]:
+        r = g.min_normal_forces(w, 0.5, max_force=100.0, warm_start=prev)
+        prev = r.warm_start
+        if r.status != 'infeasible':
+            continue
+        cold = g.min_normal_forces(w, 0.5, max_force=100.0)
+        assert cold.status == 'infeasible' and r.best_effort
+        np.testing.assert_allclose(r.friction_use.max(), cold.friction_use.max(), rtol=1e-9)
+        np.testing.assert_allclose(r.normal_forces, cold.normal_forces, rtol=1e-6, atol=1e-6)
+        checked += 1
+    assert checked >= 10 and sum(alt_hits) >= 2
