@@ -85,8 +85,8 @@ def _hessian(w, surf, lam, S):
         t = np.where(S, lam / r, 0.0)
     B = len(lam)
     H = np.zeros((B, 4, 4))
-    H[:, :3, :3] = np.einsum('bi,bij,bik->bjk', t, np.where(S[..., None], qG, 0.0),
-                             np.where(S[..., None], qG, 0.0))
+    q = np.where(S[..., None], qG, 0.0)
+    H[:, :3, :3] = np.einsum('bi,bij,bik->bjk', t, q, q)
     lw = np.where(S, lam * w, 0.0)
     H[:, [0, 1, 2], 3] -= lw
     H[:, 3, [0, 1, 2]] -= lw

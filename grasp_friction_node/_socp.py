@@ -1729,7 +1729,7 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
                 # Newton's start is close enough; every pattern the first time
                 near = better & (gain < POLISH_GAIN * rho[act])
                 # and a point that has just reached an unbounded squeeze (s = 0)
-                unb = _unbounded(cones_subset(cones, act), [v[act] for v in y], s[act], ops)
+                unb = _unbounded(cones, y, s, ops)[act]
                 near |= unb & ~tried[act]
                 near = act[near]
                 first = near[~tried[near]]
@@ -1804,8 +1804,8 @@ def _zero_start(G, w, Y):
     Prepare the ``s = 0`` tries for directions ``Y`` ``(B, 3)``.
 
     Returns ``Yz`` (``Y`` with its largest ``y_e`` scaled to one), the worst ratio ``rz``
-    there, the surfaces active to 1e-3 ``Sz``, the one-hot ``e`` (the lower limit that
-    fixes ``y_e = 1``) and its limit mask ``Lz``.
+    there, the surfaces active to 1e-3 ``Sz``, the limit mask ``Lz`` of ``y_e >= 1``, and
+    the ``s = 0`` problem's ``(g, lo, hi)``: no load, that lower limit, no upper limits.
     """
     B = len(Y)
     e = np.argmax(Y, axis=1)
@@ -1817,7 +1817,7 @@ def _zero_start(G, w, Y):
         rz = qz.max(axis=1)
     Sz = qz >= rz[:, None] * (1.0 - 1e-3)
     Lz = np.stack([one > 0, np.zeros((B, 3), bool)], -1).reshape(B, 6)
-    return Yz, rz, Sz, one, Lz
+    return Yz, rz, Sz, Lz, (np.zeros(G.shape[:3]), one, np.full((B, 3), np.inf))
 
 
 def _surface_masks(B):
@@ -1917,9 +1917,9 @@ def _polish_members(cones, idx, y, s, rho, finished, Xc, codes, full):
         low = (lo > 0.0) & (N <= lo + 1e-3 * scale)
         L0 = np.stack([low, ~low & (N >= hi - 1e-3 * scale)], -1).reshape(B, 6)
     # s = 0 tries: g = 0, y scaled to y_e = 1 (a lower limit), no upper limits
-    Yz, rz, Sz, one, Lz = _zero_start(G, w, Y)
+    Yz, rz, Sz, Lz, zero_data = _zero_start(G, w, Y)
     x0 = [np.concatenate([N, rv[:, None]], 1), np.concatenate([Yz, rz[:, None]], 1)]
-    data = [(g, lo, hi), (np.zeros_like(g), one, np.full_like(hi, np.inf))]
+    data = [(g, lo, hi), zero_data]
     pats = _surface_masks(B)
     none = np.zeros((B, 6), bool)
     # the activity first (finite where the point is, s = 0 where it is unbounded), then
@@ -1952,7 +1952,7 @@ def zero_certificate(cones, y, rho, pattern=None):
                [np.array([v]) for v in cones.w], [np.array([v]) for v in cones.lo],
                [np.array([v]) for v in cones.hi])
     g, G, w, lo, hi = _ratio_newton.stack(cb)
-    Yz, rz, Sz, one, Lz = _zero_start(G, w, np.array([y], dtype=float))
+    Yz, rz, Sz, Lz, zero_data = _zero_start(G, w, np.array([y], dtype=float))
     if pattern is not None:
         Sp = np.zeros((1, 3), bool)
         Sp[0, list(pattern)] = True
@@ -1961,7 +1961,7 @@ def zero_certificate(cones, y, rho, pattern=None):
         tries = [Sz] + _surface_masks(1)
     yes = np.ones(1, bool)
     x0 = [np.concatenate([Yz, rz[:, None]], 1)] * 2
-    data = [(g, lo, hi), (np.zeros_like(g), one, np.full_like(hi, np.inf))]
+    data = [(g, lo, hi), zero_data]
     first, _, owner, xt, St, _ = _run_stage(g, G, w, data, x0, np.array([rho]),
                                             [(1, yes, S_, Lz) for S_ in tries],
                                             np.zeros(1, bool))
