@@ -1566,8 +1566,256 @@ RATIO_GAIN = 1e-9
 WARM_RATIO_ITER = 20
 
 
+#: The cold walk of the ratio problem (one grasp, :func:`ratio_walk`): Newton steps per
+#: active set, Newton steps in all, the largest step (relative to ``max(1, |N|)`` for the
+#: forces and to ``rho``), the fraction of each force a step keeps, and how often a step
+#: that makes the worst ratio grow is halved.
+WALK_ITER, WALK_BUDGET, WALK_CAP, WALK_KEEP, WALK_HALVINGS = 20, 60, 0.5, 0.2, 6
+_SURF3 = ((SURFACE, 0), (SURFACE, 1), (SURFACE, 2))
+_E_RHO = (0.0, 0.0, 0.0, 1.0)
+
+
+def _cone_lists(cones):
+    """``(g, G, w)`` of one grasp's cones as flat float lists (``G`` at ``6 i + 3 a + j``)."""
+    return ([v for gi in cones.g for v in gi], [v for Gi in cones.G for Ga in Gi for v in Ga],
+            list(cones.w))
+
+
+def _worst(d, N):
+    """Return the worst ratio ``max_i |f_i(N)| / (w_i N_i)`` (floats, ``N > 0``)."""
+    g, G, w = d
+    n0, n1, n2 = N[0], N[1], N[2]
+    out = 0.0
+    for i in range(3):
+        b = 6 * i
+        f0 = g[2 * i] + G[b] * n0 + G[b + 1] * n1 + G[b + 2] * n2
+        f1 = g[2 * i + 1] + G[b + 3] * n0 + G[b + 4] * n1 + G[b + 5] * n2
+        q = math.sqrt(f0 * f0 + f1 * f1) / (w[i] * N[i])
+        if q > out:
+            out = q
+    return out
+
+
+def _curve_step(d, x, lam):
+    """
+    Newton step of :func:`ratio_walk` on the three cones (floats, unrolled).
+
+    Back to the curve where the three ratios are equal (least norm), then Newton along it
+    on the Lagrangian; where that is concave (far from the lowest point), on its convex
+    part (``|lam|``), as the sum problem's walk does on an edge. The same step as
+    :func:`newton` on that pattern. Returns ``(dx, lam+)``.
+    """
+    g, G, w = d
+    sqrt = math.sqrt
+    rho = x[3]
+    rows, res, qs, rs = [], [], [], []
+    for i in range(3):
+        b = 6 * i
+        A0, A1, A2, A3, A4, A5 = G[b:b + 6]
+        f0 = g[2 * i] + A0 * x[0] + A1 * x[1] + A2 * x[2]
+        f1 = g[2 * i + 1] + A3 * x[0] + A4 * x[1] + A5 * x[2]
+        r = sqrt(f0 * f0 + f1 * f1)
+        u0, u1 = f0 / r, f1 / r
+        a = [A0 * u0 + A3 * u1, A1 * u0 + A4 * u1, A2 * u0 + A5 * u1, -w[i] * x[i]]
+        a[i] -= rho * w[i]
+        rows.append(a)
+        res.append(r - rho * w[i] * x[i])
+        qs.append((A3 * u0 - A0 * u1, A4 * u0 - A1 * u1, A5 * u0 - A2 * u1))
+        rs.append(r)
+    (a0, a1, a2, a3), (b0, b1, b2, b3), (c0, c1, c2, c3) = rows
+    # the Gram matrix of the rows and its inverse (cofactors)
+    maa = a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3
+    mab = a0 * b0 + a1 * b1 + a2 * b2 + a3 * b3
+    mac = a0 * c0 + a1 * c1 + a2 * c2 + a3 * c3
+    mbb = b0 * b0 + b1 * b1 + b2 * b2 + b3 * b3
+    mbc = b0 * c0 + b1 * c1 + b2 * c2 + b3 * c3
+    mcc = c0 * c0 + c1 * c1 + c2 * c2 + c3 * c3
+    kaa, kab, kac = mbb * mcc - mbc * mbc, mac * mbc - mab * mcc, mab * mbc - mac * mbb
+    kbb, kbc, kcc = maa * mcc - mac * mac, mab * mac - maa * mbc, maa * mbb - mab * mab
+    idet = 1.0 / (maa * kaa + mab * kab + mac * kac)
+
+    def gram(va, vb, vc):
+        return ((kaa * va + kab * vb + kac * vc) * idet, (kab * va + kbb * vb + kbc * vc) * idet,
+                (kac * va + kbc * vb + kcc * vc) * idet)
+    ya, yb, yc = gram(-res[0], -res[1], -res[2])
+    p = [a0 * ya + b0 * yb + c0 * yc, a1 * ya + b1 * yb + c1 * yc,
+         a2 * ya + b2 * yb + c2 * yc, a3 * ya + b3 * yb + c3 * yc]
+    if lam is None:
+        lam = [-v for v in gram(a3, b3, c3)]
+    # null direction of the rows (generalised cross product)
+    d01 = a0 * b1 - a1 * b0
+    d02 = a0 * b2 - a2 * b0
+    d03 = a0 * b3 - a3 * b0
+    d12 = a1 * b2 - a2 * b1
+    d13 = a1 * b3 - a3 * b1
+    d23 = a2 * b3 - a3 * b2
+    z = [c1 * d23 - c2 * d13 + c3 * d12, -(c0 * d23 - c2 * d03 + c3 * d02),
+         c0 * d13 - c1 * d03 + c3 * d01, -(c0 * d12 - c1 * d02 + c2 * d01)]
+
+    def hess(lm, v):
+        out = [0.0, 0.0, 0.0, 0.0]
+        v3 = v[3]
+        for i in range(3):
+            q0, q1, q2 = qs[i]
+            t = lm[i] * (q0 * v[0] + q1 * v[1] + q2 * v[2]) / rs[i]
+            out[0] += t * q0
+            out[1] += t * q1
+            out[2] += t * q2
+            lw = lm[i] * w[i]
+            out[i] -= lw * v3
+            out[3] -= lw * v[i]
+        return out
+    Hz = hess(lam, z)
+    zHz = z[0] * Hz[0] + z[1] * Hz[1] + z[2] * Hz[2] + z[3] * Hz[3]
+    if not zHz > 0.0:
+        lam = [abs(v) for v in lam]
+        Hz = hess(lam, z)
+        zHz = z[0] * Hz[0] + z[1] * Hz[1] + z[2] * Hz[2] + z[3] * Hz[3]
+    Hp = hess(lam, p)
+    slope = z[3] + z[0] * Hp[0] + z[1] * Hp[1] + z[2] * Hp[2] + z[3] * Hp[3]
+    if zHz > 0.0:
+        alpha = -slope / zHz
+    else:
+        # no curvature to go by: downhill along the curve, as far as the cap lets
+        alpha = -math.copysign(1e3 * max(1.0, abs(x[0]), abs(x[1]), abs(x[2]))
+                               / math.sqrt(z[0] * z[0] + z[1] * z[1] + z[2] * z[2]), slope)
+    dx = [p[j] + alpha * z[j] for j in range(4)]
+    e0, e1, e2 = Hp[0] + alpha * Hz[0], Hp[1] + alpha * Hz[1], Hp[2] + alpha * Hz[2]
+    e3 = 1.0 + Hp[3] + alpha * Hz[3]
+    lp = gram(a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3, b0 * e0 + b1 * e1 + b2 * e2 + b3 * e3,
+              c0 * e0 + c1 * e1 + c2 * e2 + c3 * e3)
+    return dx, [-lp[0], -lp[1], -lp[2]]
+
+
+def _walk_step(cones, d, pattern, x, lam):
+    """Undamped step of :func:`ratio_walk` on ``pattern``: ``(dx, lam+)``."""
+    if pattern == _SURF3:
+        return _curve_step(d, x, lam)
+    c = _E_RHO
+    f = cones.friction(x)
+    rows, res, surf = _evaluate(cones, RATIO, pattern, x, f, SCALAR)
+    m = len(rows)
+    if lam is None:
+        lam = _multipliers(rows, c, SCALAR)
+    if m < 3:
+        return _kkt_step(cones, RATIO, rows, res, surf, lam, c)
+    y = _gram_solve(rows, [-r for r in res], SCALAR)
+    dx = [_dot([rw[j] for rw in rows], y) for j in range(4)]
+    if m == 4:                  # a vertex: the active constraints alone decide
+        return dx, lam
+    z = _null(rows, 4)          # a curve (as newton's), on |lam| where concave
+    Hz = _hess_vec(cones, RATIO, surf, lam, z)
+    if not _dot(z, Hz) > 0.0:
+        lam = [abs(v) for v in lam]
+        Hz = _hess_vec(cones, RATIO, surf, lam, z)
+    Hd = _hess_vec(cones, RATIO, surf, lam, dx)
+    alpha = -(z[3] + _dot(z, Hd)) / _dot(z, Hz)
+    dx = [dx[j] + alpha * z[j] for j in range(4)]
+    e = [c[j] + Hd[j] + alpha * Hz[j] for j in range(4)]
+    return dx, [-v for v in _gram_solve(rows, [_dot(rw, e) for rw in rows], SCALAR)]
+
+
+def ratio_walk(cones, N0, budget):
+    """
+    Cold start of the ratio problem (floats): a damped Newton walk from ``N0``, certified.
+
+    Most minimisers of the worst ratio have all three cones at it (the lowest point of the
+    curve where the three ratios are equal) or two (the lowest point of a surface), maybe
+    with a force at a limit. The walk starts on the three cones. Its steps are capped
+    (:data:`WALK_CAP`), keep the forces positive (:data:`WALK_KEEP`), stop at a force limit
+    (which joins the active set) and are halved while the worst of the three ratios grows.
+    Where it settles, the KKT certificate (:func:`certify`) decides; if it fails, one
+    primal active-set change (:func:`_update`: drop the most negative multiplier, add the
+    worst violation) and on. Forces past ``CAP / 10`` fail (an infimum at an unbounded
+    squeeze: the Dinkelbach iteration finds it).
+
+    Returns ``(pattern, x, iterations)``, ``pattern`` None where it fails; ``budget`` caps
+    the Newton steps.
+    """
+    if not (min(N0) > 0.0 and max(N0) < 0.1 * CAP):
+        return None, None, 0
+    d = _cone_lists(cones)
+    lo, hi = cones.lo, cones.hi
+    N0 = [min(max(v, lo[i]), hi[i]) for i, v in enumerate(N0)]
+    x = N0 + [_worst(d, N0)]
+    pattern = _SURF3
+    its = 0
+    try:
+        for _ in range(4):
+            lam = None
+            for _ in range(WALK_ITER):
+                if its >= budget:
+                    return None, None, its
+                its += 1
+                dx, lam = _walk_step(cones, d, pattern, x, lam)
+                N = x[:3]
+                size = max(1.0, abs(N[0]), abs(N[1]), abs(N[2]))
+                dm = max(abs(dx[0]), abs(dx[1]), abs(dx[2]))
+                sc = 1.0
+                if dm > WALK_CAP * size:
+                    sc = WALK_CAP * size / dm
+                if abs(dx[3]) * sc > WALK_CAP * x[3]:
+                    sc = WALK_CAP * x[3] / abs(dx[3])
+                for j in range(3):
+                    if N[j] + sc * dx[j] < WALK_KEEP * N[j]:
+                        sc = (1.0 - WALK_KEEP) * N[j] / -dx[j]
+                worst = _worst(d, N)
+                for _ in range(WALK_HALVINGS):
+                    Nn = [N[j] + sc * dx[j] for j in range(3)]
+                    if _worst(d, Nn) <= worst * (1.0 + 1e-9) or sc * dm <= 1e-10 * size:
+                        break
+                    sc *= 0.5
+                # a force limit in the way: stop there, and it joins the active set
+                hit = None
+                for j in range(3):
+                    v = N[j] + sc * dx[j]
+                    if v > hi[j] and (UPPER, j) not in pattern:
+                        sc, hit = (hi[j] - N[j]) / dx[j], (UPPER, j)
+                    elif v < lo[j] and lo[j] > 0.0 and (LOWER, j) not in pattern:
+                        sc, hit = (lo[j] - N[j]) / dx[j], (LOWER, j)
+                x = [x[j] + sc * dx[j] for j in range(4)]
+                if not max(x[:3]) < 0.1 * CAP:
+                    return None, None, its
+                if hit is not None:
+                    x[hit[1]] = hi[hit[1]] if hit[0] == UPPER else lo[hit[1]]
+                    new = _trim(pattern + (hit,), 4)
+                    if hit in new:
+                        pattern, lam = new, None
+                    continue
+                if sc == 1.0 and dm <= 1e-13 * size and abs(dx[3]) <= 1e-13 * x[3]:
+                    break
+            f = cones.friction(x)
+            rows = _evaluate(cones, RATIO, pattern, x, f, SCALAR)[0]
+            ok, viol, neg = certify(cones, RATIO, pattern, x,
+                                    _multipliers(rows, _E_RHO, SCALAR), SCALAR)
+            if ok:
+                return pattern, x, its
+            pattern = _update(pattern, viol, neg, 4, 2)
+            if pattern is None:
+                break
+    except (ZeroDivisionError, ValueError, OverflowError, np.linalg.LinAlgError):
+        pass
+    return None, None, its
+
+
+def _walk_cold(cones, x_warm):
+    """:func:`ratio_walk` from the warm point, ``t 1`` and the start point in turn."""
+    starts = [] if x_warm is None else [list(x_warm[:3])]
+    t = min_max_ratio_1d(cones, SCALAR)[1]
+    if 0.0 < t < math.inf:
+        starts.append([t, t, t])
+    starts.append(start_point(cones, SUM, SCALAR))
+    its = 0
+    for N0 in starts:
+        pat, x, it = ratio_walk(cones, N0, WALK_BUDGET - its)
+        its += it
+        if pat is not None and _plausible(cones, x, N0):
+            return pat, x, its
+    return None, None, its
+
+
 def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
-                  polish=True, alt=None):
+                  polish=True, alt=None, guess=None):
     """
     ``rho* = min over N in [lo, hi] of max_i |f_i(N)| / (w_i N_i)``.
 
@@ -1588,7 +1836,11 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
         Dinkelbach iterations.
     polish : bool
         (Batch) polish members near the end of their iteration by Newton's method
-        (:func:`_polish_members`); certified members stop there.
+        (:func:`_polish_members`); certified members stop there. (Scalar mode) walk to
+        the minimiser first where no warm start settles it (:func:`ratio_walk`).
+    guess : list of 3 floats or None
+        (Scalar mode) forces near the minimiser, without an active set (the main
+        problem's answer, say): the walk's first start and, if better, the iteration's.
     alt : (pattern, x) or None
         (Scalar mode) a second warm start, tried where ``warm`` fails: an earlier solution
         with another active set (the least-bad point can jump between two minimisers).
@@ -1663,6 +1915,15 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
             its += it
             if pat is not None and _plausible(cones, x1, x_warm):
                 return _ratio_out(x1[3], x1[:3], True, pat, its, ys)
+    if not batch and start is None and polish:
+        # cold (or the warm sets failed): the walk settles most problems in ~20 Newton
+        # steps; the iteration below takes the rest
+        if warm is None and guess is not None:
+            x_warm = list(guess) + [0.0]
+        pat, x1, it = _walk_cold(cones, None if (warm is None and guess is None) else x_warm)
+        its += it
+        if pat is not None:
+            return _ratio_out(x1[3], x1[:3], True, pat, its, ys)
     zero = 0.0 * (cones.g[0][0] + cones.w[0])
     if start is not None and not batch:
         y, s = list(start[0]), start[1]
@@ -1670,7 +1931,7 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
         N = start_point(cones, SUM, ops)
         N = [ops.minimum(ops.maximum(v, ops.minimum(1e-3 + zero, hi)), hi)
              for v, hi in zip(N, cones.hi)]
-        if warm is not None and not batch:
+        if (warm is not None or guess is not None) and not batch:
             # the previous solution, where its worst ratio is better than the cold start's
             Nw = [min(max(v, cones.lo[i]), cones.hi[i]) for i, v in enumerate(x_warm[:3])]
             if max(ratios(cones, Nw, ops)) < max(ratios(cones, N, ops)) and min(Nw) > 0.0:

@@ -630,7 +630,10 @@ def _least_total(cones, w, rho, N, pattern=None):
             # N itself is least-bad: the least total is no larger, and as bad
             if pat is not None and sum(x) <= sum(N) * (1.0 + 1e-12) and max(
                     _socp.ratios(c0, x, _socp.SCALAR)) <= 1.0 + 1e-9:
-                return x, its
+                # (the set of least-bad commands has no interior, so this certificate can
+                # pass away from the least total, on a face at ~zero load where the
+                # multipliers grow large: the widened problem has the last word)
+                return _least_widened(cones, w, rho, x, its)
     if _all_pinned(cones, w, rho, N):
         # every finger at the worst ratio: the minimiser is (generically) that single
         # point, and the iteration's value is the accurate one
@@ -646,6 +649,17 @@ def _least_total(cones, w, rho, N, pattern=None):
     if x is None or (pat is None and not _cones_hold(c2, x)):
         return N, its
     return list(x[:3]), its
+
+
+def _least_widened(cones, w, rho, N, its):
+    """Return the least total at slopes ``rho (1 + BEST_EFFORT_SLACK) w_i`` if below ``N``'s."""
+    r = rho * (1.0 + BEST_EFFORT_SLACK)
+    c2 = _socp.Cones(cones.g, cones.G, [r * v for v in w], cones.lo, cones.hi)
+    x, pat, it = _socp.solve_scalar(c2, _socp.SUM)
+    if x is not None and (pat is not None or _cones_hold(c2, x)) \
+            and sum(x[:3]) < sum(N) * (1.0 - 1e-9):
+        return list(x[:3]), its + it
+    return N, its + it
 
 
 def _scaled_down(cones, w, rho, N):
@@ -769,22 +783,16 @@ def _required_single(data, objective, F0, token, scaled=True):
             sc = 1.0 / F0
             cones = _cones_of([v * sc for v in g], G, k, [v * sc for v in lo],
                               [v * sc for v in hi])
-        rw = None
+        rw = guess = None
         sc = 1.0 / F0
         if token.ratio is not None:
             pat, xr = token.ratio
             rw = (pat, [xr[0] * sc, xr[1] * sc, xr[2] * sc, xr[3]])
         elif token.main is not None and objective != 'equal':
-            # cold: from this load's own answer, where the fingers at the worst ratio are
-            # (usually all three, on the curve where the ratios are equal) the likely set
-            Nm = [v * sc for v in token.main[1][:3]]
-            c1 = _socp.Cones(cones.g, cones.G, [1.0, 1.0, 1.0], cones.lo, cones.hi)
-            q = _socp.ratios(c1, Nm, _socp.SCALAR)
-            r0 = max(q)
-            if 0.0 < r0 < math.inf:
-                rw = (_socp.active_at(c1, Nm, r0, 1e-6), Nm + [r0])
-        rho1, N1, fin1, rpat, _ = _ratio(cones, [1.0, 1.0, 1.0], objective, rw)
-        if rpat is None and fin1 and token.ratio is None and rw is not None:
+            # cold: the walk starts from this load's own answer
+            guess = [v * sc for v in token.main[1][:3]]
+        rho1, N1, fin1, rpat, _ = _ratio(cones, [1.0, 1.0, 1.0], objective, rw, guess=guess)
+        if rpat is None and fin1 and token.ratio is None and guess is not None:
             # uncertified at a finite point: the plain cold start, whose end point does
             # not depend on this load's answer (an infimum at an unbounded squeeze is
             # found exactly from any start: no second run)
@@ -795,14 +803,14 @@ def _required_single(data, objective, F0, token, scaled=True):
     return _Lazy(compute)
 
 
-def _ratio(cones, w, objective, warm, alt=None):
+def _ratio(cones, w, objective, warm, alt=None, guess=None):
     """Min-max ratio with weights ``w`` on the scaled cones (see :func:`_socp.min_max_ratio`)."""
     c = _socp.Cones(cones.g, cones.G, list(w), cones.lo, cones.hi)
     if objective == 'equal':
         rho, t = _socp.min_max_ratio_1d(c, _socp.SCALAR)
         finite = t < math.inf
         return rho, [t, t, t], finite, None, 0
-    return _socp.min_max_ratio(c, _socp.SCALAR, warm=warm, alt=alt)
+    return _socp.min_max_ratio(c, _socp.SCALAR, warm=warm, alt=alt, guess=guess)
 
 
 def _cones_hold(cones, N, tol=_CONE_TOL):
