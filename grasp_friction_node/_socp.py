@@ -1736,7 +1736,8 @@ def ratio_walk(cones, N0, budget):
         return None, None, 0
     d = _cone_lists(cones)
     lo, hi = cones.lo, cones.hi
-    N0 = [min(max(v, lo[i]), hi[i]) for i, v in enumerate(N0)]
+    # inside the box (a start on a limit, as t 1 often is, would meet it at once)
+    N0 = [min(max(v, lo[i] * 1.05), hi[i] * 0.95) for i, v in enumerate(N0)]
     x = N0 + [_worst(d, N0)]
     pattern = _SURF3
     its = 0
@@ -1778,9 +1779,13 @@ def ratio_walk(cones, N0, budget):
                     return None, None, its
                 if hit is not None:
                     x[hit[1]] = hi[hit[1]] if hit[0] == UPPER else lo[hit[1]]
-                    new = _trim(pattern + (hit,), 4)
-                    if hit in new:
-                        pattern, lam = new, None
+                    if len(pattern) == 4:
+                        # a vertex already: the limit takes the place of the cone with
+                        # the least multiplier
+                        k = min((k for k in range(4) if pattern[k][0] == SURFACE),
+                                key=lam.__getitem__)
+                        pattern = pattern[:k] + pattern[k + 1:]
+                    pattern, lam = pattern + (hit,), None
                     continue
                 if sc == 1.0 and dm <= 1e-13 * size and abs(dx[3]) <= 1e-13 * x[3]:
                     break

@@ -1281,3 +1281,44 @@ def test_warm_best_effort_keeps_the_other_minimiser(monkeypatch):
         np.testing.assert_allclose(r.normal_forces, cold.normal_forces, rtol=1e-6, atol=1e-6)
         checked += 1
     assert checked >= 10 and sum(alt_hits) >= 2
+
+
+@pytest.mark.parametrize('hi', [math.inf, 15.0])
+def test_ratio_walk_agrees_with_the_iteration(hi):
+    """
+    The cold walk of the ratio problem (one grasp) settles most problems, at the minimum.
+
+    ``_socp.ratio_walk`` (damped Newton from the one-actuator point, then certified) against
+    the Dinkelbach iteration it shortcuts (``min_max_ratio(polish=False)``, no walk), on the
+    best-effort problems of infeasible grasps: where the walk certifies an answer, the two
+    least worst ratios agree to 1e-9; it certifies most of them (measured: 29 of 34 finite
+    ones without a limit, 29 of 45 with one); it never
+    certifies an infimum that needs an unbounded squeeze (it fails there, and the iteration
+    decides). Force limits join its active set where it runs into them.
+    """
+    from grasp_friction_node import _socp
+    P, n, L = _infeasible_batch(np.random.default_rng(21), 45, hi)
+    g = Grasp(P, n)
+    cones = _batch_cones(g, L, 0.5)
+    if hi < math.inf:
+        F0 = np.linalg.norm(g.friction_affine(L)[0], axis=-1).max(axis=-1)
+        cones = _socp.Cones(cones.g, cones.G, cones.w, cones.lo, [hi / F0] * 3)
+    settled = finite = 0
+    limits = False
+    for j in range(len(L)):
+        cj = _socp.cones_member(cones, j)
+        rho, N, fin, pat = _socp.min_max_ratio(cj, _socp.SCALAR, polish=False)[:4]
+        t = _socp.min_max_ratio_1d(cj, _socp.SCALAR)[1]
+        start = [t] * 3 if 0 < t < math.inf else _socp.start_point(cj, _socp.SUM, _socp.SCALAR)
+        wpat, x, its = _socp.ratio_walk(cj, start, 60)
+        finite += bool(fin)
+        if wpat is None:
+            continue
+        assert fin, 'the walk certified a finite point where the infimum is at infinity'
+        settled += 1
+        np.testing.assert_allclose(x[3], rho, rtol=1e-9)
+        assert max(_socp.ratios(cj, x[:3], _socp.SCALAR)) <= x[3] * (1 + 1e-9)
+        assert all(cj.lo[i] - 1e-9 <= x[i] <= cj.hi[i] * (1 + 1e-9) for i in range(3))
+        limits |= any(el[0] == _socp.UPPER for el in wpat)
+    assert finite >= 25 and settled >= 0.6 * finite
+    assert limits == (hi < math.inf)
