@@ -8,6 +8,7 @@ Rows (all in the same run, so the ratios are comparable):
 - one grasp, warm: the same, warm-started from the previous call, the load drifting by
   0.1 % per call (a 1 kHz loop); the first call of each sequence is excluded;
 - both again with ``required_mu`` read (it is solved on first access);
+- best efforts, cold and warm: loads that the grasp cannot hold within a 20 N limit;
 - Clarabel called directly on the reduced problem (3 variables, 3 cones; set-up + solve);
 - CVXPY + Clarabel on the full formulation (9 unknowns, parametrised, canonicalised once);
 - a batch of grasps (default 100 000) in one call, its feasible members alone (a batch
@@ -73,6 +74,40 @@ def bench_single(grasps, loads, mu, repeat, read_required=False):
             prev = res.warm_start
             if r:
                 warm.append(dt)
+    return median_us(cold), median_us(warm)
+
+
+def infeasible_loads(rng, grasps, mu, max_force):
+    """Draw, per grasp, a load that it cannot hold within ``max_force`` (None if none found)."""
+    out = []
+    for g in grasps:
+        load = None
+        for _ in range(50):
+            ld = holdable_load(rng, g, spread=3.0)
+            if g.min_normal_forces(ld, mu, max_force=max_force).status == 'infeasible':
+                load = ld
+                break
+        out.append(load)
+    return out
+
+
+def bench_best_effort(grasps, loads, mu, max_force, repeat):
+    """Median [µs] of best efforts: cold (a new load each call) and warm (drifting 0.1 %)."""
+    cold, warm = [], []
+    for g, ld in zip(grasps, loads):
+        if ld is None:
+            continue
+        for r in range(5):
+            t = time.perf_counter()
+            g.min_normal_forces(ld * (1.0 + 0.01 * r), mu, max_force=max_force)
+            cold.append(time.perf_counter() - t)
+        prev = g.min_normal_forces(ld, mu, max_force=max_force).warm_start
+        for r in range(1, repeat):
+            t = time.perf_counter()
+            res = g.min_normal_forces(ld * (1.0 + 1e-3 * r), mu, max_force=max_force,
+                                      warm_start=prev)
+            warm.append(time.perf_counter() - t)
+            prev = res.warm_start
     return median_us(cold), median_us(warm)
 
 
@@ -188,6 +223,12 @@ def main(argv=None):
     rows = [('one grasp, cold', cold), ('one grasp, warm', warm),
             ('one grasp, cold + required_mu', cold_r),
             ('one grasp, warm + required_mu', warm_r)]
+    # best efforts: loads the grasps cannot hold within a 20 N limit (as a gripper has)
+    bad = infeasible_loads(np.random.default_rng(2), grasps, args.mu, 20.0)
+    n_bad = sum(ld is not None for ld in bad)
+    be_cold, be_warm = bench_best_effort(grasps, bad, args.mu, 20.0, args.repeat // 4)
+    rows += [('best effort (infeasible), cold', be_cold),
+             ('best effort (infeasible), warm', be_warm)]
     try:
         clar = bench_clarabel(grasps, loads, args.mu)
         cvx = bench_cvxpy(grasps, loads, args.mu)
@@ -196,7 +237,9 @@ def main(argv=None):
         print(f'(reference rows skipped: {exc})')
     rows += [('Clarabel direct, reduced problem', clar), ('CVXPY + Clarabel, full problem', cvx)]
     print(f'grasps: {args.grasps} generic, {ok} feasible at mu = {args.mu}; '
-          f'warm: {args.repeat} calls each, load drifting 0.1 %/call')
+          f'warm: {args.repeat} calls each, load drifting 0.1 %/call; best efforts: '
+          f'{n_bad} grasps with a load they cannot hold within max_force = 20 N '
+          f'({args.repeat // 4} warm calls each)')
     print(f'{"case":38s} {"median µs":>10s} {"vs cold":>9s}')
     for name, us in rows:
         print(f'{name:38s} {us:10.1f} {us / cold:9.2f}')

@@ -1741,6 +1741,7 @@ def ratio_walk(cones, N0, budget):
     x = N0 + [_worst(d, N0)]
     pattern = _SURF3
     its = 0
+    dropped = None
     try:
         for _ in range(4):
             lam = None
@@ -1778,6 +1779,10 @@ def ratio_walk(cones, N0, budget):
                 if not max(x[:3]) < 0.1 * CAP:
                     return None, None, its
                 if hit is not None:
+                    if hit == dropped:
+                        # the limit its multiplier let go is back in the way: this walk
+                        # zigzags (an active-set cycle); the iteration decides
+                        return None, None, its
                     x[hit[1]] = hi[hit[1]] if hit[0] == UPPER else lo[hit[1]]
                     if len(pattern) == 4:
                         # a vertex already: the limit takes the place of the cone with
@@ -1795,9 +1800,12 @@ def ratio_walk(cones, N0, budget):
                                     _multipliers(rows, _E_RHO, SCALAR), SCALAR)
             if ok:
                 return pattern, x, its
+            dropped = pattern[neg] if neg is not None else None
             pattern = _update(pattern, viol, neg, 4, 2)
             if pattern is None:
                 break
+            if sorted(pattern) == list(_SURF3):
+                pattern = _SURF3            # (the unrolled step)
     except (ZeroDivisionError, ValueError, OverflowError, np.linalg.LinAlgError):
         pass
     return None, None, its
