@@ -180,7 +180,8 @@ def certify(g, G, w, lo, hi, x, S, L, tol=TOL):
         R, act = R[:, keep], act[:, keep]
         lam = multipliers(R, act)
         ok &= np.isfinite(lam).all(axis=1)
-        ok &= (np.where(act, lam, 0.0) >= -tol).all(axis=1)
+        # multipliers relative to 1 / |N| (as the stationarity rows below and one grasp's)
+        ok &= (np.where(act, lam, 0.0) * scale[:, None] >= -tol).all(axis=1)
         v = _C + np.einsum('bk,bkj->bj', lam, R)
         v[:, :3] *= scale[:, None]
         ok &= (np.abs(v) <= tol).all(axis=1)

@@ -1040,6 +1040,10 @@ def certify(cones, kind, pattern, x, lam, ops, *, tol=1e-9):
             v = z0 - ops.sqrt(z1 * z1 + z2 * z2)
         else:
             v = lam[k]
+        if kind == RATIO:
+            # relative to 1 / |N| too, as the stationarity rows above (a walk that climbs
+            # towards an infimum at infinity passed a -6e-10 multiplier at N ~ 2.5e4)
+            v = v * scale
         if ops.batch:
             ok = ok & ~(v < -tol)
         elif v < worst_n:
@@ -1737,7 +1741,8 @@ def ratio_walk(cones, N0, budget):
     d = _cone_lists(cones)
     lo, hi = cones.lo, cones.hi
     # inside the box (a start on a limit, as t 1 often is, would meet it at once)
-    N0 = [min(max(v, lo[i] * 1.05), hi[i] * 0.95) for i, v in enumerate(N0)]
+    N0 = [min(max(v, lo[i] * 1.05), hi[i] * 0.95) if lo[i] * 1.05 < hi[i] * 0.95
+          else 0.5 * (lo[i] + hi[i]) for i, v in enumerate(N0)]
     x = N0 + [_worst(d, N0)]
     pattern = _SURF3
     its = 0
@@ -1750,6 +1755,8 @@ def ratio_walk(cones, N0, budget):
                     return None, None, its
                 its += 1
                 dx, lam = _walk_step(cones, d, pattern, x, lam)
+                if not math.isfinite(dx[0] + dx[1] + dx[2] + dx[3]):
+                    return None, None, its
                 N = x[:3]
                 size = max(1.0, abs(N[0]), abs(N[1]), abs(N[2]))
                 dm = max(abs(dx[0]), abs(dx[1]), abs(dx[2]))
@@ -1809,6 +1816,18 @@ def ratio_walk(cones, N0, budget):
     except (ZeroDivisionError, ValueError, OverflowError, np.linalg.LinAlgError):
         pass
     return None, None, its
+
+
+def _near_homogeneous(cones):
+    """
+    Whether the load's friction is below ``1e-3`` of the lower force limits (floats).
+
+    Then the ratios barely change when all forces are scaled: the least-bad forces form
+    (nearly) a ray, and a walk may slide along it to the upper limits, where the tie-break
+    cannot pull it back (the least-bad set has no interior). The iteration is kept there.
+    """
+    g = max(math.hypot(cones.g[i][0], cones.g[i][1]) for i in range(3))
+    return g < 1e-3 * max(cones.lo)
 
 
 def _walk_cold(cones, x_warm):
@@ -1928,11 +1947,11 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
             its += it
             if pat is not None and _plausible(cones, x1, x_warm):
                 return _ratio_out(x1[3], x1[:3], True, pat, its, ys)
-    if not batch and start is None and polish:
+    if warm is None and guess is not None and not batch:
+        x_warm = list(guess) + [0.0]
+    if not batch and start is None and polish and not _near_homogeneous(cones):
         # cold (or the warm sets failed): the walk settles most problems in ~20 Newton
         # steps; the iteration below takes the rest
-        if warm is None and guess is not None:
-            x_warm = list(guess) + [0.0]
         pat, x1, it = _walk_cold(cones, None if (warm is None and guess is None) else x_warm)
         its += it
         if pat is not None:

@@ -1322,3 +1322,92 @@ def test_ratio_walk_agrees_with_the_iteration(hi):
         limits |= any(el[0] == _socp.UPPER for el in wpat)
     assert finite >= 25 and settled >= 0.6 * finite
     assert limits == (hi < math.inf)
+
+
+def test_curve_step_is_the_generic_curve_step():
+    """
+    The walk's unrolled step on three cones equals the generic one built from ``_socp``'s parts.
+
+    Random points near the curve, with given and with least-squares multipliers: the step
+    back to the curve plus the Newton step along it (the Hessian of the Lagrangian with its
+    ``rho`` cross terms) and the new multipliers, to 1e-9 relative. Where the model along
+    the curve is not convex either way, the unrolled step goes downhill by a fixed length
+    instead (not compared).
+    """
+    from grasp_friction_node import _socp
+    rng = np.random.default_rng(31)
+    P, n, L = _infeasible_batch(rng, 12)
+    cones = _batch_cones(Grasp(P, n), L, 0.5)
+    compared = 0
+    for j in range(len(L)):
+        cj = _socp.cones_member(cones, j)
+        for _ in range(20):
+            N = list(rng.uniform(0.2, 2.0, size=3))
+            x = N + [max(_socp.ratios(cj, N, _socp.SCALAR)) * rng.uniform(0.9, 1.1)]
+            for lam in (None, list(rng.uniform(0.1, 1.0, size=3))):
+                f = cj.friction(x)
+                rows, res, surf = _socp._evaluate(cj, _socp.RATIO, _socp._SURF3, x, f,
+                                                  _socp.SCALAR)
+                lm = _socp._multipliers(rows, _socp._E_RHO, _socp.SCALAR) if lam is None \
+                    else lam
+                z = _socp._null(rows, 4)
+                Hz = _socp._hess_vec(cj, _socp.RATIO, surf, lm, z)
+                if not _socp._dot(z, Hz) > 0.0:
+                    continue
+                y = _socp._gram_solve(rows, [-r for r in res], _socp.SCALAR)
+                p = [sum(rows[k][i] * y[k] for k in range(3)) for i in range(4)]
+                Hp = _socp._hess_vec(cj, _socp.RATIO, surf, lm, p)
+                alpha = -(z[3] + _socp._dot(z, Hp)) / _socp._dot(z, Hz)
+                dx = [p[i] + alpha * z[i] for i in range(4)]
+                e = [_socp._E_RHO[i] + Hp[i] + alpha * Hz[i] for i in range(4)]
+                lam1 = [-v for v in _socp._gram_solve(rows, [_socp._dot(rw, e) for rw in rows],
+                                                      _socp.SCALAR)]
+                got_dx, got_lam = _socp._curve_step(_socp._cone_lists(cj), x, lam)
+                np.testing.assert_allclose(got_dx, dx, rtol=1e-9, atol=1e-9 * max(map(abs, dx)))
+                np.testing.assert_allclose(got_lam, lam1, rtol=1e-9,
+                                           atol=1e-9 * max(map(abs, lam1)))
+                compared += 1
+    assert compared >= 200
+
+
+def test_cold_ratio_with_the_walk_equals_the_iteration():
+    """
+    ``min_max_ratio`` with its cold walk equals the Dinkelbach iteration alone.
+
+    One grasp, per-finger ``mu``, ``min_force`` > 0 (lower limits the walk runs into) and a
+    finite ``max_force``: the least worst ratios agree to 1e-9 and so does finiteness; a
+    certified finite answer of the walk is never where the iteration found an infimum at an
+    unbounded squeeze (the review's case: a multiplier of -6e-10 at forces ~2.5e4 had passed
+    the certificate, whose sign test is now relative to ``1 / |N|`` as its other rows).
+    """
+    from grasp_friction_node import _socp
+    rng = np.random.default_rng(41)
+    P, n, L = _infeasible_batch(rng, 30)
+    g = Grasp(P, n)
+    base = _batch_cones(g, L, 0.5)
+    F0 = np.linalg.norm(g.friction_affine(L)[0], axis=-1).max(axis=-1)
+    mu = rng.uniform(0.3, 0.8, size=(len(L), 3))
+    for lo, hi in ((0.5, math.inf), (0.5, 15.0), (0.0, 15.0)):
+        cones = _socp.Cones(base.g, base.G, [mu[:, i] for i in range(3)],
+                            [lo / F0] * 3, [hi / F0] * 3)
+        for j in range(len(L)):
+            cj = _socp.cones_member(cones, j)
+            a = _socp.min_max_ratio(cj, _socp.SCALAR)
+            b = _socp.min_max_ratio(cj, _socp.SCALAR, polish=False)
+            np.testing.assert_allclose(a[0], b[0], rtol=1e-8)
+            assert a[2] == b[2]
+    # the review's case: lower limits far above the load's scale, no upper limit
+    c = _socp.Cones(
+        [[-0.1837700741541939, -0.15692902229305297], [-0.4611905570735463, 0.4529275940701271],
+         [0.8112318314032508, -0.58472464948737]],
+        [[[0.8538421024882894, 0.06093958291185003, -0.4578031510234034],
+          [0.45224407485815615, 0.03693721971960257, -0.2774875502862982]],
+         [[1.4464550021502884, -3.432693917235643, -1.6544715272326163],
+          [-1.4353170477261403, 1.363329770564064, 1.6417318094819964]],
+         [[-2.4637699335908674, 3.266554635661214, 2.0276814841264503],
+          [1.39736335517471, -1.8526745063798828, -1.6995575209475755]]],
+        [0.9531682935058814, 0.12850536957680267, 0.37359756212453477],
+        [3440.659484132358] * 3, [math.inf] * 3)
+    assert _socp._walk_cold(c, None)[0] is None
+    rho, _, finite, pat = _socp.min_max_ratio(c, _socp.SCALAR)[:4]
+    assert not finite and pat[0] == _socp.ZERO
