@@ -1600,32 +1600,87 @@ def _worst(d, N):
     return out
 
 
-def _curve_step(d, x, lam):
+def _walk_rows(d, x, pattern, lo, hi):
     """
-    Newton step of :func:`ratio_walk` on the three cones (floats, unrolled).
+    Rows, residuals and surface data of ``pattern`` at ``x`` (floats, as :func:`_evaluate`).
 
-    Back to the curve where the three ratios are equal (least norm), then Newton along it
-    on the Lagrangian; where that is concave (far from the lowest point), on its convex
-    part (``|lam|``), as the sum problem's walk does on an edge. The same step as
-    :func:`newton` on that pattern. Returns ``(dx, lam+)``.
+    A surface ``i`` gives ``(G_i^T u_i - rho w_i e_i; -w_i N_i)`` and ``|f_i| - rho w_i N_i``;
+    a force limit ``-e_i`` or ``+e_i``. ``fingers`` holds ``(row, i, qG_i, |f_i|)`` of the
+    surfaces (the Hessian of ``|f_i|`` is ``qG qG^T / |f_i|``).
     """
     g, G, w = d
-    sqrt = math.sqrt
     rho = x[3]
-    rows, res, qs, rs = [], [], [], []
-    for i in range(3):
+    rows, res, fingers = [], [], []
+    for typ, i in pattern:
+        if typ != SURFACE:
+            a = [0.0, 0.0, 0.0, 0.0]
+            if typ == LOWER:
+                a[i] = -1.0
+                res.append(lo[i] - x[i])
+            else:
+                a[i] = 1.0
+                res.append(x[i] - hi[i])
+            rows.append(a)
+            continue
         b = 6 * i
         A0, A1, A2, A3, A4, A5 = G[b:b + 6]
         f0 = g[2 * i] + A0 * x[0] + A1 * x[1] + A2 * x[2]
         f1 = g[2 * i + 1] + A3 * x[0] + A4 * x[1] + A5 * x[2]
-        r = sqrt(f0 * f0 + f1 * f1)
+        r = math.sqrt(f0 * f0 + f1 * f1)
         u0, u1 = f0 / r, f1 / r
         a = [A0 * u0 + A3 * u1, A1 * u0 + A4 * u1, A2 * u0 + A5 * u1, -w[i] * x[i]]
         a[i] -= rho * w[i]
         rows.append(a)
         res.append(r - rho * w[i] * x[i])
-        qs.append((A3 * u0 - A0 * u1, A4 * u0 - A1 * u1, A5 * u0 - A2 * u1))
-        rs.append(r)
+        fingers.append((len(rows) - 1, i, A3 * u0 - A0 * u1, A4 * u0 - A1 * u1,
+                        A5 * u0 - A2 * u1, r))
+    return rows, res, fingers
+
+
+def _solve4(M, b):
+    """Solve the 4x4 system ``M y = b`` (lists; Gaussian elimination, partial pivoting)."""
+    A = [list(M[k]) + [b[k]] for k in range(4)]
+    for c in range(4):
+        piv = max(range(c, 4), key=lambda k: abs(A[k][c]))
+        A[c], A[piv] = A[piv], A[c]
+        p = A[c][c]
+        if p == 0.0:
+            raise ZeroDivisionError('singular vertex')
+        for k in range(c + 1, 4):
+            f = A[k][c] / p
+            if f != 0.0:
+                Ak, Ac = A[k], A[c]
+                for j in range(c + 1, 5):
+                    Ak[j] -= f * Ac[j]
+    y = [0.0, 0.0, 0.0, 0.0]
+    for c in (3, 2, 1, 0):
+        Ac = A[c]
+        y[c] = (Ac[4] - sum(Ac[j] * y[j] for j in range(c + 1, 4))) / Ac[c]
+    return y
+
+
+def _vertex_step(d, x, pattern, lo, hi):
+    """Newton step of :func:`ratio_walk` on four active rows: ``(dx, lam)`` (floats)."""
+    rows, res = _walk_rows(d, x, pattern, lo, hi)[:2]
+    dx = _solve4(rows, [-v for v in res])
+    # multipliers: R^T lam = -c
+    RT = [[rows[k][j] for k in range(4)] for j in range(4)]
+    return dx, _solve4(RT, [0.0, 0.0, 0.0, -1.0])
+
+
+def _curve_step(d, x, lam, pattern=_SURF3, lo=None, hi=None):
+    """
+    Newton step of :func:`ratio_walk` on three active rows (floats, unrolled).
+
+    ``pattern``: three cone surfaces (the curve where the three ratios are equal) or a mix
+    of surfaces and force limits (``lo``, ``hi``). Back to the curve (least norm), then
+    Newton along it on the Lagrangian; where that is concave (far from the lowest point),
+    on its convex part (``|lam|``), as the sum problem's walk does on an edge, and downhill
+    by a fixed length where it has no curvature at all. The same step as :func:`newton` on
+    that pattern. Returns ``(dx, lam+)``, the multipliers in the order of ``pattern``.
+    """
+    w = d[2]
+    rows, res, fingers = _walk_rows(d, x, pattern, lo, hi)
     (a0, a1, a2, a3), (b0, b1, b2, b3), (c0, c1, c2, c3) = rows
     # the Gram matrix of the rows and its inverse (cofactors)
     maa = a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3
@@ -1659,13 +1714,12 @@ def _curve_step(d, x, lam):
     def hess(lm, v):
         out = [0.0, 0.0, 0.0, 0.0]
         v3 = v[3]
-        for i in range(3):
-            q0, q1, q2 = qs[i]
-            t = lm[i] * (q0 * v[0] + q1 * v[1] + q2 * v[2]) / rs[i]
+        for k, i, q0, q1, q2, r in fingers:
+            t = lm[k] * (q0 * v[0] + q1 * v[1] + q2 * v[2]) / r
             out[0] += t * q0
             out[1] += t * q1
             out[2] += t * q2
-            lw = lm[i] * w[i]
+            lw = lm[k] * w[i]
             out[i] -= lw * v3
             out[3] -= lw * v[i]
         return out
@@ -1693,8 +1747,11 @@ def _curve_step(d, x, lam):
 
 def _walk_step(cones, d, pattern, x, lam):
     """Undamped step of :func:`ratio_walk` on ``pattern``: ``(dx, lam+)``."""
-    if pattern == _SURF3:
-        return _curve_step(d, x, lam)
+    if any(el[0] == SURFACE for el in pattern):
+        if len(pattern) == 3:
+            return _curve_step(d, x, lam, pattern, cones.lo, cones.hi)
+        if len(pattern) == 4:
+            return _vertex_step(d, x, pattern, cones.lo, cones.hi)
     c = _E_RHO
     f = cones.friction(x)
     rows, res, surf = _evaluate(cones, RATIO, pattern, x, f, SCALAR)
@@ -1746,7 +1803,7 @@ def ratio_walk(cones, N0, budget):
     x = N0 + [_worst(d, N0)]
     pattern = _SURF3
     its = 0
-    dropped = None
+    dropped, swapped = None, False
     try:
         for _ in range(4):
             lam = None
@@ -1786,11 +1843,19 @@ def ratio_walk(cones, N0, budget):
                 if not max(x[:3]) < 0.1 * CAP:
                     return None, None, its
                 if hit is not None:
-                    if hit == dropped:
-                        # the limit its multiplier let go is back in the way: this walk
-                        # zigzags (an active-set cycle); the iteration decides
-                        return None, None, its
                     x[hit[1]] = hi[hit[1]] if hit[0] == UPPER else lo[hit[1]]
+                    if hit == dropped:
+                        # the limit its multiplier let go is back in the way (the lowest
+                        # point of the others lies beyond it): keep the limit and let go
+                        # the cone with the least multiplier instead, once; a second
+                        # cycle ends the walk (the iteration decides)
+                        if swapped or len(pattern) < 3:
+                            return None, None, its
+                        swapped = True
+                        k = min((k for k in range(len(pattern)) if pattern[k][0] == SURFACE),
+                                key=lam.__getitem__)
+                        pattern, lam = pattern[:k] + pattern[k + 1:] + (hit,), None
+                        continue
                     if len(pattern) == 4:
                         # a vertex already: the limit takes the place of the cone with
                         # the least multiplier

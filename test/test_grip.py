@@ -1326,27 +1326,45 @@ def test_ratio_walk_agrees_with_the_iteration(hi):
 
 def test_curve_step_is_the_generic_curve_step():
     """
-    The walk's unrolled step on three cones equals the generic one built from ``_socp``'s parts.
+    The walk's unrolled steps equal the generic ones built from ``_socp``'s parts.
 
-    Random points near the curve, with given and with least-squares multipliers: the step
-    back to the curve plus the Newton step along it (the Hessian of the Lagrangian with its
-    ``rho`` cross terms) and the new multipliers, to 1e-9 relative. Where the model along
-    the curve is not convex either way, the unrolled step goes downhill by a fixed length
-    instead (not compared).
+    Random points near the curve, with given and with least-squares multipliers, on three
+    cones and on cones mixed with force limits: the step back to the curve plus the Newton
+    step along it (the Hessian of the Lagrangian with its ``rho`` cross terms) and the new
+    multipliers, to 1e-9 relative. Where the model along the curve is not convex either
+    way, the unrolled step goes downhill by a fixed length instead (not compared). On four
+    rows (a vertex) the step solves the active constraints, and the multipliers
+    ``R^T lam = -e_rho``.
     """
     from grasp_friction_node import _socp
+    S_, U_, L_ = _socp.SURFACE, _socp.UPPER, _socp.LOWER
+    patterns = [_socp._SURF3, ((S_, 0), (S_, 2), (U_, 1)), ((S_, 1), (L_, 0), (S_, 2)),
+                ((S_, 0), (U_, 1), (U_, 2))]
     rng = np.random.default_rng(31)
     P, n, L = _infeasible_batch(rng, 12)
     cones = _batch_cones(Grasp(P, n), L, 0.5)
     compared = 0
     for j in range(len(L)):
-        cj = _socp.cones_member(cones, j)
-        for _ in range(20):
+        c0 = _socp.cones_member(cones, j)
+        cj = _socp.Cones(c0.g, c0.G, c0.w, [0.3] * 3, [1.5] * 3)
+        for k in range(20):
+            pattern = patterns[k % 4]
             N = list(rng.uniform(0.2, 2.0, size=3))
             x = N + [max(_socp.ratios(cj, N, _socp.SCALAR)) * rng.uniform(0.9, 1.1)]
+            vertex = pattern + ((U_, 0),)
+            f = cj.friction(x)
+            rows = _socp._evaluate(cj, _socp.RATIO, vertex, x, f, _socp.SCALAR)[:2]
+            if k % 4 < 2:
+                got_dx, got_lam = _socp._vertex_step(_socp._cone_lists(cj), x, vertex,
+                                                     cj.lo, cj.hi)
+                np.testing.assert_allclose(got_dx, np.linalg.solve(rows[0], -np.array(rows[1])),
+                                           rtol=1e-9, atol=1e-12)
+                np.testing.assert_allclose(got_lam, np.linalg.solve(np.array(rows[0]).T,
+                                                                    [0, 0, 0, -1.0]),
+                                           rtol=1e-9, atol=1e-12)
             for lam in (None, list(rng.uniform(0.1, 1.0, size=3))):
                 f = cj.friction(x)
-                rows, res, surf = _socp._evaluate(cj, _socp.RATIO, _socp._SURF3, x, f,
+                rows, res, surf = _socp._evaluate(cj, _socp.RATIO, pattern, x, f,
                                                   _socp.SCALAR)
                 lm = _socp._multipliers(rows, _socp._E_RHO, _socp.SCALAR) if lam is None \
                     else lam
@@ -1362,7 +1380,8 @@ def test_curve_step_is_the_generic_curve_step():
                 e = [_socp._E_RHO[i] + Hp[i] + alpha * Hz[i] for i in range(4)]
                 lam1 = [-v for v in _socp._gram_solve(rows, [_socp._dot(rw, e) for rw in rows],
                                                       _socp.SCALAR)]
-                got_dx, got_lam = _socp._curve_step(_socp._cone_lists(cj), x, lam)
+                got_dx, got_lam = _socp._curve_step(_socp._cone_lists(cj), x, lam, pattern,
+                                                    cj.lo, cj.hi)
                 np.testing.assert_allclose(got_dx, dx, rtol=1e-9, atol=1e-9 * max(map(abs, dx)))
                 np.testing.assert_allclose(got_lam, lam1, rtol=1e-9,
                                            atol=1e-9 * max(map(abs, lam1)))
