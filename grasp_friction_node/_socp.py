@@ -1575,6 +1575,8 @@ WARM_RATIO_ITER = 20
 #: forces and to ``rho``), the fraction of each force a step keeps, and how often a step
 #: that makes the worst ratio grow is halved.
 WALK_ITER, WALK_BUDGET, WALK_CAP, WALK_KEEP, WALK_HALVINGS = 20, 60, 0.5, 0.2, 6
+#: A step shorter than this (relative to ``max(1, |N|)``) is not halved.
+WALK_LOCAL = 3e-2
 _SURF3 = ((SURFACE, 0), (SURFACE, 1), (SURFACE, 2))
 _E_RHO = (0.0, 0.0, 0.0, 1.0)
 
@@ -1826,7 +1828,9 @@ def ratio_walk(cones, N0, budget):
                     if N[j] + sc * dx[j] < WALK_KEEP * N[j]:
                         sc = (1.0 - WALK_KEEP) * N[j] / -dx[j]
                 worst = _worst(d, N)
-                for _ in range(WALK_HALVINGS):
+                # (short steps go in full: the worst ratio is not a merit function near the
+                # curve, where it blocks Newton's steps by a hair (the Maratos effect))
+                for _ in range(WALK_HALVINGS if sc * dm > WALK_LOCAL * size else 0):
                     Nn = [N[j] + sc * dx[j] for j in range(3)]
                     if _worst(d, Nn) <= worst * (1.0 + 1e-9) or sc * dm <= 1e-10 * size:
                         break
