@@ -1749,33 +1749,15 @@ def _curve_step(d, x, lam, pattern=_SURF3, lo=None, hi=None):
 
 def _walk_step(cones, d, pattern, x, lam):
     """Undamped step of :func:`ratio_walk` on ``pattern``: ``(dx, lam+)``."""
-    if any(el[0] == SURFACE for el in pattern):
-        if len(pattern) == 3:
-            return _curve_step(d, x, lam, pattern, cones.lo, cones.hi)
-        if len(pattern) == 4:
-            return _vertex_step(d, x, pattern, cones.lo, cones.hi)
-    c = _E_RHO
+    if len(pattern) == 3:
+        return _curve_step(d, x, lam, pattern, cones.lo, cones.hi)
+    if len(pattern) == 4:
+        return _vertex_step(d, x, pattern, cones.lo, cones.hi)
     f = cones.friction(x)
     rows, res, surf = _evaluate(cones, RATIO, pattern, x, f, SCALAR)
-    m = len(rows)
     if lam is None:
-        lam = _multipliers(rows, c, SCALAR)
-    if m < 3:
-        return _kkt_step(cones, RATIO, rows, res, surf, lam, c)
-    y = _gram_solve(rows, [-r for r in res], SCALAR)
-    dx = [_dot([rw[j] for rw in rows], y) for j in range(4)]
-    if m == 4:                  # a vertex: the active constraints alone decide
-        return dx, lam
-    z = _null(rows, 4)          # a curve (as newton's), on |lam| where concave
-    Hz = _hess_vec(cones, RATIO, surf, lam, z)
-    if not _dot(z, Hz) > 0.0:
-        lam = [abs(v) for v in lam]
-        Hz = _hess_vec(cones, RATIO, surf, lam, z)
-    Hd = _hess_vec(cones, RATIO, surf, lam, dx)
-    alpha = -(z[3] + _dot(z, Hd)) / _dot(z, Hz)
-    dx = [dx[j] + alpha * z[j] for j in range(4)]
-    e = [c[j] + Hd[j] + alpha * Hz[j] for j in range(4)]
-    return dx, [-v for v in _gram_solve(rows, [_dot(rw, e) for rw in rows], SCALAR)]
+        lam = _multipliers(rows, _E_RHO, SCALAR)
+    return _kkt_step(cones, RATIO, rows, res, surf, lam, _E_RHO)
 
 
 def ratio_walk(cones, N0, budget):
@@ -1850,20 +1832,15 @@ def ratio_walk(cones, N0, budget):
                     x[hit[1]] = hi[hit[1]] if hit[0] == UPPER else lo[hit[1]]
                     if hit == dropped:
                         # the limit its multiplier let go is back in the way (the lowest
-                        # point of the others lies beyond it): keep the limit and let go
-                        # the cone with the least multiplier instead, once; a second
-                        # cycle ends the walk (the iteration decides)
+                        # point of the others lies beyond it): it stays, and the cone with
+                        # the least multiplier leaves instead, once; a second cycle ends
+                        # the walk (the iteration decides)
                         if swapped or len(pattern) < 3:
                             return None, None, its
                         swapped = True
+                    if hit == dropped or len(pattern) == 4:
+                        # (at a vertex the limit takes that cone's place too)
                         k = min((k for k in range(len(pattern)) if pattern[k][0] == SURFACE),
-                                key=lam.__getitem__)
-                        pattern, lam = pattern[:k] + pattern[k + 1:] + (hit,), None
-                        continue
-                    if len(pattern) == 4:
-                        # a vertex already: the limit takes the place of the cone with
-                        # the least multiplier
-                        k = min((k for k in range(4) if pattern[k][0] == SURFACE),
                                 key=lam.__getitem__)
                         pattern = pattern[:k] + pattern[k + 1:]
                     pattern, lam = pattern + (hit,), None
@@ -1899,9 +1876,9 @@ def _near_homogeneous(cones):
     return g < 1e-3 * max(cones.lo)
 
 
-def _walk_cold(cones, x_warm):
-    """:func:`ratio_walk` from the warm point, ``t 1`` and the start point in turn."""
-    starts = [] if x_warm is None else [list(x_warm[:3])]
+def _walk_cold(cones, near):
+    """:func:`ratio_walk` from ``near`` (if any), ``t 1`` and the start point in turn."""
+    starts = [] if near is None else [list(near[:3])]
     t = min_max_ratio_1d(cones, SCALAR)[1]
     if 0.0 < t < math.inf:
         starts.append([t, t, t])
@@ -2016,12 +1993,14 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
             its += it
             if pat is not None and _plausible(cones, x1, x_warm):
                 return _ratio_out(x1[3], x1[:3], True, pat, its, ys)
-    if warm is None and guess is not None and not batch:
-        x_warm = list(guess) + [0.0]
+    # a point near the minimiser: the warm one, else the guess
+    near = None
+    if not batch:
+        near = x_warm if warm is not None else (None if guess is None else list(guess))
     if not batch and start is None and polish and not _near_homogeneous(cones):
         # cold (or the warm sets failed): the walk settles most problems in ~20 Newton
         # steps; the iteration below takes the rest
-        pat, x1, it = _walk_cold(cones, None if (warm is None and guess is None) else x_warm)
+        pat, x1, it = _walk_cold(cones, near)
         its += it
         if pat is not None:
             return _ratio_out(x1[3], x1[:3], True, pat, its, ys)
@@ -2032,9 +2011,9 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
         N = start_point(cones, SUM, ops)
         N = [ops.minimum(ops.maximum(v, ops.minimum(1e-3 + zero, hi)), hi)
              for v, hi in zip(N, cones.hi)]
-        if (warm is not None or guess is not None) and not batch:
+        if near is not None:
             # the previous solution, where its worst ratio is better than the cold start's
-            Nw = [min(max(v, cones.lo[i]), cones.hi[i]) for i, v in enumerate(x_warm[:3])]
+            Nw = [min(max(v, cones.lo[i]), cones.hi[i]) for i, v in enumerate(near[:3])]
             if max(ratios(cones, Nw, ops)) < max(ratios(cones, N, ops)) and min(Nw) > 0.0:
                 N = Nw
         tot = N[0] + N[1] + N[2]
