@@ -27,6 +27,13 @@ import math
 #: Largest Newton step, relative to ``max(1, |N|)``: keeps the iteration on the branch of
 #: the faces it started on (a full step can jump to another intersection of the quadrics).
 STEP_CAP = 0.5
+#: The walk's edge steps keep each force above ``1 - KEEPX`` of its value: from a vertex
+#: with a poor multiplier the step along the curve overshot to negative forces, where
+#: the model is meaningless (it halved the failures on random grasps).
+KEEPX = 0.8
+#: The walk leaves a vertex once its faces hold to ``EARLY`` (relative) and a multiplier
+#: is negative: it is dropped anyway, and the edge's Newton steps need not start there.
+EARLY = 1e-1
 #: Newton iterations per vertex or edge.
 MAX_ITER = 20
 #: Active-set changes per walk.
@@ -240,7 +247,7 @@ def walk(g, G, k, n, S=(0, 1, 2)):
 
     """
     S = tuple(S)
-    lam = tuple(1.0 / k[i] for i in S)
+    lam = None if len(S) == 3 else (1.0 / k[S[0]], 1.0 / k[S[1]])
     its = 0
     try:
         for _ in range(MAX_CHANGES):
@@ -251,30 +258,31 @@ def walk(g, G, k, n, S=(0, 1, 2)):
                 if out is None:
                     return None
                 n, lam, _, it = out
-                viol = None
-            else:
-                out = edge(g, G, k, None, None, S, n, 1.0, MAX_ITER, cap=STEP_CAP,
-                           walking=True, lam=lam)
-                if out is None:
+                its += it
+                if n[0] < 0.0 or n[1] < 0.0 or n[2] < 0.0:
                     return None
-                n, lam, viol, _, it = out
-            its += it
-            if n[0] < 0.0 or n[1] < 0.0 or n[2] < 0.0:
+                l0, l1, l2 = lam
+                if l0 >= 0.0 and l1 >= 0.0 and l2 >= 0.0:
+                    return n, S, its
+                # leave the face with the most negative multiplier
+                if l0 <= l1 and l0 <= l2:
+                    S, lam = (1, 2), (l1, l2)
+                elif l1 <= l2:
+                    S, lam = (0, 2), (l0, l2)
+                else:
+                    S, lam = (0, 1), (l0, l1)
+                continue
+            out = edge(g, G, k, None, None, S, n, 1.0, MAX_ITER, cap=STEP_CAP,
+                       walking=True, lam=lam)
+            if out is None:
                 return None
-            neg = min(range(len(S)), key=lam.__getitem__)
-            if lam[neg] < 0.0:
-                if len(S) == 2:
-                    return None
-                S = S[:neg] + S[neg + 1:]
-                lam = lam[:neg] + lam[neg + 1:]
-                continue
-            if viol is not None:
-                if len(S) == 3:
-                    return None
-                S = tuple(sorted(S + (viol,)))
-                lam = tuple(1.0 / k[i] for i in S)
-                continue
-            return n, S, its
+            n, lam, viol, _, it = out
+            its += it
+            if n[0] < 0.0 or n[1] < 0.0 or n[2] < 0.0 or lam[0] < 0.0 or lam[1] < 0.0:
+                return None
+            if viol is None:
+                return n, S, its
+            S = (0, 1, 2)
     except (ZeroDivisionError, OverflowError, ValueError):
         return None
     return None
@@ -341,7 +349,18 @@ def cold_sum(g, G, k, lo, hi, start=None):
 
     """
     if start is None:
-        tries = starts(g, k, equal_force(g, G, k, lo, hi))
+        t = equal_force(g, G, k, lo, hi)
+        if t == t and 0.0 < t < math.inf:
+            # the first start settles most loads: the rest only when it fails
+            out = walk(g, G, k, (t, t, t), (0, 1, 2))
+            if out is not None:
+                N, S, it = out
+                cert = certify(g, G, k, lo, hi, S, N)
+                if cert is not None:
+                    return cert[0], cert[1], S, it
+            tries = starts(g, k, t)[1:]
+        else:
+            tries = starts(g, k, t)
     else:
         start = tuple(start)
         tries = [(start, (0, 1, 2))] + [(start, S) for S in EDGES]
@@ -425,28 +444,44 @@ def certify(g, G, k, lo, hi, S, n, tol=1e-9, c=(1.0, 1.0, 1.0)):
     sqrt = math.sqrt
     cx, cy, cz = c
     n0, n1, n2 = n
-    N = (n0, n1, n2)
     scale = max(1.0, abs(n0), abs(n1), abs(n2))
     ptol = tol * scale
-    f = friction6(g, G, n0, n1, n2)
+    # (comparisons written so that NaN fails them)
+    if not (lo[0] - n0 <= ptol and lo[1] - n1 <= ptol and lo[2] - n2 <= ptol
+            and n0 - hi[0] <= ptol and n1 - hi[1] <= ptol and n2 - hi[2] <= ptol):
+        return None
+    (A0, A1, A2, A3, A4, A5, B0, B1, B2, B3, B4, B5, C0, C1, C2, C3, C4, C5) = G
+    f = [g[0] + A0 * n0 + A1 * n1 + A2 * n2, g[1] + A3 * n0 + A4 * n1 + A5 * n2,
+         g[2] + B0 * n0 + B1 * n1 + B2 * n2, g[3] + B3 * n0 + B4 * n1 + B5 * n2,
+         g[4] + C0 * n0 + C1 * n1 + C2 * n2, g[5] + C3 * n0 + C4 * n1 + C5 * n2]
+    f0, f1, f2, f3, f4, f5 = f
+    ra = sqrt(f0 * f0 + f1 * f1)
+    rb = sqrt(f2 * f2 + f3 * f3)
+    rc = sqrt(f4 * f4 + f5 * f5)
+    va, vb, vc = ra - k[0] * n0, rb - k[1] * n1, rc - k[2] * n2
+    apex = 1e-7 * scale
     rows = []
-    for i in range(3):
-        f0, f1 = f[2 * i], f[2 * i + 1]
-        r = sqrt(f0 * f0 + f1 * f1)
-        v = r - k[i] * N[i]
-        if i in S:
-            if not (abs(v) <= ptol and r > 1e-7 * scale):
-                return None
-            u0, u1 = f0 / r, f1 / r
-            b = 6 * i
-            row = [G[b] * u0 + G[b + 3] * u1, G[b + 1] * u0 + G[b + 4] * u1,
-                   G[b + 2] * u0 + G[b + 5] * u1]
-            row[i] -= k[i]
-            rows.append(row)
-        elif not v <= ptol:
+    if 0 in S:
+        if not (-ptol <= va <= ptol and ra > apex):
             return None
-        if not (lo[i] - N[i] <= ptol and N[i] - hi[i] <= ptol):
+        u0, u1 = f0 / ra, f1 / ra
+        rows.append((A0 * u0 + A3 * u1 - k[0], A1 * u0 + A4 * u1, A2 * u0 + A5 * u1))
+    elif not va <= ptol:
+        return None
+    if 1 in S:
+        if not (-ptol <= vb <= ptol and rb > apex):
             return None
+        u0, u1 = f2 / rb, f3 / rb
+        rows.append((B0 * u0 + B3 * u1, B1 * u0 + B4 * u1 - k[1], B2 * u0 + B5 * u1))
+    elif not vb <= ptol:
+        return None
+    if 2 in S:
+        if not (-ptol <= vc <= ptol and rc > apex):
+            return None
+        u0, u1 = f4 / rc, f5 / rc
+        rows.append((C0 * u0 + C3 * u1, C1 * u0 + C4 * u1, C2 * u0 + C5 * u1 - k[2]))
+    elif not vc <= ptol:
+        return None
     if len(rows) == 3:
         lam = vertex_multipliers(rows, c)
         if lam is None:
@@ -473,7 +508,8 @@ def certify(g, G, k, lo, hi, S, n, tol=1e-9, c=(1.0, 1.0, 1.0)):
     return [n0, n1, n2], f
 
 
-def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walking=False):
+def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walking=False,
+           pred=None):
     """
     Solve with all three faces active by Newton's method from ``n``, and certify.
 
@@ -483,13 +519,15 @@ def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walking
 
     ``cap``: largest step relative to ``max(unit, |N|)`` (none for a warm start, which
     begins at the previous solution; :data:`STEP_CAP` for the walk). ``walking``: return
-    the converged point with its multipliers, uncertified (the walk decides).
+    the converged point with its multipliers, uncertified (the walk decides). ``pred``:
+    the sensitivity returned by the previous solve (same grasp, units as ``g``): the start
+    ``n`` is first moved by it to first order in the change of ``g``.
 
     Returns
     -------
-    (N, f, iterations) or None
-        The certified optimum (list), its friction (6 floats) and the Newton steps; when
-        ``walking``, ``(N, lam, f, iterations)``.
+    (N, f, iterations, sensitivity) or None
+        The certified optimum (list), its friction (6 floats), the Newton steps and the
+        data for the next call's ``pred``; when ``walking``, ``(N, lam, f, iterations)``.
 
     """
     sqrt = math.sqrt
@@ -497,6 +535,21 @@ def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walking
     g0, g1, g2, g3, g4, g5 = g
     (A0, A1, A2, A3, A4, A5, B0, B1, B2, B3, B4, B5, C0, C1, C2, C3, C4, C5) = G
     k0, k1, k2 = k
+    if pred is not None:
+        # first-order move with the load (inlined: this is the 1 kHz path): the faces'
+        # residuals |f_i| + u_i . dg_i - k_i N_i, one step with the previous J^-1
+        (p0, p1, p2, p3, p4, p5, u0, u1, v0, v1, w0, w1, ra, rb, rc,
+         m00, m01, m02, m10, m11, m12, m20, m21, m22, idet) = pred
+        ea = (ra + u0 * (g0 - p0) + u1 * (g1 - p1) - k0 * n0) * idet
+        eb = (rb + v0 * (g2 - p2) + v1 * (g3 - p3) - k1 * n1) * idet
+        ec = (rc + w0 * (g4 - p4) + w1 * (g5 - p5) - k2 * n2) * idet
+        d0 = m00 * ea + m10 * eb + m20 * ec
+        d1 = m01 * ea + m11 * eb + m21 * ec
+        d2 = m02 * ea + m12 * eb + m22 * ec
+        # (a far move: another grasp's or a distant load's token; not taken)
+        h = 0.5 * max(unit, abs(n0), abs(n1), abs(n2))
+        if abs(d0) < h and abs(d1) < h and abs(d2) < h:
+            n0, n1, n2 = n0 - d0, n1 - d1, n2 - d2
     it = 0
     try:
         while True:
@@ -531,6 +584,13 @@ def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walking
             err = max(abs(ea), abs(eb), abs(ec))
             if it > max_iter:
                 return None
+            if walking and it > 1 and err <= EARLY * size:
+                s0 = (m00 + m01 + m02) * idet
+                s1 = (m10 + m11 + m12) * idet
+                s2 = (m20 + m21 + m22) * idet
+                if s0 > 0.0 or s1 > 0.0 or s2 > 0.0:
+                    it += 1
+                    break
             d0 = (m00 * ea + m10 * eb + m20 * ec) * idet
             d1 = (m01 * ea + m11 * eb + m21 * ec) * idet
             d2 = (m02 * ea + m12 * eb + m22 * ec) * idet
@@ -575,7 +635,10 @@ def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walking
     if not (lo[0] - n0 <= ptol and lo[1] - n1 <= ptol and lo[2] - n2 <= ptol
             and n0 - hi[0] <= ptol and n1 - hi[1] <= ptol and n2 - hi[2] <= ptol):
         return None
-    return [n0, n1, n2], [f0, f1, f2, f3, f4, f5], it - 1
+    # the inverse Jacobian (of the last evaluated point, 1e-10 away) for the next start
+    sens = (g0, g1, g2, g3, g4, g5, u0, u1, v0, v1, w0, w1, k0 * n0, k1 * n1, k2 * n2,
+            m00, m01, m02, m10, m11, m12, m20, m21, m22, idet)
+    return [n0, n1, n2], [f0, f1, f2, f3, f4, f5], it - 1, sens
 
 
 def least_largest_edge(g, G, k, lo, hi, n, tol=1e-9):
@@ -644,7 +707,7 @@ def _least_total_at(g, G, k, S, j, N, tol):
 
 
 def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walking=False,
-         lam=None):
+         lam=None, pred=None):
     """
     Solve with the two faces ``S`` active by Newton's method from ``n``, and certify.
 
@@ -652,25 +715,50 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
     step of :func:`_newton` (least-norm step back to the curve plus a Newton step along
     it), unrolled, with the certificate of :func:`certify`. Tolerances are relative to
     ``max(unit, |N|)``. ``cap`` and ``walking`` as for :func:`vertex`; ``lam``: the
-    multipliers to start from (default: least squares at ``n``).
+    multipliers to start from (default: least squares at ``n``); ``pred``: the
+    sensitivity returned by the previous solve on these faces (as for :func:`vertex`).
 
     Returns
     -------
-    (N, f, iterations) or None
-        The certified optimum (list), its friction (6 floats) and the Newton steps; when
-        ``walking``, ``(N, lam, violated, f, iterations)`` with ``violated`` the third
-        face if the point lies outside it, else ``None``.
+    (N, f, iterations, sensitivity) or None
+        The certified optimum (list), its friction (6 floats), the Newton steps and the
+        data for the next call's ``pred``; when ``walking``, ``(N, lam, violated, f,
+        iterations)`` with ``violated`` the third face if the point lies outside it, else
+        ``None``.
 
     """
     sqrt = math.sqrt
     ia, ib = S
     ic = 3 - ia - ib
     ka, kb, kc = k[ia], k[ib], k[ic]
+    # the slopes as vectors (row a of the faces' gradients is G_a^T u_a - ka e_ia)
+    ka0, ka1, ka2 = (ka if ia == 0 else 0.0), (ka if ia == 1 else 0.0), (ka if ia == 2 else 0.0)
+    kb0, kb1, kb2 = (kb if ib == 0 else 0.0), (kb if ib == 1 else 0.0), (kb if ib == 2 else 0.0)
     ga0, ga1, gb0, gb1 = g[2 * ia], g[2 * ia + 1], g[2 * ib], g[2 * ib + 1]
     A0, A1, A2, A3, A4, A5 = G[6 * ia:6 * ia + 6]
     B0, B1, B2, B3, B4, B5 = G[6 * ib:6 * ib + 6]
     n0, n1, n2 = n
     la, lb = (None, None) if lam is None else lam
+    if pred is not None:
+        # first-order move with the load (the 1 kHz path): the faces' residuals
+        # |f_i| + u_i . dg_i - k_i N_i and the change of their gradients along the edge
+        (pa0, pa1, pb0, pb1, ua0, ua1, ub0, ub1, ra, rb, a0, a1, a2, b0, b1, b2,
+         gaa, gab, gbb, idet, z0, z1, z2, qa0, qa1, qa2, qb0, qb1, qb2, sa, sb) = pred
+        da0, da1, db0, db1 = ga0 - pa0, ga1 - pa1, gb0 - pb0, gb1 - pb1
+        ea = ra + ua0 * da0 + ua1 * da1 - ka0 * n0 - ka1 * n1 - ka2 * n2
+        eb = rb + ub0 * db0 + ub1 * db1 - kb0 * n0 - kb1 * n1 - kb2 * n2
+        ya = -(gbb * ea - gab * eb) * idet
+        yb = -(gaa * eb - gab * ea) * idet
+        p0, p1, p2 = a0 * ya + b0 * yb, a1 * ya + b1 * yb, a2 * ya + b2 * yb
+        # along the edge: z.(H p + dst) = 0, the gradients' change dst = sum lam_i q_i
+        # (u_i^perp . dg_i) / r_i; sa, sb = lam_i (q_i . z) / (r_i z^T H z)
+        alpha = -(sa * (ua0 * da1 - ua1 * da0 + qa0 * p0 + qa1 * p1 + qa2 * p2)
+                  + sb * (ub0 * db1 - ub1 * db0 + qb0 * p0 + qb1 * p1 + qb2 * p2))
+        d0, d1, d2 = p0 + alpha * z0, p1 + alpha * z1, p2 + alpha * z2
+        # (a far move: another grasp's or a distant load's token; not taken)
+        h = 0.5 * max(unit, abs(n0), abs(n1), abs(n2))
+        if abs(d0) < h and abs(d1) < h and abs(d2) < h:
+            n0, n1, n2 = n0 + d0, n1 + d1, n2 + d2
     it = 0
     try:
         while True:
@@ -683,26 +771,25 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
             rb = sqrt(fb0 * fb0 + fb1 * fb1)
             ua0, ua1 = fa0 / ra, fa1 / ra
             ub0, ub1 = fb0 / rb, fb1 / rb
-            a = [A0 * ua0 + A3 * ua1, A1 * ua0 + A4 * ua1, A2 * ua0 + A5 * ua1]
-            b = [B0 * ub0 + B3 * ub1, B1 * ub0 + B4 * ub1, B2 * ub0 + B5 * ub1]
-            a[ia] -= ka
-            b[ib] -= kb
-            a0, a1, a2 = a
-            b0, b1, b2 = b
-            N = (n0, n1, n2)
-            ea, eb = ra - ka * N[ia], rb - kb * N[ib]
+            a0 = A0 * ua0 + A3 * ua1 - ka0
+            a1 = A1 * ua0 + A4 * ua1 - ka1
+            a2 = A2 * ua0 + A5 * ua1 - ka2
+            b0 = B0 * ub0 + B3 * ub1 - kb0
+            b1 = B1 * ub0 + B4 * ub1 - kb1
+            b2 = B2 * ub0 + B5 * ub1 - kb2
+            ea = ra - ka0 * n0 - ka1 * n1 - ka2 * n2
+            eb = rb - kb0 * n0 - kb1 * n1 - kb2 * n2
             gaa = a0 * a0 + a1 * a1 + a2 * a2
             gab = a0 * b0 + a1 * b1 + a2 * b2
             gbb = b0 * b0 + b1 * b1 + b2 * b2
             idet = 1.0 / (gaa * gbb - gab * gab)
             ca, cb = a0 + a1 + a2, b0 + b1 + b2
-            if la is None:      # least-squares multipliers at the start
-                la = -(gbb * ca - gab * cb) * idet
-                lb = -(gaa * cb - gab * ca) * idet
             size = max(unit, abs(n0), abs(n1), abs(n2))
-            # stationarity residual of the current multipliers (least squares)
+            # stationarity residual of the least-squares multipliers
             sa = -(gbb * ca - gab * cb) * idet
             sb = -(gaa * cb - gab * ca) * idet
+            if la is None:      # they are the start's multipliers too
+                la, lb = sa, sb
             st = max(abs(1.0 + a0 * sa + b0 * sb), abs(1.0 + a1 * sa + b1 * sb),
                      abs(1.0 + a2 * sa + b2 * sb))
             err = max(abs(ea), abs(eb))
@@ -741,6 +828,15 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
                 if dm > cap * size:
                     sc = cap * size / dm
                     d0, d1, d2 = d0 * sc, d1 * sc, d2 * sc
+                sc = 1.0
+                if d0 < -KEEPX * n0:
+                    sc = -KEEPX * n0 / d0
+                if d1 < -KEEPX * n1:
+                    sc = min(sc, -KEEPX * n1 / d1)
+                if d2 < -KEEPX * n2:
+                    sc = min(sc, -KEEPX * n2 / d2)
+                if sc < 1.0:
+                    d0, d1, d2 = d0 * sc, d1 * sc, d2 * sc
             ha = wa * (qap + alpha * qaz)
             hb = wb * (qbp + alpha * qbz)
             e0 = 1.0 + ha * qa0 + hb * qb0
@@ -772,4 +868,8 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
     if not (lo[0] - n0 <= ptol and lo[1] - n1 <= ptol and lo[2] - n2 <= ptol
             and n0 - hi[0] <= ptol and n1 - hi[1] <= ptol and n2 - hi[2] <= ptol):
         return None
-    return [n0, n1, n2], f, it - 1
+    # the last evaluated point's step data (1e-10 away) for the next start
+    sens = (ga0, ga1, gb0, gb1, ua0, ua1, ub0, ub1, ra, rb, a0, a1, a2, b0, b1, b2,
+            gaa, gab, gbb, idet, z0, z1, z2, qa0, qa1, qa2, qb0, qb1, qb2,
+            wa * qaz / zhz, wb * qbz / zhz)
+    return [n0, n1, n2], f, it - 1, sens

@@ -163,9 +163,9 @@ class _Lazy:
 class _Warm:
     """Warm-start token: the previous solution's active sets and points."""
 
-    __slots__ = ('shape', 'objective', 'main', 'ratio', 'ratio_alt')
+    __slots__ = ('shape', 'objective', 'main', 'ratio', 'ratio_alt', 'sens')
 
-    def __init__(self, shape, objective, main, ratio, ratio_alt=None):
+    def __init__(self, shape, objective, main, ratio, ratio_alt=None, sens=None):
         self.shape = shape
         self.objective = objective
         self.main = main        # single: (pattern, x scaled to N) or None; batch: (codes, x)
@@ -173,6 +173,8 @@ class _Warm:
         # single: the ratio solution before the last one with another active set; the
         # least-bad point can jump between two distant minimisers as the load moves
         self.ratio_alt = ratio_alt
+        # single, the 1 kHz path: the last vertex or edge solve's step data (its pred)
+        self.sens = sens
 
     def __repr__(self):
         """Short description."""
@@ -451,21 +453,22 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
         # from the previous forces, in newtons (no scaling needed)
         pat = warm.main[0]
         if pat == _VERTEX:
-            out = _walk.vertex(gf, Gf, k, lo, hi, warm.main[1], F0)
+            out = _walk.vertex(gf, Gf, k, lo, hi, warm.main[1], F0, pred=warm.sens)
         else:
-            out = _walk.edge(gf, Gf, k, lo, hi, _FAST_WARM[pat], warm.main[1], F0)
+            out = _walk.edge(gf, Gf, k, lo, hi, _FAST_WARM[pat], warm.main[1], F0,
+                             pred=warm.sens)
         if out is not None:
-            N, f, its = out
-            token = _Warm((), objective, (pat, N), warm.ratio)
+            N, f, its, sens = out
+            token = _Warm((), objective, (pat, N), warm.ratio, sens=sens)
             return _finish_single(grasp, prep, gf, Gf, N, mu, OPTIMAL, False,
                                   _required_single((gf, Gf, k, lo, hi), objective, F0,
                                                    token, scaled=False),
                                   its, objective, token, f=f)
     sc = 1.0 / F0
-    gs = [v * sc for v in gf]
+    gs = [gf[0] * sc, gf[1] * sc, gf[2] * sc, gf[3] * sc, gf[4] * sc, gf[5] * sc]
     los = [lo[0] * sc, lo[1] * sc, lo[2] * sc]
     his = [hi[0] * sc, hi[1] * sc, hi[2] * sc]
-    if clamp:
+    if clamp and not his[0] == his[1] == his[2] == math.inf:
         his = [v if v <= _socp.CAP else math.inf for v in his]
     # the 1 kHz path: warm start of 'sum' on the previous active set, unrolled
     if objective == 'sum' and warm is not None and warm.main is not None:
@@ -479,7 +482,7 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
                 cert = _walk.certify(gs, Gf, k, los, his, out[1], out[0])
                 if cert is not None:
                     (N, f), its = cert, out[2]
-                    pat = tuple((_socp.SURFACE, i) for i in out[1])
+                    pat = _PATTERN_OF.get(out[1]) or _pattern(out[1])
         if N is None:
             N, f, its = _socp.fast_sum(gs, Gf, k, los, his, pat,
                                        [xw[0] * sc, xw[1] * sc, xw[2] * sc])
@@ -494,7 +497,7 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
         if out is not None:
             N, f, S, its = out
             return _scaled_answer(grasp, prep, gf, Gf, (gs, Gf, k, los, his), mu, F0,
-                                  objective, tuple((_socp.SURFACE, i) for i in S), N, f, its,
+                                  objective, _PATTERN_OF.get(S) or _pattern(S), N, f, its,
                                   None)
         walked = True
     cones = _cones_of(gs, Gf, k, los, his)
@@ -587,7 +590,7 @@ def _scaled_answer(grasp, prep, gf, Gf, data, mu, F0, objective, pattern, N, f, 
     token = _Warm((), objective, (pattern, Nu), ratio)
     return _finish_single(grasp, prep, gf, Gf, Nu, mu, OPTIMAL, False,
                           _required_single(data, objective, F0, token), its, objective, token,
-                          f=[v * F0 for v in f])
+                          f=[f[0] * F0, f[1] * F0, f[2] * F0, f[3] * F0, f[4] * F0, f[5] * F0])
 
 
 #: The least-total stage of a best effort allows the worst friction ratio to exceed its
@@ -743,6 +746,13 @@ _VERTEX = ((_socp.SURFACE, 0), (_socp.SURFACE, 1), (_socp.SURFACE, 2))
 #: Warm patterns with an unrolled Newton step (vertex and edges), and their faces.
 _FAST_WARM = {_VERTEX: (0, 1, 2)}
 _FAST_WARM.update({tuple((_socp.SURFACE, i) for i in S): S for S in _walk.EDGES})
+#: The active-set pattern of the faces ``S`` (the walk's vertex and edges).
+_PATTERN_OF = {S: P for P, S in _FAST_WARM.items()}
+
+
+def _pattern(S):
+    """Return the pattern of the surfaces ``S`` (any order)."""
+    return tuple((_socp.SURFACE, i) for i in S)
 
 
 def _faces(pattern):
