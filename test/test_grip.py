@@ -11,6 +11,7 @@ naming it. The comparison with an independent solver is in ``test_grip_oracle.py
 import math
 
 from grasp_friction_node import Grasp, GraspError
+from grasp_friction_node.grip import _FAST_WARM, _Warm
 from grasp_friction_node.grip import FEASIBILITY_TOLERANCE, min_normal_forces, OBJECTIVES
 from grasps import random_grasp, rotation
 from hypothesis import given, settings, strategies as st
@@ -317,6 +318,54 @@ def test_warm_equals_cold(objective):
 
 
 MU_WARM = 1.5
+
+
+def test_warm_prediction_saves_a_newton_evaluation():
+    """
+    The 1 kHz path: the token's step data predict the next vertex or edge to first order.
+
+    On chains of a load drifting 0.1 % per call, warm answers equal cold ones to 1e-9 and
+    take two Newton evaluations (the predicted point, then the last check); the same
+    chains with the prediction removed from the token take three or more. A token from
+    another grasp, or with another mu, still gives the cold answer.
+    """
+    rng = np.random.default_rng(21)
+    fast = {2: 0, 3: 0}
+    plain = []
+    faces = set()
+    tokens = []
+    for _ in range(12):
+        P, n, load = random_case(rng, 'generic')
+        g = Grasp(P, n)
+        drift = 1e-3 * load
+        r = min_normal_forces(g, load, MU_WARM)
+        prev = r.warm_start
+        if prev.main is None or prev.main[0] not in _FAST_WARM:
+            continue
+        faces.add(len(prev.main[0]))
+        tokens.append((g, load, prev))
+        for step in range(1, 15):
+            ld = load + step * drift
+            hot = min_normal_forces(g, ld, MU_WARM, warm_start=prev)
+            cold = min_normal_forces(g, ld, MU_WARM)
+            np.testing.assert_allclose(hot.normal_forces, cold.normal_forces, rtol=1e-9,
+                                       atol=1e-12)
+            if prev.sens is not None and hot.warm_start.main[0] == prev.main[0]:
+                fast[2 if hot.iterations == 2 else 3] += 1
+                bare = _Warm((), 'sum', prev.main, prev.ratio)      # no step data
+                plain.append(min_normal_forces(g, ld, MU_WARM, warm_start=bare).iterations)
+            prev = hot.warm_start
+    assert faces == {2, 3}                  # vertex and edge optima both seen
+    assert fast[2] >= 100 and fast[3] <= 0.05 * fast[2]
+    assert min(plain) >= 3
+    # tokens that do not fit: another grasp's (same shape), another mu
+    for (g, load, _), (_, _, other) in zip(tokens, tokens[1:] + tokens[:1]):
+        for mu, tok in ((MU_WARM, other), (0.8, other)):
+            hot = min_normal_forces(g, load, mu, warm_start=tok)
+            cold = min_normal_forces(g, load, mu)
+            assert hot.status == cold.status
+            np.testing.assert_allclose(hot.normal_forces, cold.normal_forces, rtol=1e-8,
+                                       atol=1e-12)
 
 
 def test_warm_start_batch():
