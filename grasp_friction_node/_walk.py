@@ -785,19 +785,23 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
             idet = 1.0 / (gaa * gbb - gab * gab)
             ca, cb = a0 + a1 + a2, b0 + b1 + b2
             size = max(unit, abs(n0), abs(n1), abs(n2))
-            # stationarity residual of the least-squares multipliers
-            sa = -(gbb * ca - gab * cb) * idet
-            sb = -(gaa * cb - gab * ca) * idet
-            if la is None:      # they are the start's multipliers too
-                la, lb = sa, sb
-            st = max(abs(1.0 + a0 * sa + b0 * sb), abs(1.0 + a1 * sa + b1 * sb),
-                     abs(1.0 + a2 * sa + b2 * sb))
-            err = max(abs(ea), abs(eb))
+            if la is None:      # least-squares multipliers at the start
+                la = -(gbb * ca - gab * cb) * idet
+                lb = -(gaa * cb - gab * ca) * idet
             if it > max_iter:
                 return None
             # as in vertex: where the point passes the certificate already, the next
             # step is the last one (no evaluation after it; it leaves rounding errors)
-            last = it > 1 and err <= 1e-1 * tol * size and st <= 1e-1 * tol
+            last = False
+            etol = 1e-1 * tol * size
+            if it > 1 and -etol <= ea <= etol and -etol <= eb <= etol:
+                # stationarity residual of the least-squares multipliers
+                sa = -(gbb * ca - gab * cb) * idet
+                sb = -(gaa * cb - gab * ca) * idet
+                st = 1e-1 * tol
+                last = (-st <= 1.0 + a0 * sa + b0 * sb <= st
+                        and -st <= 1.0 + a1 * sa + b1 * sb <= st
+                        and -st <= 1.0 + a2 * sa + b2 * sb <= st)
             ya = -(gbb * ea - gab * eb) * idet
             yb = -(gaa * eb - gab * ea) * idet
             p0, p1, p2 = a0 * ya + b0 * yb, a1 * ya + b1 * yb, a2 * ya + b2 * yb
