@@ -594,11 +594,12 @@ def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walking
             d0 = (m00 * ea + m10 * eb + m20 * ec) * idet
             d1 = (m01 * ea + m11 * eb + m21 * ec) * idet
             d2 = (m02 * ea + m12 * eb + m22 * ec) * idet
-            if it > 1 and err <= 1e-1 * tol * size:
+            if (it > 1 or not walking) and err <= 1e-1 * tol * size:
                 # the point already passes the certificate's 1e-9 (faces to 1e-10): the
                 # next step is the last one, taken without another evaluation (quadratic
                 # convergence leaves rounding errors). f is affine in N, so it follows
-                # exactly; the rows and multipliers are those of the point before it.
+                # exactly; the rows and multipliers are those of the point before it. (A
+                # warm start at an unchanged load passes at once: one evaluation.)
                 n0 -= d0
                 n1 -= d1
                 n2 -= d2
@@ -794,7 +795,7 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
             # step is the last one (no evaluation after it; it leaves rounding errors)
             last = False
             etol = 1e-1 * tol * size
-            if it > 1 and -etol <= ea <= etol and -etol <= eb <= etol:
+            if (it > 1 or not walking) and -etol <= ea <= etol and -etol <= eb <= etol:
                 # stationarity residual of the least-squares multipliers
                 sa = -(gbb * ca - gab * cb) * idet
                 sb = -(gaa * cb - gab * ca) * idet

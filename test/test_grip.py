@@ -324,20 +324,23 @@ def test_warm_prediction_saves_a_newton_evaluation():
     """
     The 1 kHz path: the token's step data predict the next vertex or edge to first order.
 
-    On chains of a load drifting 0.1 % per call, warm answers equal cold ones to 1e-9 and
-    take two Newton evaluations (the predicted point, then the last check); the same
-    chains with the prediction removed from the token take three or more. A token from
-    another grasp, or with another mu, still gives the cold answer.
+    On chains of a load drifting 0.1 % per call in a fixed random direction, warm answers
+    equal cold ones to 1e-9 and most take two Newton evaluations (the predicted point, then
+    the last check), one fewer on average than the same calls with the prediction removed
+    from the token (three or more). An unchanged load takes one. A token from another
+    grasp, or with another mu, still gives the cold answer.
     """
     rng = np.random.default_rng(21)
-    fast = {2: 0, 3: 0}
+    predicted = []
     plain = []
     faces = set()
     tokens = []
     for _ in range(12):
         P, n, load = random_case(rng, 'generic')
         g = Grasp(P, n)
-        drift = 1e-3 * load
+        # a drift that is not a scaling of the load: along a scaling the forces are
+        # linear (the problem is homogeneous) and the prediction exact
+        drift = 1e-3 * np.abs(load).max() * rng.normal(size=6) * np.r_[1, 1, 1, .05, .05, .05]
         r = min_normal_forces(g, load, MU_WARM)
         prev = r.warm_start
         if prev.main is None or prev.main[0] not in _FAST_WARM:
@@ -351,13 +354,21 @@ def test_warm_prediction_saves_a_newton_evaluation():
             np.testing.assert_allclose(hot.normal_forces, cold.normal_forces, rtol=1e-9,
                                        atol=1e-12)
             if prev.sens is not None and hot.warm_start.main[0] == prev.main[0]:
-                fast[2 if hot.iterations == 2 else 3] += 1
+                predicted.append(hot.iterations)
                 bare = _Warm((), 'sum', prev.main, prev.ratio)      # no step data
                 plain.append(min_normal_forces(g, ld, MU_WARM, warm_start=bare).iterations)
             prev = hot.warm_start
     assert faces == {2, 3}                  # vertex and edge optima both seen
-    assert fast[2] >= 100 and fast[3] <= 0.05 * fast[2]
-    assert min(plain) >= 3
+    predicted, plain = np.array(predicted), np.array(plain)
+    assert len(predicted) >= 100
+    assert np.mean(predicted <= 2) >= 0.6 and np.mean(plain <= 2) <= 0.05
+    assert np.mean(plain - predicted) >= 0.8
+    # an unchanged load (an object held still): the start passes at once, one evaluation
+    for g, load, tok in tokens:
+        same = min_normal_forces(g, load, MU_WARM, warm_start=tok)
+        assert same.iterations == 1
+        np.testing.assert_allclose(same.normal_forces, min_normal_forces(g, load, MU_WARM)
+                                   .normal_forces, rtol=1e-12, atol=1e-15)
     # tokens that do not fit: another grasp's (same shape), another mu
     for (g, load, _), (_, _, other) in zip(tokens, tokens[1:] + tokens[:1]):
         for mu, tok in ((MU_WARM, other), (0.8, other)):
