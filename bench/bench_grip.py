@@ -6,7 +6,10 @@ Rows (all in the same run, so the ratios are comparable):
 - one grasp, cold: ``grasp.min_normal_forces(load, mu)`` without a warm start, a new load
   each call (the grasp object and its basis exist, as in the node);
 - one grasp, warm: the same, warm-started from the previous call, the load drifting by
-  0.1 % per call (a 1 kHz loop); the first call of each sequence is excluded;
+  0.1 % of its force per call in a fixed random direction (a 1 kHz loop); the first call
+  of each sequence is excluded. (Not along the load itself: the problem is homogeneous,
+  so along a scaling of the load the forces are linear and the warm start's first-order
+  prediction exact.)
 - both again with ``required_mu`` read (it is solved on first access);
 - best efforts, cold and warm: loads that the grasp cannot hold within a 20 N limit;
 - Clarabel called directly on the reduced problem (3 variables, 3 cones; set-up + solve);
@@ -14,8 +17,14 @@ Rows (all in the same run, so the ratios are comparable):
 - a batch of grasps (default 100 000) in one call, its feasible members alone (a batch
   with nothing to do for best efforts) and its infeasible members alone (best efforts only).
 
-Usage: ``python bench/bench_grip.py [--batch 100000] [--grasps 40] [--repeat 200]``.
-Needs the test extras (cvxpy, clarabel, scipy) for the reference rows.
+The one-grasp rows and the references are measured in ``--rounds`` interleaved rounds (each
+round runs every row once): the table gives each row's median in its best round and the
+range over the rounds. The machine switches between spells of different speed within a
+minute; a spell then hits every row of a round alike, and the best round is the least
+disturbed (as ``timeit`` takes the least of its repeats). Ratios are of best rounds.
+
+Usage: ``python bench/bench_grip.py [--batch 100000] [--grasps 40] [--repeat 200]
+[--rounds 3]``. Needs the test extras (cvxpy, clarabel, scipy) for the reference rows.
 
 """
 
@@ -51,10 +60,16 @@ def median_us(times):
     return 1e6 * float(np.median(times))
 
 
-def bench_single(grasps, loads, mu, repeat, read_required=False):
+def drift(rng, load, rate=1e-3):
+    """Draw a fixed random direction of drift: ``rate`` of the load's force per call."""
+    v = rng.normal(size=6) * np.r_[1, 1, 1, 0.05, 0.05, 0.05]
+    return rate * np.linalg.norm(load[:3]) * v / np.linalg.norm(v[:3])
+
+
+def bench_single(grasps, loads, drifts, mu, repeat, read_required=False):
     """Median [µs] of cold calls and of warm calls on a drifting load."""
     cold, warm = [], []
-    for g, ld in zip(grasps, loads):
+    for g, ld, d in zip(grasps, loads, drifts):
         for r in range(repeat // 10):
             load = ld * (1.0 + 0.01 * r)
             t = time.perf_counter()
@@ -65,7 +80,7 @@ def bench_single(grasps, loads, mu, repeat, read_required=False):
         res = g.min_normal_forces(ld, mu)
         prev = res.warm_start
         for r in range(repeat):
-            load = ld * (1.0 + 1e-3 * r)
+            load = ld + r * d
             t = time.perf_counter()
             res = g.min_normal_forces(load, mu, warm_start=prev)
             if read_required:
@@ -91,10 +106,10 @@ def infeasible_loads(rng, grasps, mu, max_force):
     return out
 
 
-def bench_best_effort(grasps, loads, mu, max_force, repeat):
+def bench_best_effort(grasps, loads, drifts, mu, max_force, repeat):
     """Median [µs] of best efforts: cold (a new load each call) and warm (drifting 0.1 %)."""
     cold, warm = [], []
-    for g, ld in zip(grasps, loads):
+    for g, ld, d in zip(grasps, loads, drifts):
         if ld is None:
             continue
         for r in range(5):
@@ -104,7 +119,7 @@ def bench_best_effort(grasps, loads, mu, max_force, repeat):
         prev = g.min_normal_forces(ld, mu, max_force=max_force).warm_start
         for r in range(1, repeat):
             t = time.perf_counter()
-            res = g.min_normal_forces(ld * (1.0 + 1e-3 * r), mu, max_force=max_force,
+            res = g.min_normal_forces(ld + r * d, mu, max_force=max_force,
                                       warm_start=prev)
             warm.append(time.perf_counter() - t)
             prev = res.warm_start
@@ -211,40 +226,51 @@ def main(argv=None):
     ap.add_argument('--batch', type=int, default=100_000)
     ap.add_argument('--grasps', type=int, default=40)
     ap.add_argument('--repeat', type=int, default=200)
+    ap.add_argument('--rounds', type=int, default=3)
     ap.add_argument('--mu', type=float, default=1.2)
     args = ap.parse_args(argv)
     rng = np.random.default_rng(1)
     grasps = [random_grasp(rng) for _ in range(args.grasps)]
     loads = [holdable_load(rng, g) for g in grasps]
+    drng = np.random.default_rng(3)
+    drifts = [drift(drng, ld) for ld in loads]
     ok = sum(g.min_normal_forces(ld, args.mu).status == 'optimal'
              for g, ld in zip(grasps, loads))
-    cold, warm = bench_single(grasps, loads, args.mu, args.repeat)
-    cold_r, warm_r = bench_single(grasps, loads, args.mu, args.repeat, read_required=True)
-    rows = [('one grasp, cold', cold), ('one grasp, warm', warm),
-            ('one grasp, cold + required_mu', cold_r),
-            ('one grasp, warm + required_mu', warm_r)]
     # best efforts: loads the grasps cannot hold within a 20 N limit (as a gripper has)
     bad = infeasible_loads(np.random.default_rng(2), grasps, args.mu, 20.0)
+    bad_drifts = [None if ld is None else drift(drng, ld) for ld in bad]
     n_bad = sum(ld is not None for ld in bad)
-    be_cold, be_warm = bench_best_effort(grasps, bad, args.mu, 20.0, args.repeat // 4)
-    rows += [('best effort (infeasible), cold', be_cold),
-             ('best effort (infeasible), warm', be_warm)]
-    try:
-        clar = bench_clarabel(grasps, loads, args.mu)
-        cvx = bench_cvxpy(grasps, loads, args.mu)
-    except ImportError as exc:          # the test extras are not installed
-        clar = cvx = math.nan
-        print(f'(reference rows skipped: {exc})')
-    rows += [('Clarabel direct, reduced problem', clar), ('CVXPY + Clarabel, full problem', cvx)]
+    names = ['one grasp, cold', 'one grasp, warm', 'one grasp, cold + required_mu',
+             'one grasp, warm + required_mu', 'best effort (infeasible), cold',
+             'best effort (infeasible), warm', 'Clarabel direct, reduced problem',
+             'CVXPY + Clarabel, full problem']
+    rounds = {name: [] for name in names}
+    for _ in range(args.rounds):
+        out = list(bench_single(grasps, loads, drifts, args.mu, args.repeat))
+        out += bench_single(grasps, loads, drifts, args.mu, args.repeat, read_required=True)
+        out += bench_best_effort(grasps, bad, bad_drifts, args.mu, 20.0, args.repeat // 4)
+        try:
+            out += [bench_clarabel(grasps, loads, args.mu), bench_cvxpy(grasps, loads, args.mu)]
+        except ImportError as exc:          # the test extras are not installed
+            out += [math.nan, math.nan]
+            print(f'(reference rows skipped: {exc})')
+        for name, us in zip(names, out):
+            rounds[name].append(us)
+    best = {name: min(v) for name, v in rounds.items()}
+    cold = best['one grasp, cold']
     print(f'grasps: {args.grasps} generic, {ok} feasible at mu = {args.mu}; '
           f'warm: {args.repeat} calls each, load drifting 0.1 %/call; best efforts: '
           f'{n_bad} grasps with a load they cannot hold within max_force = 20 N '
-          f'({args.repeat // 4} warm calls each)')
-    print(f'{"case":38s} {"median µs":>10s} {"vs cold":>9s}')
-    for name, us in rows:
-        print(f'{name:38s} {us:10.1f} {us / cold:9.2f}')
-    print(f'speed-up of cold over Clarabel direct: {clar / cold:.1f}x, '
-          f'over CVXPY full: {cvx / cold:.0f}x')
+          f'({args.repeat // 4} warm calls each); {args.rounds} interleaved rounds')
+    print(f'{"case":38s} {"median µs":>10s} {"rounds: range":>17s} {"vs cold":>8s}')
+    for name in names:
+        us, v = best[name], rounds[name]
+        print(f'{name:38s} {us:10.1f} {min(v):8.1f}-{max(v):<8.1f} {us / cold:8.2f}')
+    clar, cvx = best['Clarabel direct, reduced problem'], best['CVXPY + Clarabel, full problem']
+    per_round = [c / o for c, o in zip(rounds['Clarabel direct, reduced problem'],
+                                       rounds['one grasp, cold'])]
+    print(f'speed-up of cold over Clarabel direct: {clar / cold:.1f}x (per round '
+          f'{min(per_round):.1f}-{max(per_round):.1f}x), over CVXPY full: {cvx / cold:.0f}x')
     if args.batch:
         out = bench_batch(args.batch, args.mu, rng)
         t_grasp, t_basis, t_solve, t_req, feas, (nf, t_feas), (ni, t_inf) = out
