@@ -147,17 +147,15 @@ class GripResult:
         return r
 
 
-class _Lazy:
-    """A deferred ``required_mu`` computation (called once)."""
+class _Lazy(tuple):
+    """A deferred ``required_mu`` computation ``(fn, *args)`` (called once)."""
 
-    __slots__ = ('fn',)
-
-    def __init__(self, fn):
-        self.fn = fn
+    # (a tuple: made in C, a third of the cost of a closure and an object on the 1 kHz path)
+    __slots__ = ()
 
     def __call__(self):
         """Compute the value."""
-        return self.fn()
+        return self[0](*self[1:])
 
 
 class _Warm:
@@ -447,16 +445,17 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
         # no load and no minimum force: nothing to hold
         return _finish_single(grasp, prep, gf, Gf, [0.0, 0.0, 0.0], mu, OPTIMAL, False, 0.0,
                               0, objective, _Warm((), objective, None, None))
-    if objective == 'sum' and warm is not None and warm.main is not None \
-            and warm.main[0] in _FAST_WARM:
+    S = None
+    if objective == 'sum' and warm is not None and warm.main is not None:
+        pat = warm.main[0]
+        S = _FAST_WARM.get(pat)
+    if S is not None:
         # the 1 kHz path: all three cones (or two) were on their surfaces; unrolled Newton
         # from the previous forces, in newtons (no scaling needed)
-        pat = warm.main[0]
-        if pat == _VERTEX:
+        if len(S) == 3:
             out = _walk.vertex(gf, Gf, k, lo, hi, warm.main[1], F0, pred=warm.sens)
         else:
-            out = _walk.edge(gf, Gf, k, lo, hi, _FAST_WARM[pat], warm.main[1], F0,
-                             pred=warm.sens)
+            out = _walk.edge(gf, Gf, k, lo, hi, S, warm.main[1], F0, pred=warm.sens)
         if out is not None:
             N, f, its, sens = out
             token = _Warm((), objective, (pat, N), warm.ratio, sens=sens)
@@ -785,32 +784,35 @@ def _required_single(data, objective, F0, token, scaled=True):
     (then scaled when computed: the 1 kHz path does not pay for it).
 
     """
-    def compute():
-        if scaled:
-            cones = _cones_of(*data)
-        else:
-            g, G, k, lo, hi = data
-            sc = 1.0 / F0
-            cones = _cones_of([v * sc for v in g], G, k, [v * sc for v in lo],
-                              [v * sc for v in hi])
-        rw = guess = None
+    return _Lazy((_required_compute, data, objective, F0, token, scaled))
+
+
+def _required_compute(data, objective, F0, token, scaled):
+    """Compute :func:`_required_single`'s value."""
+    if scaled:
+        cones = _cones_of(*data)
+    else:
+        g, G, k, lo, hi = data
         sc = 1.0 / F0
-        if token.ratio is not None:
-            pat, xr = token.ratio
-            rw = (pat, [xr[0] * sc, xr[1] * sc, xr[2] * sc, xr[3]])
-        elif token.main is not None and objective != 'equal':
-            # cold: the walk starts from this load's own answer
-            guess = [v * sc for v in token.main[1][:3]]
-        rho1, N1, fin1, rpat, _ = _ratio(cones, [1.0, 1.0, 1.0], objective, rw, guess=guess)
-        if rpat is None and fin1 and token.ratio is None and guess is not None:
-            # uncertified at a finite point: the plain cold start, whose end point does
-            # not depend on this load's answer (an infimum at an unbounded squeeze is
-            # found exactly from any start: no second run)
-            rho1, N1, _, rpat, _ = _ratio(cones, [1.0, 1.0, 1.0], objective, None)
-        # the next call on this token's successors starts from here
-        token.ratio = (rpat, [N1[0] * F0, N1[1] * F0, N1[2] * F0, rho1]) if rpat else None
-        return rho1 if rho1 > _ZERO_MU else 0.0
-    return _Lazy(compute)
+        cones = _cones_of([v * sc for v in g], G, k, [v * sc for v in lo],
+                          [v * sc for v in hi])
+    rw = guess = None
+    sc = 1.0 / F0
+    if token.ratio is not None:
+        pat, xr = token.ratio
+        rw = (pat, [xr[0] * sc, xr[1] * sc, xr[2] * sc, xr[3]])
+    elif token.main is not None and objective != 'equal':
+        # cold: the walk starts from this load's own answer
+        guess = [v * sc for v in token.main[1][:3]]
+    rho1, N1, fin1, rpat, _ = _ratio(cones, [1.0, 1.0, 1.0], objective, rw, guess=guess)
+    if rpat is None and fin1 and token.ratio is None and guess is not None:
+        # uncertified at a finite point: the plain cold start, whose end point does
+        # not depend on this load's answer (an infimum at an unbounded squeeze is
+        # found exactly from any start: no second run)
+        rho1, N1, _, rpat, _ = _ratio(cones, [1.0, 1.0, 1.0], objective, None)
+    # the next call on this token's successors starts from here
+    token.ratio = (rpat, [N1[0] * F0, N1[1] * F0, N1[2] * F0, rho1]) if rpat else None
+    return rho1 if rho1 > _ZERO_MU else 0.0
 
 
 def _ratio(cones, w, objective, warm, alt=None, guess=None):
@@ -1124,7 +1126,7 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
             for j, r in redo.items():
                 out[j] = r.required_mu
             return out.reshape(shape)
-        required_out = _Lazy(compute)
+        required_out = _Lazy((compute,))
     else:
         required_out = required.reshape(shape)
     Tf = grasp.tangent_frames.reshape(B, 3, 2, 3)
