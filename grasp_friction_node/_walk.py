@@ -716,8 +716,11 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
     step of :func:`_newton` (least-norm step back to the curve plus a Newton step along
     it), unrolled, with the certificate of :func:`certify`. Tolerances are relative to
     ``max(unit, |N|)``. ``cap`` and ``walking`` as for :func:`vertex`; ``lam``: the
-    multipliers to start from (default: least squares at ``n``); ``pred``: the
-    sensitivity returned by the previous solve on these faces (as for :func:`vertex`).
+    walk's multipliers to start from (default: least squares at ``n``; a warm start,
+    not ``walking``, weighs the Hessian by the least-squares multipliers at every point,
+    which keeps the quadratic rate near the solution and costs 30 flops less per step
+    than the Lagrange-Newton update); ``pred``: the sensitivity returned by the previous
+    solve on these faces (as for :func:`vertex`).
 
     Returns
     -------
@@ -786,7 +789,10 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
             idet = 1.0 / (gaa * gbb - gab * gab)
             ca, cb = a0 + a1 + a2, b0 + b1 + b2
             size = max(unit, abs(n0), abs(n1), abs(n2))
-            if la is None:      # least-squares multipliers at the start
+            # the least-squares multipliers: the Hessian's weights of a warm start (whose
+            # start is close: first-order estimates keep Newton's quadratic rate) and of
+            # the walk's first step
+            if la is None or not walking:
                 la = -(gbb * ca - gab * cb) * idet
                 lb = -(gaa * cb - gab * ca) * idet
             if it > max_iter:
@@ -842,15 +848,17 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
                     sc = min(sc, -KEEPX * n2 / d2)
                 if sc < 1.0:
                     d0, d1, d2 = d0 * sc, d1 * sc, d2 * sc
-            ha = wa * (qap + alpha * qaz)
-            hb = wb * (qbp + alpha * qbz)
-            e0 = 1.0 + ha * qa0 + hb * qb0
-            e1 = 1.0 + ha * qa1 + hb * qb1
-            e2 = 1.0 + ha * qa2 + hb * qb2
-            ca = a0 * e0 + a1 * e1 + a2 * e2
-            cb = b0 * e0 + b1 * e1 + b2 * e2
-            la = -(gbb * ca - gab * cb) * idet
-            lb = -(gaa * cb - gab * ca) * idet
+            if walking:
+                # the walk: the multipliers of the Newton step (Lagrange-Newton)
+                ha = wa * (qap + alpha * qaz)
+                hb = wb * (qbp + alpha * qbz)
+                e0 = 1.0 + ha * qa0 + hb * qb0
+                e1 = 1.0 + ha * qa1 + hb * qb1
+                e2 = 1.0 + ha * qa2 + hb * qb2
+                ca = a0 * e0 + a1 * e1 + a2 * e2
+                cb = b0 * e0 + b1 * e1 + b2 * e2
+                la = -(gbb * ca - gab * cb) * idet
+                lb = -(gaa * cb - gab * ca) * idet
             n0 += d0
             n1 += d1
             n2 += d2
@@ -859,9 +867,12 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
                 break
     except (ZeroDivisionError, OverflowError, ValueError):
         return None
-    f = friction6(g, G, n0, n1, n2)
-    N = (n0, n1, n2)
-    third = sqrt(f[2 * ic] ** 2 + f[2 * ic + 1] ** 2) - kc * N[ic]
+    f = [g[0] + G[0] * n0 + G[1] * n1 + G[2] * n2, g[1] + G[3] * n0 + G[4] * n1 + G[5] * n2,
+         g[2] + G[6] * n0 + G[7] * n1 + G[8] * n2, g[3] + G[9] * n0 + G[10] * n1 + G[11] * n2,
+         g[4] + G[12] * n0 + G[13] * n1 + G[14] * n2,
+         g[5] + G[15] * n0 + G[16] * n1 + G[17] * n2]
+    fc0, fc1 = f[2 * ic], f[2 * ic + 1]
+    third = sqrt(fc0 * fc0 + fc1 * fc1) - kc * (n0 if ic == 0 else n1 if ic == 1 else n2)
     if walking:             # (ia, ib) = S: the multipliers in the order of S
         return [n0, n1, n2], (la, lb), (ic if third > 1e-12 * size else None), f, it - 1
     # certificate: off the apexes, lam >= 0, the third cone and the limits hold
