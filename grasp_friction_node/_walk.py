@@ -581,10 +581,10 @@ def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walking
             m22 = a0 * b1 - a1 * b0
             idet = 1.0 / (a0 * m00 + a1 * m01 + a2 * m02)
             size = max(unit, abs(n0), abs(n1), abs(n2))
-            err = max(abs(ea), abs(eb), abs(ec))
             if it > max_iter:
                 return None
-            if walking and it > 1 and err <= EARLY * size:
+            e = EARLY * size
+            if walking and it > 1 and -e <= ea <= e and -e <= eb <= e and -e <= ec <= e:
                 s0 = (m00 + m01 + m02) * idet
                 s1 = (m10 + m11 + m12) * idet
                 s2 = (m20 + m21 + m22) * idet
@@ -594,7 +594,8 @@ def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walking
             d0 = (m00 * ea + m10 * eb + m20 * ec) * idet
             d1 = (m01 * ea + m11 * eb + m21 * ec) * idet
             d2 = (m02 * ea + m12 * eb + m22 * ec) * idet
-            if (it > 1 or not walking) and err <= 1e-1 * tol * size:
+            e = 1e-1 * tol * size
+            if (it > 1 or not walking) and -e <= ea <= e and -e <= eb <= e and -e <= ec <= e:
                 # the point already passes the certificate's 1e-9 (faces to 1e-10): the
                 # next step is the last one, taken without another evaluation (quadratic
                 # convergence leaves rounding errors). f is affine in N, so it follows
