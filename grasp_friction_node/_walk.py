@@ -272,8 +272,7 @@ def walk(g, G, k, n, S=(0, 1, 2)):
                 else:
                     S, lam = (0, 1), (l0, l1)
                 continue
-            out = edge(g, G, k, None, None, S, n, 1.0, MAX_ITER, cap=STEP_CAP,
-                       walking=True, lam=lam)
+            out = edge(g, G, k, S, n, 1.0, MAX_ITER, cap=STEP_CAP, lam=lam)
             if out is None:
                 return None
             n, lam, viol, _, it = out
@@ -708,28 +707,164 @@ def _least_total_at(g, G, k, S, j, N, tol):
     return mu is not None and min(mu) >= -tol
 
 
-def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walking=False,
-         lam=None, pred=None):
+def edge_warm(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, pred=None):
     """
     Solve with the two faces ``S`` active by Newton's method from ``n``, and certify.
 
-    The warm start of the 1 kHz loop when one finger has friction to spare: the edge
-    step of :func:`_newton` (least-norm step back to the curve plus a Newton step along
-    it), unrolled, with the certificate of :func:`certify`. Tolerances are relative to
-    ``max(unit, |N|)``. ``cap`` and ``walking`` as for :func:`vertex`; ``lam``: the
-    walk's multipliers to start from (default: least squares at ``n``; a warm start,
-    not ``walking``, weighs the Hessian by the least-squares multipliers at every point,
-    which keeps the quadratic rate near the solution and costs 30 flops less per step
-    than the Lagrange-Newton update); ``pred``: the sensitivity returned by the previous
-    solve on these faces (as for :func:`vertex`).
+    The warm start of the 1 kHz loop when one finger has friction to spare. The edge's
+    lowest point solves three equations in ``N``: the two faces ``phi_a = phi_b = 0`` and
+    ``h = (grad phi_a x grad phi_b) . 1 = 0`` (the objective's gradient in the plane of the
+    faces' gradients, so that it is stationary along the curve), whose gradient
+    ``grad h = s_a q_a + s_b q_b`` follows from the faces' Hessians ``q_i q_i^T / r_i``
+    (``s_a = q_a . (grad phi_b x 1) / r_a``, ``s_b = q_b . (1 x grad phi_a) / r_b``). Newton
+    on that square system is the vertex's 3x3 step (Cramer's rule) with ``h`` for the third
+    face: no multipliers, a quarter fewer flops than the Lagrange-Newton step of
+    :func:`edge`, the same quadratic rate. The certificate is :func:`certify`'s (faces to
+    1e-10, least-squares multipliers stationary to 1e-10 and non-negative, the third face
+    and the limits hold), taken at the last evaluated point. Tolerances are relative to
+    ``max(unit, |N|)``. ``pred``: the step data returned by the previous solve on these
+    faces: the start is first moved to first order in the change of ``g`` (as in
+    :func:`vertex`, with ``dh = s_a u_a^perp . dg_a + s_b u_b^perp . dg_b``).
 
     Returns
     -------
     (N, f, iterations, sensitivity) or None
         The certified optimum (list), its friction (6 floats), the Newton steps and the
-        data for the next call's ``pred``; when ``walking``, ``(N, lam, violated, f,
-        iterations)`` with ``violated`` the third face if the point lies outside it, else
-        ``None``.
+        data for the next call's ``pred``.
+
+    """
+    sqrt = math.sqrt
+    ia, ib = S
+    ic = 3 - ia - ib
+    ka, kb, kc = k[ia], k[ib], k[ic]
+    # the slopes as vectors (the gradient of face a is G_a^T u_a - ka e_ia)
+    ka0, ka1, ka2 = (ka if ia == 0 else 0.0), (ka if ia == 1 else 0.0), (ka if ia == 2 else 0.0)
+    kb0, kb1, kb2 = (kb if ib == 0 else 0.0), (kb if ib == 1 else 0.0), (kb if ib == 2 else 0.0)
+    ga0, ga1, gb0, gb1 = g[2 * ia], g[2 * ia + 1], g[2 * ib], g[2 * ib + 1]
+    A0, A1, A2, A3, A4, A5 = G[6 * ia:6 * ia + 6]
+    B0, B1, B2, B3, B4, B5 = G[6 * ib:6 * ib + 6]
+    n0, n1, n2 = n
+    if pred is not None:
+        # first-order move with the load (the 1 kHz path): the residuals' change, one
+        # step with the previous inverse Jacobian
+        (pa0, pa1, pb0, pb1, ua0, ua1, ub0, ub1, ra, rb, sa, sb,
+         m00, m01, m02, m10, m11, m12, m20, m21, m22, idet) = pred
+        da0, da1, db0, db1 = ga0 - pa0, ga1 - pa1, gb0 - pb0, gb1 - pb1
+        ea = (ra + ua0 * da0 + ua1 * da1 - ka0 * n0 - ka1 * n1 - ka2 * n2) * idet
+        eb = (rb + ub0 * db0 + ub1 * db1 - kb0 * n0 - kb1 * n1 - kb2 * n2) * idet
+        ec = (sa * (ua0 * da1 - ua1 * da0) + sb * (ub0 * db1 - ub1 * db0)) * idet
+        d0 = m00 * ea + m10 * eb + m20 * ec
+        d1 = m01 * ea + m11 * eb + m21 * ec
+        d2 = m02 * ea + m12 * eb + m22 * ec
+        # (a far move: another grasp's or a distant load's token; not taken)
+        h = 0.5 * max(unit, abs(n0), abs(n1), abs(n2))
+        if abs(d0) < h and abs(d1) < h and abs(d2) < h:
+            n0, n1, n2 = n0 - d0, n1 - d1, n2 - d2
+    it = 0
+    try:
+        while True:
+            it += 1
+            fa0 = ga0 + A0 * n0 + A1 * n1 + A2 * n2
+            fa1 = ga1 + A3 * n0 + A4 * n1 + A5 * n2
+            fb0 = gb0 + B0 * n0 + B1 * n1 + B2 * n2
+            fb1 = gb1 + B3 * n0 + B4 * n1 + B5 * n2
+            ra = sqrt(fa0 * fa0 + fa1 * fa1)
+            rb = sqrt(fb0 * fb0 + fb1 * fb1)
+            ua0, ua1 = fa0 / ra, fa1 / ra
+            ub0, ub1 = fb0 / rb, fb1 / rb
+            a0 = A0 * ua0 + A3 * ua1 - ka0
+            a1 = A1 * ua0 + A4 * ua1 - ka1
+            a2 = A2 * ua0 + A5 * ua1 - ka2
+            b0 = B0 * ub0 + B3 * ub1 - kb0
+            b1 = B1 * ub0 + B4 * ub1 - kb1
+            b2 = B2 * ub0 + B5 * ub1 - kb2
+            ea = ra - ka0 * n0 - ka1 * n1 - ka2 * n2
+            eb = rb - kb0 * n0 - kb1 * n1 - kb2 * n2
+            # h = a . (b x 1) and its gradient
+            x0, x1, x2 = b1 - b2, b2 - b0, b0 - b1          # b x 1
+            y0, y1, y2 = a2 - a1, a0 - a2, a1 - a0          # 1 x a
+            ec = a0 * x0 + a1 * x1 + a2 * x2
+            qa0, qa1, qa2 = A3 * ua0 - A0 * ua1, A4 * ua0 - A1 * ua1, A5 * ua0 - A2 * ua1
+            qb0, qb1, qb2 = B3 * ub0 - B0 * ub1, B4 * ub0 - B1 * ub1, B5 * ub0 - B2 * ub1
+            sa = (qa0 * x0 + qa1 * x1 + qa2 * x2) / ra
+            sb = (qb0 * y0 + qb1 * y1 + qb2 * y2) / rb
+            c0, c1, c2 = sa * qa0 + sb * qb0, sa * qa1 + sb * qb1, sa * qa2 + sb * qb2
+            m00 = b1 * c2 - b2 * c1
+            m01 = b2 * c0 - b0 * c2
+            m02 = b0 * c1 - b1 * c0
+            m10 = c1 * a2 - c2 * a1
+            m11 = c2 * a0 - c0 * a2
+            m12 = c0 * a1 - c1 * a0
+            m20 = a1 * b2 - a2 * b1
+            m21 = a2 * b0 - a0 * b2
+            m22 = a0 * b1 - a1 * b0
+            idet = 1.0 / (a0 * m00 + a1 * m01 + a2 * m02)
+            if it > max_iter:
+                return None
+            size = max(unit, abs(n0), abs(n1), abs(n2))
+            e = 1e-1 * tol * size
+            last = False
+            if -e <= ea <= e and -e <= eb <= e:
+                # the least-squares multipliers and their stationarity residual: where
+                # both pass, the next step is the last one (no evaluation after it, as
+                # in vertex; it leaves rounding errors)
+                gaa = a0 * a0 + a1 * a1 + a2 * a2
+                gab = a0 * b0 + a1 * b1 + a2 * b2
+                gbb = b0 * b0 + b1 * b1 + b2 * b2
+                jdet = 1.0 / (gaa * gbb - gab * gab)
+                ca, cb = a0 + a1 + a2, b0 + b1 + b2
+                la = -(gbb * ca - gab * cb) * jdet
+                lb = -(gaa * cb - gab * ca) * jdet
+                st = 1e-1 * tol
+                last = (-st <= 1.0 + a0 * la + b0 * lb <= st
+                        and -st <= 1.0 + a1 * la + b1 * lb <= st
+                        and -st <= 1.0 + a2 * la + b2 * lb <= st)
+            n0 -= (m00 * ea + m10 * eb + m20 * ec) * idet
+            n1 -= (m01 * ea + m11 * eb + m21 * ec) * idet
+            n2 -= (m02 * ea + m12 * eb + m22 * ec) * idet
+            if last:
+                break
+    except (ZeroDivisionError, OverflowError, ValueError):
+        return None
+    f = [g[0] + G[0] * n0 + G[1] * n1 + G[2] * n2, g[1] + G[3] * n0 + G[4] * n1 + G[5] * n2,
+         g[2] + G[6] * n0 + G[7] * n1 + G[8] * n2, g[3] + G[9] * n0 + G[10] * n1 + G[11] * n2,
+         g[4] + G[12] * n0 + G[13] * n1 + G[14] * n2,
+         g[5] + G[15] * n0 + G[16] * n1 + G[17] * n2]
+    fc0, fc1 = f[2 * ic], f[2 * ic + 1]
+    third = sqrt(fc0 * fc0 + fc1 * fc1) - kc * (n0 if ic == 0 else n1 if ic == 1 else n2)
+    # certificate: off the apexes, lam >= 0, the third cone and the limits hold
+    if not (ra > 1e-7 * size and rb > 1e-7 * size and la >= -tol and lb >= -tol):
+        return None
+    ptol = tol * size
+    if not third <= ptol:
+        return None
+    if not (lo[0] - n0 <= ptol and lo[1] - n1 <= ptol and lo[2] - n2 <= ptol
+            and n0 - hi[0] <= ptol and n1 - hi[1] <= ptol and n2 - hi[2] <= ptol):
+        return None
+    # the last evaluated point's step data (1e-10 away) for the next start
+    sens = (ga0, ga1, gb0, gb1, ua0, ua1, ub0, ub1, ka * (n0, n1, n2)[ia],
+            kb * (n0, n1, n2)[ib], sa, sb, m00, m01, m02, m10, m11, m12, m20, m21, m22, idet)
+    return [n0, n1, n2], f, it, sens
+
+
+def edge(g, G, k, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, lam=None):
+    """
+    Walk along the edge of the two faces ``S`` from ``n`` by Newton's method.
+
+    The edge step of :func:`_newton` (least-norm step back to the curve plus a Lagrange-
+    Newton step along it, the Hessian weighted by the multipliers), unrolled, with the step
+    cap of :func:`vertex` and steps that keep each force above ``1 - KEEPX`` of its value;
+    a concave model along the edge (a negative multiplier far from the lowest point) is
+    replaced by the convex one (``|lam|``). Tolerances are relative to ``max(unit, |N|)``;
+    ``lam``: the multipliers to start from (default: least squares at ``n``). The warm
+    start's edge is :func:`edge_warm`. The result is uncertified: :func:`certify` decides.
+
+    Returns
+    -------
+    (N, lam, violated, f, iterations) or None
+        The converged point, its multipliers in the order of ``S``, the third face if the
+        point lies outside it (else ``None``), the friction there (6 floats) and the Newton
+        steps; ``None`` where it does not converge.
 
     """
     sqrt = math.sqrt
@@ -744,26 +879,6 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
     B0, B1, B2, B3, B4, B5 = G[6 * ib:6 * ib + 6]
     n0, n1, n2 = n
     la, lb = (None, None) if lam is None else lam
-    if pred is not None:
-        # first-order move with the load (the 1 kHz path): the faces' residuals
-        # |f_i| + u_i . dg_i - k_i N_i and the change of their gradients along the edge
-        (pa0, pa1, pb0, pb1, ua0, ua1, ub0, ub1, ra, rb, a0, a1, a2, b0, b1, b2,
-         gaa, gab, gbb, idet, z0, z1, z2, qa0, qa1, qa2, qb0, qb1, qb2, sa, sb) = pred
-        da0, da1, db0, db1 = ga0 - pa0, ga1 - pa1, gb0 - pb0, gb1 - pb1
-        ea = ra + ua0 * da0 + ua1 * da1 - ka0 * n0 - ka1 * n1 - ka2 * n2
-        eb = rb + ub0 * db0 + ub1 * db1 - kb0 * n0 - kb1 * n1 - kb2 * n2
-        ya = -(gbb * ea - gab * eb) * idet
-        yb = -(gaa * eb - gab * ea) * idet
-        p0, p1, p2 = a0 * ya + b0 * yb, a1 * ya + b1 * yb, a2 * ya + b2 * yb
-        # along the edge: z.(H p + dst) = 0, the gradients' change dst = sum lam_i q_i
-        # (u_i^perp . dg_i) / r_i; sa, sb = lam_i (q_i . z) / (r_i z^T H z)
-        alpha = -(sa * (ua0 * da1 - ua1 * da0 + qa0 * p0 + qa1 * p1 + qa2 * p2)
-                  + sb * (ub0 * db1 - ub1 * db0 + qb0 * p0 + qb1 * p1 + qb2 * p2))
-        d0, d1, d2 = p0 + alpha * z0, p1 + alpha * z1, p2 + alpha * z2
-        # (a far move: another grasp's or a distant load's token; not taken)
-        h = 0.5 * max(unit, abs(n0), abs(n1), abs(n2))
-        if abs(d0) < h and abs(d1) < h and abs(d2) < h:
-            n0, n1, n2 = n0 + d0, n1 + d1, n2 + d2
     it = 0
     try:
         while True:
@@ -793,7 +908,7 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
             # the least-squares multipliers: the Hessian's weights of a warm start (whose
             # start is close: first-order estimates keep Newton's quadratic rate) and of
             # the walk's first step
-            if la is None or not walking:
+            if la is None:      # least-squares multipliers at the start
                 la = -(gbb * ca - gab * cb) * idet
                 lb = -(gaa * cb - gab * ca) * idet
             if it > max_iter:
@@ -802,7 +917,7 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
             # step is the last one (no evaluation after it; it leaves rounding errors)
             last = False
             etol = 1e-1 * tol * size
-            if (it > 1 or not walking) and -etol <= ea <= etol and -etol <= eb <= etol:
+            if it > 1 and -etol <= ea <= etol and -etol <= eb <= etol:
                 # stationarity residual of the least-squares multipliers
                 sa = -(gbb * ca - gab * cb) * idet
                 sb = -(gaa * cb - gab * ca) * idet
@@ -825,7 +940,7 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
             qbz = qb0 * z0 + qb1 * z1 + qb2 * z2
             qbp = qb0 * p0 + qb1 * p1 + qb2 * p2
             zhz = wa * qaz * qaz + wb * qbz * qbz
-            if not zhz > 0.0 and walking:
+            if not zhz > 0.0:
                 # far from the edge's lowest point a multiplier can be negative, the
                 # model along the edge concave: take the convex one (|lam|) instead
                 wa, wb = abs(wa), abs(wb)
@@ -840,26 +955,25 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
                 if dm > cap * size:
                     sc = cap * size / dm
                     d0, d1, d2 = d0 * sc, d1 * sc, d2 * sc
-                sc = 1.0
-                if d0 < -KEEPX * n0:
-                    sc = -KEEPX * n0 / d0
-                if d1 < -KEEPX * n1:
-                    sc = min(sc, -KEEPX * n1 / d1)
-                if d2 < -KEEPX * n2:
-                    sc = min(sc, -KEEPX * n2 / d2)
-                if sc < 1.0:
-                    d0, d1, d2 = d0 * sc, d1 * sc, d2 * sc
-            if walking:
-                # the walk: the multipliers of the Newton step (Lagrange-Newton)
-                ha = wa * (qap + alpha * qaz)
-                hb = wb * (qbp + alpha * qbz)
-                e0 = 1.0 + ha * qa0 + hb * qb0
-                e1 = 1.0 + ha * qa1 + hb * qb1
-                e2 = 1.0 + ha * qa2 + hb * qb2
-                ca = a0 * e0 + a1 * e1 + a2 * e2
-                cb = b0 * e0 + b1 * e1 + b2 * e2
-                la = -(gbb * ca - gab * cb) * idet
-                lb = -(gaa * cb - gab * ca) * idet
+            sc = 1.0
+            if d0 < -KEEPX * n0:
+                sc = -KEEPX * n0 / d0
+            if d1 < -KEEPX * n1:
+                sc = min(sc, -KEEPX * n1 / d1)
+            if d2 < -KEEPX * n2:
+                sc = min(sc, -KEEPX * n2 / d2)
+            if sc < 1.0:
+                d0, d1, d2 = d0 * sc, d1 * sc, d2 * sc
+            # the multipliers of the Newton step (Lagrange-Newton)
+            ha = wa * (qap + alpha * qaz)
+            hb = wb * (qbp + alpha * qbz)
+            e0 = 1.0 + ha * qa0 + hb * qb0
+            e1 = 1.0 + ha * qa1 + hb * qb1
+            e2 = 1.0 + ha * qa2 + hb * qb2
+            ca = a0 * e0 + a1 * e1 + a2 * e2
+            cb = b0 * e0 + b1 * e1 + b2 * e2
+            la = -(gbb * ca - gab * cb) * idet
+            lb = -(gaa * cb - gab * ca) * idet
             n0 += d0
             n1 += d1
             n2 += d2
@@ -874,19 +988,5 @@ def edge(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walkin
          g[5] + G[15] * n0 + G[16] * n1 + G[17] * n2]
     fc0, fc1 = f[2 * ic], f[2 * ic + 1]
     third = sqrt(fc0 * fc0 + fc1 * fc1) - kc * (n0 if ic == 0 else n1 if ic == 1 else n2)
-    if walking:             # (ia, ib) = S: the multipliers in the order of S
-        return [n0, n1, n2], (la, lb), (ic if third > 1e-12 * size else None), f, it - 1
-    # certificate: off the apexes, lam >= 0, the third cone and the limits hold
-    if not (ra > 1e-7 * size and rb > 1e-7 * size and la >= -tol and lb >= -tol):
-        return None
-    ptol = tol * size
-    if not third <= ptol:
-        return None
-    if not (lo[0] - n0 <= ptol and lo[1] - n1 <= ptol and lo[2] - n2 <= ptol
-            and n0 - hi[0] <= ptol and n1 - hi[1] <= ptol and n2 - hi[2] <= ptol):
-        return None
-    # the last evaluated point's step data (1e-10 away) for the next start
-    sens = (ga0, ga1, gb0, gb1, ua0, ua1, ub0, ub1, ra, rb, a0, a1, a2, b0, b1, b2,
-            gaa, gab, gbb, idet, z0, z1, z2, qa0, qa1, qa2, qb0, qb1, qb2,
-            wa * qaz / zhz, wb * qbz / zhz)
-    return [n0, n1, n2], f, it - 1, sens
+    # (ia, ib) = S: the multipliers in the order of S
+    return [n0, n1, n2], (la, lb), (ic if third > 1e-12 * size else None), f, it - 1

@@ -455,7 +455,7 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
         if len(S) == 3:
             out = _walk.vertex(gf, Gf, k, lo, hi, warm.main[1], F0, pred=warm.sens)
         else:
-            out = _walk.edge(gf, Gf, k, lo, hi, S, warm.main[1], F0, pred=warm.sens)
+            out = _walk.edge_warm(gf, Gf, k, lo, hi, S, warm.main[1], F0, pred=warm.sens)
         if out is not None:
             N, f, its, sens = out
             token = _Warm((), objective, (pat, N), warm.ratio, sens=sens)
