@@ -320,6 +320,37 @@ def test_warm_equals_cold(objective):
 MU_WARM = 1.5
 
 
+def test_warm_edge_converges_quadratically_to_the_cold_answer():
+    """
+    The warm edge's square system (two faces and ``h = (grad phi_a x grad phi_b) . 1``).
+
+    From a start 0.1 % off the cold answer (no prediction: the error after one step of a
+    drifting load), Newton on it lands on that answer to rounding in three evaluations,
+    at most four: quadratic convergence, which a wrong ``grad h`` loses.
+    """
+    from grasp_friction_node import _walk
+    rng = np.random.default_rng(31)
+    its = []
+    for _ in range(40):
+        P, n, load = random_case(rng, 'generic')
+        g = Grasp(P, n)
+        r = min_normal_forces(g, load, MU_WARM)
+        S = _FAST_WARM.get(r.warm_start.main[0]) if r.warm_start.main else None
+        if S is None or len(S) != 2:
+            continue
+        A, Gf = g._tangent_affine()[:2]
+        gf = [float(sum(A[6 * row + c] * load[c] for c in range(6))) for row in range(6)]
+        k = [MU_WARM] * 3
+        N = r.normal_forces
+        start = N * (1.0 + 1e-3 * rng.uniform(-1, 1, size=3))
+        out = _walk.edge_warm(gf, Gf, k, [0.0] * 3, [math.inf] * 3, S, start.tolist(),
+                              float(np.abs(gf).max()))
+        assert out is not None
+        its.append(out[2])
+        np.testing.assert_allclose(out[0], N, rtol=1e-13, atol=1e-14 * N.max())
+    assert len(its) >= 15 and max(its) <= 4 and np.median(its) <= 3
+
+
 def test_warm_prediction_saves_a_newton_evaluation():
     """
     The 1 kHz path: the token's step data predict the next vertex or edge to first order.
