@@ -19,7 +19,9 @@ sized):
 The arithmetic repeats that of :func:`._walk.vertex`, :func:`._walk.edge`,
 :func:`._walk.certify` and :mod:`._ipm3` on purpose: those run one grasp in Python floats
 with early exits (the 1 kHz path, where a shared function would cost a call per step),
-these run fixed step counts on arrays.
+these run fixed step counts on arrays. (The one-grasp walk's early exit from a vertex and
+its edge step bound, added in session 8, are not repeated here: the batch does not walk
+from a vertex to an edge, its edges start from the interior point's point.)
 
 Arrays: ``g`` ``(6, B)``, ``G`` ``(18, B)`` (``G_iaj`` at row ``6 i + 3 a + j``), ``k``,
 ``lo``, ``hi`` ``(3, B)``. Each step runs a fixed number of iterations on every member of

@@ -1962,6 +1962,12 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
     """
     batch = ops.batch
     its = 0 if not batch else np.zeros(np.shape(cones.w[0] + 0.0 * cones.g[0][0]), int)
+    if (warm is not None and not batch and warm[0] and warm[0][0] == ZERO
+            and not all(yi <= 0.0 or h == math.inf for yi, h in zip(warm[0][2], cones.hi))):
+        # a token of another problem: at s = 0 a finger with an upper limit has y_i = 0
+        # (s lo_i <= y_i <= s hi_i), so a squeeze that moves it is not in this problem's
+        # domain (with every force limited, no squeeze is unbounded at all)
+        warm = None
     if warm is not None and not batch and warm[0] and warm[0][0] == ZERO:
         # the previous load's infimum at an unbounded squeeze: that problem does not
         # depend on the load, only its certificate's sign does
@@ -2112,7 +2118,8 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
                         return _zero_out(out, its, ys)
             if not rough and not gain > RATIO_GAIN * max(rho, 1e-12):
                 break
-    finite = ~_unbounded(cones, y, s, ops) if batch else not _unbounded(cones, y, s, ops)
+    finite = (~_unbounded(cones, y, s, ops) if batch
+              else s > 0.0 and not _unbounded(cones, y, s, ops))
     with np.errstate(all='ignore'):
         if batch:
             N = [np.where(finite, np.clip(v / s, lo, hi), np.inf)

@@ -719,9 +719,10 @@ def edge_warm(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, pred=None):
     (``s_a = q_a . (grad phi_b x 1) / r_a``, ``s_b = q_b . (1 x grad phi_a) / r_b``). Newton
     on that square system is the vertex's 3x3 step (Cramer's rule) with ``h`` for the third
     face: no multipliers, a quarter fewer flops than the Lagrange-Newton step of
-    :func:`edge`, the same quadratic rate. The certificate is :func:`certify`'s (faces to
-    1e-10, least-squares multipliers stationary to 1e-10 and non-negative, the third face
-    and the limits hold), taken at the last evaluated point. Tolerances are relative to
+    :func:`edge`, the same quadratic rate. The certificate is :func:`certify`'s, with the
+    faces and the least-squares multipliers' stationarity to 1e-10 instead of 1e-9 (taken
+    at the last evaluated point; the multipliers non-negative, off the apexes, the third
+    face and the limits at the end point). Tolerances are relative to
     ``max(unit, |N|)``. ``pred``: the step data returned by the previous solve on these
     faces: the start is first moved to first order in the change of ``g`` (as in
     :func:`vertex`, with ``dh = s_a u_a^perp . dg_a + s_b u_b^perp . dg_b``).
@@ -956,11 +957,12 @@ def edge(g, G, k, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, lam=None):
                     sc = cap * size / dm
                     d0, d1, d2 = d0 * sc, d1 * sc, d2 * sc
             sc = 1.0
-            if d0 < -KEEPX * n0:
+            # (only positive forces: at 0 the bound would stall the walk)
+            if n0 > 0.0 and d0 < -KEEPX * n0:
                 sc = -KEEPX * n0 / d0
-            if d1 < -KEEPX * n1:
+            if n1 > 0.0 and d1 < -KEEPX * n1:
                 sc = min(sc, -KEEPX * n1 / d1)
-            if d2 < -KEEPX * n2:
+            if n2 > 0.0 and d2 < -KEEPX * n2:
                 sc = min(sc, -KEEPX * n2 / d2)
             if sc < 1.0:
                 d0, d1, d2 = d0 * sc, d1 * sc, d2 * sc

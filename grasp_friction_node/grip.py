@@ -204,7 +204,7 @@ def _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start
     mu = _per_finger(mu, 'mu', shape)
     if not (np.isfinite(mu).all() and (mu > 0).all()):
         bad = mu[~(np.isfinite(mu) & (mu > 0))].ravel()[0]
-        raise GraspError(f'`mu` must be finite and > 0, got {bad!r}.')
+        raise GraspError(f'`mu` must be finite and > 0, got {float(bad)!r}.')
     try:
         s = float(safety_factor)
     except (TypeError, ValueError):
@@ -216,13 +216,13 @@ def _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start
     hi = _per_finger(max_force, 'max_force', shape)
     if not (np.isfinite(lo).all() and (lo >= 0).all()):
         bad = lo[~(np.isfinite(lo) & (lo >= 0))].ravel()[0]
-        raise GraspError(f'`min_force` must be finite and >= 0, got {bad!r}.')
+        raise GraspError(f'`min_force` must be finite and >= 0, got {float(bad)!r}.')
     if np.isnan(hi).any() or not (hi > 0).all():
         bad = hi[~(hi > 0)].ravel()[0]
-        raise GraspError(f'`max_force` must be > 0 (inf allowed), got {bad!r}.')
+        raise GraspError(f'`max_force` must be > 0 (inf allowed), got {float(bad)!r}.')
     if (lo > hi).any():
         raise GraspError(f'`min_force` must not exceed `max_force`, got '
-                         f'{lo[lo > hi].ravel()[0]!r} > {hi[lo > hi].ravel()[0]!r}.')
+                         f'{float(lo[lo > hi].ravel()[0])!r} > {float(hi[lo > hi].ravel()[0])!r}.')
     if warm_start is not None and not isinstance(warm_start, _Warm):
         raise GraspError('`warm_start` must be None or the `warm_start` of a previous '
                          f'GripResult, got {type(warm_start).__name__}.')
@@ -235,21 +235,39 @@ _NUMBER = (int, float)
 LOAD_MAX = 1e100
 
 
+def _floats3(value):
+    """Return ``value`` as 3 floats if it is a number or a ``(3,)`` float array, else None."""
+    t = type(value)
+    if t is float or t is int:
+        v = float(value)
+        return [v, v, v]
+    if t is np.ndarray and value.shape == (3,) and value.dtype == float:
+        return value.tolist()
+    return None
+
+
 def _check_single(grasp, load, mu, safety_factor, min_force, max_force, objective,
                   warm_start):
-    """Check the arguments for one grasp (fast for plain numbers); return lists of floats."""
-    if (type(mu) in _NUMBER and type(safety_factor) in _NUMBER
-            and type(min_force) in _NUMBER and type(max_force) in _NUMBER
-            and type(objective) is str):
-        if objective not in OBJECTIVES:
-            _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start)
-        m, s, lo, hi = float(mu), float(safety_factor), float(min_force), float(max_force)
-        good = (0.0 < m < math.inf and 1.0 <= s < math.inf and 0.0 <= lo < math.inf
-                and lo <= hi and hi > 0.0)
-        if not good or (warm_start is not None and not isinstance(warm_start, _Warm)):
+    """
+    Check the arguments for one grasp; return lists of floats.
+
+    Fast for plain numbers and for per-finger ``(3,)`` float arrays (the node passes its
+    ``mu`` so): Python comparisons only; anything else, and any value that fails them, goes
+    through :func:`_check`, which raises the right message.
+    """
+    mu3, lo3, hi3 = _floats3(mu), _floats3(min_force), _floats3(max_force)
+    if (mu3 is not None and lo3 is not None and hi3 is not None
+            and type(safety_factor) in _NUMBER and type(objective) is str):
+        s = float(safety_factor)
+        good = (objective in OBJECTIVES and 1.0 <= s < math.inf
+                and (warm_start is None or isinstance(warm_start, _Warm)))
+        for i in range(3):
+            m, lo, hi = mu3[i], lo3[i], hi3[i]
+            good = good and (0.0 < m < math.inf and 0.0 <= lo < math.inf and lo <= hi
+                             and hi > 0.0)
+        if not good:
             # the full checks raise the right message
             _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start)
-        mu3, lo3, hi3 = [m, m, m], [lo, lo, lo], [hi, hi, hi]
     else:
         mu_a, s, lo_a, hi_a = _check(grasp, mu, safety_factor, min_force, max_force,
                                      objective, warm_start)
@@ -376,9 +394,14 @@ def _solve(grasp, load, mu, safety_factor, min_force, max_force, objective, warm
                                        warm_start.objective != objective):
             warm_start = None
         res = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm_start)
-        if hi3[0] + hi3[1] + hi3[2] < math.inf and not _within(res.normal_forces, hi3):
-            # a limit treated as none (beyond CAP) is in the way after all: the true limits
-            res = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm_start, clamp=False)
+        if hi3[0] + hi3[1] + hi3[2] < math.inf:
+            n0, n1, n2 = res.normal_forces.tolist()
+            h = 1.0 + 1e-9
+            if not (n0 <= hi3[0] * h and n1 <= hi3[1] * h and n2 <= hi3[2] * h
+                    and -math.inf < n0 + n1 + n2 < math.inf):
+                # a limit treated as none (beyond CAP) is in the way after all: the true
+                # limits
+                res = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm_start, clamp=False)
         return res
     mu, s, lo, hi = _check(grasp, mu, safety_factor, min_force, max_force, objective,
                            warm_start)

@@ -716,6 +716,15 @@ def test_feasibility_tolerance_is_small():
     ({'max_force': math.nan}, '`max_force`'),
     ({'max_force': [1.0, 2.0]}, '`max_force`'),
     ({'min_force': 2.0, 'max_force': 1.0}, '`min_force` must not exceed `max_force`'),
+    # per-finger (3,) float arrays (as the node passes them: their own fast checks)
+    ({'mu': np.array([0.5, math.nan, 0.5])}, '`mu` must be finite and > 0, got nan'),
+    ({'mu': np.array([0.5, 0.5, -0.1])}, '`mu` must be finite and > 0, got -0.1'),
+    ({'min_force': np.array([0.0, -1.0, 0.0])}, '`min_force` must be finite and >= 0'),
+    ({'max_force': np.array([5.0, 0.0, 5.0])}, '`max_force` must be > 0'),
+    ({'min_force': np.array([0.0, 3.0, 0.0]), 'max_force': np.array([5.0, 2.0, 5.0])},
+     r'`min_force` must not exceed `max_force`, got 3.0 > 2.0'),
+    ({'mu': np.array([0.5, 0.5, 0.5]), 'objective': 'least'}, '`objective`'),
+    ({'mu': np.array([0.5, 0.5, 0.5]), 'safety_factor': 0.5}, '`safety_factor`'),
     ({'objective': 'least'}, '`objective`'),
     ({'objective': None}, '`objective`'),
     ({'warm_start': object()}, '`warm_start`'),
@@ -1214,6 +1223,51 @@ def test_ratio_newton_certificate_agrees_with_one_grasp():
     x1 = rn.newton(*arrays, x * (1 + 1e-6 * np.random.default_rng(1).normal(size=x.shape)),
                    S, Lm)
     np.testing.assert_allclose(x1, x, rtol=1e-9, atol=1e-12)
+
+
+def test_unbounded_squeeze_token_on_a_limited_problem():
+    """
+    A token whose best effort was an unbounded squeeze, used where forces are limited.
+
+    At ``s = 0`` (the squeeze's direction ``y``) a finger with an upper limit must have
+    ``y_i = 0``; a review found the direction of another problem used as the start there:
+    a ``ZeroDivisionError`` with every force limited, NaN best efforts instead of finite
+    ones with some limited. Now such a hint is ignored: the answer is the cold one. Tokens
+    come from the first grasps' own infeasible results, used on the others with 0 to 3
+    fingers limited (the reviewer's case is the first grasp with every finger limited).
+    """
+    from grasp_friction_node import _socp
+    P = np.array([[0.18452094243199849, 0.42710995606935664, -0.4366932480222861],
+                  [-0.22040352169427194, -0.706626130794508, 0.24469706793841783],
+                  [-0.5242555394918095, 0.3444444437354262, -0.7787901864378779]])
+    n = np.array([[0.6307853823898175, -0.4927258230385848, 0.5994422946992319],
+                  [-0.6307853823898175, 0.4927258230385848, -0.5994422946992319],
+                  [-0.3392496847864769, -0.04364727324030375, 0.9396832268966826]])
+    load = np.array([23.7250406702707, -23.19072468692284, -10.111685410533884,
+                     -0.1573595606420259, 1.0621586769070208, -0.4699952734037746])
+    mu, hi = 1.0634176000785511, [14.949184355180698, 2.1653122528615176, 6.138280881403916]
+    y = (0.04621585723379996, 0.5914655892557599, 0.36231855351044023)
+    tokens = [_Warm((), 'sum', None, ((_socp.ZERO, (0, 2), y),
+                                      [math.inf] * 3 + [3.9398709608329714]))]
+    Ps, ns, Ls = _infeasible_batch(np.random.default_rng(12), 30)
+    for j in range(len(Ps)):
+        r0 = min_normal_forces(Grasp(Ps[j], ns[j]), Ls[j], 0.5)
+        if r0.warm_start.ratio and r0.warm_start.ratio[0][0] == _socp.ZERO:
+            tokens.append(r0.warm_start)
+    assert len(tokens) >= 4
+    cases = [(Grasp(P, n), load, mu)] + [(Grasp(Ps[j], ns[j]), Ls[j], 0.5) for j in range(6)]
+    limits = [hi, [math.inf, hi[1], hi[2]], [hi[0], math.inf, hi[2]], [hi[0], hi[1], math.inf],
+              [math.inf, math.inf, hi[2]]]
+    for g, ld, m in cases:
+        for lim in limits:
+            cold = min_normal_forces(g, ld, m, max_force=lim)
+            for tok in tokens:
+                hot = min_normal_forces(g, ld, m, max_force=lim, warm_start=tok)
+                assert hot.status == cold.status
+                np.testing.assert_allclose(hot.friction_use.max(), cold.friction_use.max(),
+                                           rtol=1e-7)
+                assert np.isfinite(hot.normal_forces).all() == \
+                    np.isfinite(cold.normal_forces).all()
 
 
 def test_unbounded_best_effort_warm_start():
