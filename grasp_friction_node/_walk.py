@@ -20,6 +20,11 @@ certifies (KKT conditions to 1e-9); anything it cannot settle goes to the interi
 method. Force limits are not part of the walk: the certificate rejects a candidate that
 violates them.
 
+The warm starts of the 1 kHz loop (:func:`vertex`, :func:`edge_warm`) use the same faces
+and steps. The loops are written out in full, each with its own copy of the faces'
+evaluation, the 3x3 Cramer step and the end point's friction: a shared helper would cost
+a Python call per Newton step, a tenth of a step. (``duplicates`` lists these copies.)
+
 """
 
 import math
