@@ -309,13 +309,14 @@ def equal_force(g, G, k, lo, hi):
     s_lo = 1.0 / U if U < math.inf else 0.0
     s_hi = 1.0 / L if L > 0.0 else math.inf
     zero_ok = L <= 0.0
-    for i in range(3):
-        g0, g1 = g[2 * i], g[2 * i + 1]
-        b = 6 * i
-        a0, a1 = G[b] + G[b + 1] + G[b + 2], G[b + 3] + G[b + 4] + G[b + 5]
+    (A0, A1, A2, A3, A4, A5, B0, B1, B2, B3, B4, B5, C0, C1, C2, C3, C4, C5) = G
+    # per finger: g_i, a_i = G_i 1 and the slope
+    for g0, g1, a0, a1, ki in ((g[0], g[1], A0 + A1 + A2, A3 + A4 + A5, k[0]),
+                               (g[2], g[3], B0 + B1 + B2, B3 + B4 + B5, k[1]),
+                               (g[4], g[5], C0 + C1 + C2, C3 + C4 + C5, k[2])):
         gg = g0 * g0 + g1 * g1
         ga = g0 * a0 + g1 * a1
-        aa = a0 * a0 + a1 * a1 - k[i] * k[i]
+        aa = a0 * a0 + a1 * a1 - ki * ki
         if gg > 0.0:
             disc = ga * ga - gg * aa
             if not disc >= 0.0:

@@ -255,9 +255,20 @@ def _check_single(grasp, load, mu, safety_factor, min_force, max_force, objectiv
     ``mu`` so): Python comparisons only; anything else, and any value that fails them, goes
     through :func:`_check`, which raises the right message.
     """
-    mu3, lo3, hi3 = _floats3(mu), _floats3(min_force), _floats3(max_force)
-    if (mu3 is not None and lo3 is not None and hi3 is not None
-            and type(safety_factor) in _NUMBER and type(objective) is str):
+    if (type(mu) in _NUMBER and type(safety_factor) in _NUMBER
+            and type(min_force) in _NUMBER and type(max_force) in _NUMBER
+            and type(objective) is str):
+        m, s, lo, hi = float(mu), float(safety_factor), float(min_force), float(max_force)
+        good = (objective in OBJECTIVES and 0.0 < m < math.inf and 1.0 <= s < math.inf
+                and 0.0 <= lo < math.inf and lo <= hi and hi > 0.0
+                and (warm_start is None or isinstance(warm_start, _Warm)))
+        if not good:
+            # the full checks raise the right message
+            _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start)
+        mu3, lo3, hi3 = [m, m, m], [lo, lo, lo], [hi, hi, hi]
+    elif ((mu3 := _floats3(mu)) is not None and (lo3 := _floats3(min_force)) is not None
+          and (hi3 := _floats3(max_force)) is not None
+          and type(safety_factor) in _NUMBER and type(objective) is str):
         s = float(safety_factor)
         good = (objective in OBJECTIVES and 1.0 <= s < math.inf
                 and (warm_start is None or isinstance(warm_start, _Warm)))
@@ -266,7 +277,6 @@ def _check_single(grasp, load, mu, safety_factor, min_force, max_force, objectiv
             good = good and (0.0 < m < math.inf and 0.0 <= lo < math.inf and lo <= hi
                              and hi > 0.0)
         if not good:
-            # the full checks raise the right message
             _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start)
     else:
         mu_a, s, lo_a, hi_a = _check(grasp, mu, safety_factor, min_force, max_force,
