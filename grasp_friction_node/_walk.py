@@ -456,9 +456,7 @@ def certify(g, G, k, lo, hi, S, n, tol=1e-9, c=(1.0, 1.0, 1.0)):
             and n0 - hi[0] <= ptol and n1 - hi[1] <= ptol and n2 - hi[2] <= ptol):
         return None
     (A0, A1, A2, A3, A4, A5, B0, B1, B2, B3, B4, B5, C0, C1, C2, C3, C4, C5) = G
-    f = [g[0] + A0 * n0 + A1 * n1 + A2 * n2, g[1] + A3 * n0 + A4 * n1 + A5 * n2,
-         g[2] + B0 * n0 + B1 * n1 + B2 * n2, g[3] + B3 * n0 + B4 * n1 + B5 * n2,
-         g[4] + C0 * n0 + C1 * n1 + C2 * n2, g[5] + C3 * n0 + C4 * n1 + C5 * n2]
+    f = friction6(g, G, n0, n1, n2)
     f0, f1, f2, f3, f4, f5 = f
     ra = sqrt(f0 * f0 + f1 * f1)
     rb = sqrt(f2 * f2 + f3 * f3)
@@ -833,10 +831,7 @@ def edge_warm(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, pred=None):
                 break
     except (ZeroDivisionError, OverflowError, ValueError):
         return None
-    f = [g[0] + G[0] * n0 + G[1] * n1 + G[2] * n2, g[1] + G[3] * n0 + G[4] * n1 + G[5] * n2,
-         g[2] + G[6] * n0 + G[7] * n1 + G[8] * n2, g[3] + G[9] * n0 + G[10] * n1 + G[11] * n2,
-         g[4] + G[12] * n0 + G[13] * n1 + G[14] * n2,
-         g[5] + G[15] * n0 + G[16] * n1 + G[17] * n2]
+    f = friction6(g, G, n0, n1, n2)
     fc0, fc1 = f[2 * ic], f[2 * ic + 1]
     third = sqrt(fc0 * fc0 + fc1 * fc1) - kc * (n0 if ic == 0 else n1 if ic == 1 else n2)
     # certificate: off the apexes, lam >= 0, the third cone and the limits hold
@@ -849,8 +844,9 @@ def edge_warm(g, G, k, lo, hi, S, n, unit=1.0, max_iter=8, tol=1e-9, pred=None):
             and n0 - hi[0] <= ptol and n1 - hi[1] <= ptol and n2 - hi[2] <= ptol):
         return None
     # the last evaluated point's step data (1e-10 away) for the next start
-    sens = (ga0, ga1, gb0, gb1, ua0, ua1, ub0, ub1, ka * (n0, n1, n2)[ia],
-            kb * (n0, n1, n2)[ib], sa, sb, m00, m01, m02, m10, m11, m12, m20, m21, m22, idet)
+    sens = (ga0, ga1, gb0, gb1, ua0, ua1, ub0, ub1, ka0 * n0 + ka1 * n1 + ka2 * n2,
+            kb0 * n0 + kb1 * n1 + kb2 * n2, sa, sb,
+            m00, m01, m02, m10, m11, m12, m20, m21, m22, idet)
     return [n0, n1, n2], f, it, sens
 
 
@@ -912,9 +908,6 @@ def edge(g, G, k, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, lam=None):
             idet = 1.0 / (gaa * gbb - gab * gab)
             ca, cb = a0 + a1 + a2, b0 + b1 + b2
             size = max(unit, abs(n0), abs(n1), abs(n2))
-            # the least-squares multipliers: the Hessian's weights of a warm start (whose
-            # start is close: first-order estimates keep Newton's quadratic rate) and of
-            # the walk's first step
             if la is None:      # least-squares multipliers at the start
                 la = -(gbb * ca - gab * cb) * idet
                 lb = -(gaa * cb - gab * ca) * idet
@@ -990,10 +983,7 @@ def edge(g, G, k, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, lam=None):
                 break
     except (ZeroDivisionError, OverflowError, ValueError):
         return None
-    f = [g[0] + G[0] * n0 + G[1] * n1 + G[2] * n2, g[1] + G[3] * n0 + G[4] * n1 + G[5] * n2,
-         g[2] + G[6] * n0 + G[7] * n1 + G[8] * n2, g[3] + G[9] * n0 + G[10] * n1 + G[11] * n2,
-         g[4] + G[12] * n0 + G[13] * n1 + G[14] * n2,
-         g[5] + G[15] * n0 + G[16] * n1 + G[17] * n2]
+    f = friction6(g, G, n0, n1, n2)
     fc0, fc1 = f[2 * ic], f[2 * ic + 1]
     third = sqrt(fc0 * fc0 + fc1 * fc1) - kc * (n0 if ic == 0 else n1 if ic == 1 else n2)
     # (ia, ib) = S: the multipliers in the order of S

@@ -514,7 +514,7 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
                 cert = _walk.certify(gs, Gf, k, los, his, out[1], out[0])
                 if cert is not None:
                     (N, f), its = cert, out[2]
-                    pat = _PATTERN_OF.get(out[1]) or _pattern(out[1])
+                    pat = _pattern(out[1])
         if N is None:
             N, f, its = _socp.fast_sum(gs, Gf, k, los, his, pat,
                                        [xw[0] * sc, xw[1] * sc, xw[2] * sc])
@@ -529,7 +529,7 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
         if out is not None:
             N, f, S, its = out
             return _scaled_answer(grasp, prep, gf, Gf, (gs, Gf, k, los, his), mu, F0,
-                                  objective, _PATTERN_OF.get(S) or _pattern(S), N, f, its,
+                                  objective, _pattern(S), N, f, its,
                                   None)
         walked = True
     cones = _cones_of(gs, Gf, k, los, his)
@@ -783,8 +783,8 @@ _PATTERN_OF = {S: P for P, S in _FAST_WARM.items()}
 
 
 def _pattern(S):
-    """Return the pattern of the surfaces ``S`` (any order)."""
-    return tuple((_socp.SURFACE, i) for i in S)
+    """Return the pattern of the surfaces ``S`` (any order; the walk's sets looked up)."""
+    return _PATTERN_OF.get(S) or tuple((_socp.SURFACE, i) for i in S)
 
 
 def _faces(pattern):
