@@ -25,6 +25,15 @@ import math
 #: Relative accuracy (gap and residuals) at which the method stops; the active-set
 #: polish then makes the answer exact.
 TOL = 1e-7
+#: Iterations after which :func:`solve` calls its ``probe``. On 146 random grasps that the
+#: walk leaves to this method, the guessed active set certifies after 4 iterations for a
+#: quarter of them and after 6 or 8 for most of the rest, where the iterates need 7-15 to
+#: converge: the probes save about a third of the iterations.
+PROBE_AT = (4, 6, 8)
+#: No probe where ``|A^T z| <= PROBE_FARKAS (-b.z)``. Near a feasible problem's optimum
+#: ``A^T z = 1`` and ``-b.z`` is the least total, so the ratio is about ``1 / total`` (above
+#: 0.05 on those grasps); on infeasible ones it falls to 1e-3 and below within 6 iterations.
+PROBE_FARKAS = 1e-2
 
 
 def _sqrt(v):
@@ -47,7 +56,7 @@ def _lstep(v, d):
     return -v / d if d < 0.0 else math.inf
 
 
-def solve(g, G, k, rows, *, tol=TOL, max_iter=30):
+def solve(g, G, k, rows, *, tol=TOL, max_iter=30, probe=None):
     """
     Run the interior-point method on one grasp.
 
@@ -66,6 +75,10 @@ def solve(g, G, k, rows, *, tol=TOL, max_iter=30):
         Stop when the gap and residuals are below ``tol`` relative to the problem's scale.
     max_iter : int
         Iteration limit.
+    probe : callable or None
+        Called as ``probe(N, z, zl, sl)`` after the iterations in :data:`PROBE_AT`; a
+        true result ends the method (status 2). For the caller's Newton polish with its
+        certificate, which settles most problems long before the iterates converge.
 
     Returns
     -------
@@ -79,7 +92,7 @@ def solve(g, G, k, rows, *, tol=TOL, max_iter=30):
         Multipliers and slacks of ``rows``.
     status : float
         1 converged, -1 certified infeasible (a Farkas ray found), 0 neither yet, -2
-        lost to rounding (a float division by zero).
+        lost to rounding (a float division by zero), 2 settled by ``probe``.
     iterations : int
     err : float
         The last relative KKT error.
@@ -108,12 +121,12 @@ def solve(g, G, k, rows, *, tol=TOL, max_iter=30):
         sl.append(max(v, 0.0) + 1.0)
         zl.append(1.0)
     try:
-        return _loop(g, G, k, rows, n, s, z, sl, zl, nl, nu, tol, max_iter)
+        return _loop(g, G, k, rows, n, s, z, sl, zl, nl, nu, tol, max_iter, probe)
     except (ZeroDivisionError, ValueError, OverflowError):
         return n, z, s, zl, sl, -2.0, max_iter, math.inf
 
 
-def _loop(g, G, k, rows, n, s, z, sl, zl, nl, nu, tol, max_iter):
+def _loop(g, G, k, rows, n, s, z, sl, zl, nl, nu, tol, max_iter, probe):
     sqrt, step, lstep = _sqrt, _step, _lstep
     status = 0.0
     it = 0
@@ -367,4 +380,9 @@ def _loop(g, G, k, rows, n, s, z, sl, zl, nl, nu, tol, max_iter):
         for r_ in range(nl):
             sl[r_] = wl[r_] * (laml[r_] + al * dSl[r_])
             zl[r_] = (laml[r_] + al * dZl[r_]) / wl[r_]
+        # (not where the iterates head for a Farkas ray: an infeasible problem's probe fails)
+        if (probe is not None and it in PROBE_AT
+                and not (bz < 0.0 and atz <= PROBE_FARKAS * (-bz))):
+            if probe(n, z, zl, sl):
+                return n, z, s, zl, sl, 2.0, it, err
     return n, z, s, zl, sl, status, it, err

@@ -1298,6 +1298,10 @@ def _walk_sum(cones, start=None):
     return out[0], tuple((SURFACE, i) for i in out[2]), out[3]
 
 
+#: Newton iterations of a probe of the lean interior point (:data:`._ipm3.PROBE_AT`).
+PROBE_NEWTON = 6
+
+
 def solve_scalar(cones, kind, *, warm=None, polish=True, start=None, farkas=True,
                  walk=True):
     """
@@ -1369,7 +1373,22 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None, farkas=True
                 lin.append((i, -1.0, cones.hi[i]))
         gf = [cones.g[i][a] for i in range(3) for a in range(2)]
         Gf = [cones.G[i][a][j] for i in range(3) for a in range(2) for j in range(3)]
-        x, z, _, Zl, Sl, st, it, err = _ipm3.solve(gf, Gf, cones.w, lin)
+        found = []
+
+        def probe(xk, zk, zlk, slk):
+            # the active set that the iterates suggest, polished and certified (as below)
+            pat = _trim(decode(guess_pattern(cones, kind, prob, xk, [zk[0:3], zk[3:6], zk[6:9]],
+                                             zlk, slk, ops)), n)
+            N1, _, it1 = fast_sum(gf, Gf, cones.w, cones.lo, cones.hi, pat, xk,
+                                  max_iter=PROBE_NEWTON, strict=True)
+            found[:] = [N1, pat, (found[2] if found else 0) + it1]
+            return N1 is not None
+
+        x, z, _, Zl, Sl, st, it, err = _ipm3.solve(gf, Gf, cones.w, lin,
+                                                   probe=probe if polish else None)
+        if st == 2.0:
+            return found[0], found[1], its + it + found[2]
+        its += found[2] if found else 0
         Z = [z[0:3], z[3:6], z[6:9]]
         if st == -1.0 and (farkas or not lin):
             # a Farkas certificate: infeasible, no need to polish (with force limits the
@@ -2912,7 +2931,7 @@ def solve_batch(cones, kind, *, warm=None, start=None, max_iter=40):
 # ------------------------------------------------------------------------------------
 # One grasp, objective 'sum': unrolled warm start (the 1 kHz path)
 # ------------------------------------------------------------------------------------
-def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9):
+def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9, strict=False):
     """
     Warm Newton and certificate for ``min sum N``, Python floats, no lists in the loop.
 
@@ -2939,6 +2958,10 @@ def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9):
         Newton iteration limit.
     tol : float
         Relative tolerance of the certificate.
+    strict : bool
+        Certify only where the steps have become small (converged to rounding), not a
+        point that passes the certificate after ``max_iter`` steps still on its way there
+        (from a rough start, such as an interior point's early iterate).
 
     Returns
     -------
@@ -2984,6 +3007,9 @@ def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9):
             # converge a little slower than quadratically: a step of 3e-6 left 2e-10)
             if max(abs(d0), abs(d1), abs(d2)) <= 1e-9 * max(1.0, abs(n0), abs(n1), abs(n2)):
                 break
+        else:
+            if strict:
+                return None, None, it
         # certificate at the final point
         rows, res, hs = _fast_rows(g, G, k, lo, hi, pattern, n0, n1, n2)
         scale = max(1.0, abs(n0), abs(n1), abs(n2))

@@ -410,6 +410,58 @@ def test_warm_prediction_saves_a_newton_evaluation():
                                        atol=1e-12)
 
 
+def test_interior_point_probes_settle_early(monkeypatch):
+    """
+    Cold loads the walk leaves to the interior point: its probes end most of them early.
+
+    After 4, 6 and 8 iterations the guessed active set is polished by Newton and
+    certified; with the probes off the iterates run to convergence first. Both give the
+    same certified optimum (to rounding: the probe's Newton must converge, not just pass
+    the certificate), and the probes save at least a fifth of the iterations.
+    """
+    from grasp_friction_node import _ipm3, _socp
+    left = []
+    solve = _socp.solve_scalar
+
+    def spy(cones, kind, **kw):
+        if kind == _socp.SUM and kw.get('walk') is False and kw.get('warm') is None:
+            left.append(cones)
+        return solve(cones, kind, **kw)
+
+    monkeypatch.setattr(_socp, 'solve_scalar', spy)
+    rng = np.random.default_rng(31)
+    for kind in ('generic', 'parallel', 'infinity') * 100:
+        P, n, load = random_case(rng, kind)
+        min_normal_forces(Grasp(P, n), load * rng.uniform(0.5, 3.0), rng.uniform(0.4, 1.0))
+    monkeypatch.setattr(_socp, 'solve_scalar', solve)
+    runs = []
+    ipm = _ipm3.solve
+
+    def count(*a, **kw):
+        out = ipm(*a, **kw)
+        runs[-1].append((out[5], out[6]))
+        return out
+
+    monkeypatch.setattr(_ipm3, 'solve', count)
+    answers = {}
+    for probes in ((), _ipm3.PROBE_AT):
+        monkeypatch.setattr(_ipm3, 'PROBE_AT', probes)
+        runs.append([])
+        answers[probes] = [solve(c, _socp.SUM, walk=False) for c in left]
+    plain, probed = answers[()], answers[_ipm3.PROBE_AT]
+    feasible = [j for j, a in enumerate(plain) if a[0] is not None]
+    assert len(feasible) >= 40
+    for a, b in zip(plain, probed):
+        assert (a[0] is None) == (b[0] is None)
+        if a[0] is not None:
+            assert a[1] is not None and b[1] is not None            # both certified
+            np.testing.assert_allclose(b[0], a[0], rtol=1e-13, atol=1e-15)
+    its = [np.array([r[1] for r in runs[k]])[feasible] for k in (0, 1)]
+    status = np.array([r[0] for r in runs[1]])[feasible]
+    assert np.mean(status == 2.0) >= 0.5                            # settled by a probe
+    assert its[1].sum() <= 0.8 * its[0].sum()
+
+
 def test_warm_start_batch():
     rng = np.random.default_rng(8)
     cases = [random_case(rng, 'generic') for _ in range(20)]
