@@ -12,14 +12,18 @@ Rows (all in the same run, so the ratios are comparable):
   prediction exact.)
 - both again with ``required_mu`` read (it is solved on first access);
 - best efforts, cold and warm: loads that the grasp cannot hold within a 20 N limit;
-- Clarabel called directly on the reduced problem (3 variables, 3 cones; set-up + solve);
+- Clarabel called directly on the reduced problem (3 variables, 3 cones; set-up + solve,
+  the matrices built straight in CSC form);
+- Clarabel with one solver per grasp, each load passed by ``update(b=...)`` (the structure
+  reused, the iterates not: a cold solve, and the strongest way to call it on many loads);
 - CVXPY + Clarabel on the full formulation (9 unknowns, parametrised, canonicalised once);
 - a batch of grasps (default 100 000) in one call, its feasible members alone (a batch
   with nothing to do for best efforts) and its infeasible members alone (best efforts only).
 
 The one-grasp rows and the references are measured in ``--rounds`` interleaved rounds (each
-round runs every row once): the table gives each row's median in its best round and the
-range over the rounds. The machine switches between spells of different speed within a
+round runs every row once): the table gives each row's median in its best round, the
+range of its medians over the rounds, and its mean in the best round (what a planner
+calling it on many grasps pays). The machine switches between spells of different speed within a
 minute; a spell then hits every row of a round alike, and the best round is the least
 disturbed (as ``timeit`` takes the least of its repeats). Ratios are of best rounds.
 
@@ -57,7 +61,8 @@ def holdable_load(rng, g, spread=0.3):
 
 
 def median_us(times):
-    return 1e6 * float(np.median(times))
+    """Median and mean [µs] of ``times`` [s]."""
+    return 1e6 * float(np.median(times)), 1e6 * float(np.mean(times))
 
 
 def drift(rng, load, rate=1e-3):
@@ -127,28 +132,55 @@ def bench_best_effort(grasps, loads, drifts, mu, max_force, repeat):
 
 
 def bench_clarabel(grasps, loads, mu):
+    """
+    Median [µs] of Clarabel on the reduced problem: a new solver per load, and one per grasp.
+
+    ``s = b - A x`` in three 3-D cones ``(mu N_i, g_i + G_i N)``. ``A`` (per grasp) is built
+    straight in CSC form and ``b = M load`` (``M`` per grasp) inside the timing, as a user
+    would; ``P = 0`` is built once. The second figure keeps one solver per grasp and
+    passes each load by ``update(b=...)`` (Clarabel reuses the problem's structure; its
+    iterates start afresh, so this is a cold solve too).
+    """
     import clarabel
     from scipy import sparse
-    times = []
     settings = clarabel.DefaultSettings()
     settings.verbose = False
+    P = sparse.csc_matrix((3, 3))
+    q = np.ones(3)
+    cones = [clarabel.SecondOrderConeT(3)] * 3
+    rows, ptr = np.tile(np.arange(9), 3), np.arange(0, 28, 9)
+    slots = [1, 2, 4, 5, 7, 8]
+    fresh, kept = [], []
     for g, ld in zip(grasps, loads):
-        gg, GG = g.friction_affine(ld)
+        _, GG = g.friction_affine(ld)
+        A = np.zeros((9, 3))
+        for i in range(3):
+            A[3 * i, i] = -mu
+            A[3 * i + 1:3 * i + 3] = -GG[i]
+        data = A.T.ravel()                          # column-major: CSC of a dense block
+        # the load's friction is linear in the load: b = M load
+        M = np.stack([g.friction_affine(e)[0].ravel() for e in np.eye(6)], axis=1)
+        b = np.zeros(9)
+        b[slots] = M @ ld
+        solver = clarabel.DefaultSolver(P, q, sparse.csc_matrix((data, rows, ptr), (9, 3)), b,
+                                        cones, settings)
+        solver.solve()
         for r in range(5):
-            # s = b - A x in three 3-D cones: (mu N_i, g_i + G_i N)
-            A = np.zeros((9, 3))
-            b = np.zeros(9)
-            for i in range(3):
-                A[3 * i, i] = -mu
-                A[3 * i + 1:3 * i + 3] = -GG[i]
-                b[3 * i + 1:3 * i + 3] = gg[i] * (1 + 0.01 * r)
+            load = ld * (1 + 0.01 * r)
             t = time.perf_counter()
-            solver = clarabel.DefaultSolver(sparse.csc_matrix((3, 3)), np.ones(3),
-                                            sparse.csc_matrix(A), b,
-                                            [clarabel.SecondOrderConeT(3)] * 3, settings)
+            b = np.zeros(9)
+            b[slots] = M @ load
+            s = clarabel.DefaultSolver(P, q, sparse.csc_matrix((data, rows, ptr), (9, 3)), b,
+                                       cones, settings)
+            s.solve()
+            fresh.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            b = np.zeros(9)
+            b[slots] = M @ load
+            solver.update(b=b)
             solver.solve()
-            times.append(time.perf_counter() - t)
-    return median_us(times)
+            kept.append(time.perf_counter() - t)
+    return median_us(fresh), median_us(kept)
 
 
 def bench_cvxpy(grasps, loads, mu):
@@ -243,34 +275,42 @@ def main(argv=None):
     names = ['one grasp, cold', 'one grasp, warm', 'one grasp, cold + required_mu',
              'one grasp, warm + required_mu', 'best effort (infeasible), cold',
              'best effort (infeasible), warm', 'Clarabel direct, reduced problem',
-             'CVXPY + Clarabel, full problem']
+             'Clarabel, solver per grasp, update(b)', 'CVXPY + Clarabel, full problem']
     rounds = {name: [] for name in names}
     for _ in range(args.rounds):
         out = list(bench_single(grasps, loads, drifts, args.mu, args.repeat))
         out += bench_single(grasps, loads, drifts, args.mu, args.repeat, read_required=True)
         out += bench_best_effort(grasps, bad, bad_drifts, args.mu, 20.0, args.repeat // 4)
         try:
-            out += [bench_clarabel(grasps, loads, args.mu), bench_cvxpy(grasps, loads, args.mu)]
+            out += [*bench_clarabel(grasps, loads, args.mu), bench_cvxpy(grasps, loads, args.mu)]
         except ImportError as exc:          # the test extras are not installed
-            out += [math.nan, math.nan]
+            out += [(math.nan, math.nan)] * 3
             print(f'(reference rows skipped: {exc})')
         for name, us in zip(names, out):
             rounds[name].append(us)
+    # each row's best round (least median), its median and mean there
     best = {name: min(v) for name, v in rounds.items()}
+    mean = {name: v[1] for name, v in best.items()}
+    best = {name: v[0] for name, v in best.items()}
     cold = best['one grasp, cold']
     print(f'grasps: {args.grasps} generic, {ok} feasible at mu = {args.mu}; '
           f'warm: {args.repeat} calls each, load drifting 0.1 %/call; best efforts: '
           f'{n_bad} grasps with a load they cannot hold within max_force = 20 N '
           f'({args.repeat // 4} warm calls each); {args.rounds} interleaved rounds')
-    print(f'{"case":38s} {"median µs":>10s} {"rounds: range":>17s} {"vs cold":>8s}')
+    print(f'{"case":38s} {"median µs":>10s} {"rounds: range":>17s} {"vs cold":>8s} '
+          f'{"mean µs":>9s}')
     for name in names:
-        us, v = best[name], rounds[name]
-        print(f'{name:38s} {us:10.1f} {min(v):8.1f}-{max(v):<8.1f} {us / cold:8.2f}')
+        us, v = best[name], [r[0] for r in rounds[name]]
+        print(f'{name:38s} {us:10.1f} {min(v):8.1f}-{max(v):<8.1f} {us / cold:8.2f} '
+              f'{mean[name]:9.1f}')
     clar, cvx = best['Clarabel direct, reduced problem'], best['CVXPY + Clarabel, full problem']
-    per_round = [c / o for c, o in zip(rounds['Clarabel direct, reduced problem'],
-                                       rounds['one grasp, cold'])]
+    per_round = [c[0] / o[0] for c, o in zip(rounds['Clarabel direct, reduced problem'],
+                                             rounds['one grasp, cold'])]
+    kept = best['Clarabel, solver per grasp, update(b)']
     print(f'speed-up of cold over Clarabel direct: {clar / cold:.1f}x (per round '
-          f'{min(per_round):.1f}-{max(per_round):.1f}x), over CVXPY full: {cvx / cold:.0f}x')
+          f'{min(per_round):.1f}-{max(per_round):.1f}x), over CVXPY full: {cvx / cold:.0f}x; '
+          f'over Clarabel with its solver kept per grasp: cold {kept / cold:.1f}x, '
+          f'warm {kept / best["one grasp, warm"]:.1f}x')
     if args.batch:
         out = bench_batch(args.batch, args.mu, rng)
         t_grasp, t_basis, t_solve, t_req, feas, (nf, t_feas), (ni, t_inf) = out
