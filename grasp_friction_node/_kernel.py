@@ -265,17 +265,15 @@ _empty = np.empty
 _isfinite = math.isfinite
 
 
+# The one-shot form of ``Grasp.decompose``, fused. For one grasp given as float arrays
+# (the planner's call on a new grasp) the construction and eq. (11) run in one Python
+# frame, operator() and apply() fused, with the same certificate (the same answer to
+# rounding, ~1e-15 relative); everything else (a batch, other types, a grasp the
+# certificate cannot pass, bad input) goes to `general`, which gives the Grasp path's
+# answer or raises its errors. It is the public grasp_friction_node.decompose itself
+# (decomposition.py gives it its docstring and name).
 def decompose(points, normals, wrench):
-    """
-    Split one wrench on a new grasp: the one-shot form of ``Grasp.decompose``, fused.
-
-    For one grasp given as float arrays (the planner's call on a new grasp) the
-    construction and eq. (11) run in one Python frame, :func:`operator` and :func:`apply`
-    fused, with the same certificate (the same answer to rounding, ~1e-15 relative);
-    everything else (a batch, other types, a grasp the certificate cannot pass, bad input)
-    goes to :data:`general`, which gives the Grasp path's answer or raises its errors. See
-    :func:`grasp_friction_node.decompose`.
-    """
+    """Split a wrench on a new grasp (the public ``decompose``; documented there)."""
     # (operator()'s first lines again: a call passing its ~25 values would cost an eighth
     # of the whole, and this is the path that must beat a 6x6 solve three times over)
     try:

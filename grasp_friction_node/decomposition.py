@@ -778,8 +778,11 @@ class Grasp:
         return f'Grasp(shape={self._shape}, ok={int((self.status == 0).sum())})'
 
 
-def decompose(points, normals, wrench):
-    """
+# The public one-shot function is the kernel's fused one itself (a wrapper would cost a
+# thirtieth of its time), documented here.
+decompose = _kernel.decompose
+decompose.__module__, decompose.__qualname__ = __name__, 'decompose'
+decompose.__doc__ = """
     Split ``wrench`` into its three friction parts on a new grasp, in one call.
 
     The same as ``Grasp(points, normals).decompose(wrench)`` (the same answers, to rounding
@@ -816,8 +819,8 @@ def decompose(points, normals, wrench):
     >>> decompose(p, -p, [0, 0, -10, 0, 0, 0])[:, 2].round(6)
     array([-3.333333, -3.333333, -3.333333])
 
-    """
-    return _kernel.decompose(points, normals, wrench)
+"""
+__test__ = {'decompose': decompose}     # (doctest skips functions defined elsewhere)
 
 
 def _general(points, normals, wrench):
