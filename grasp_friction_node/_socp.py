@@ -2250,8 +2250,8 @@ def _polish_members(cones, idx, y, s, rho, finished, Xc, codes, full):
     """
     Batched Newton polish of ratio iterates ``idx``; the certified ones are settled in place.
 
-    Each member is tried on the constraints active at its point (to 1e-3), then on each
-    pattern of surfaces only (:data:`SURFACE_PATTERNS`; finite points only if ``full``),
+    Each member is tried on the constraints active at its point (to 1e-3), then (only if
+    ``full``, a member's first polish) on each pattern of surfaces (:data:`SURFACE_PATTERNS`),
     all in one :mod:`._ratio_newton` system: at ``N = y / s`` where that is finite, and at
     an unbounded squeeze (``s = 0``, :func:`._ratio_newton.sigma`; no upper limit) where the
     iterate has reached one, as for one grasp. Kept where certified, every active cone of
@@ -2290,11 +2290,13 @@ def _polish_members(cones, idx, y, s, rho, finished, Xc, codes, full):
     pats = _surface_masks(B)
     none = np.zeros((B, 6), bool)
     # the activity first (finite where the point is, s = 0 where it is unbounded), then
-    # every surface pattern for the members not settled: finite ones the first time (full),
-    # unbounded ones each time (they are rarely polished twice)
-    stages = [[(0, fin, S0, L0), (1, zer, Sz, Lz)],
-              ([(0, fin, Sp, none) for Sp in pats] if full else [])
-              + [(1, zer, Sp, Lz) for Sp in pats]]
+    # every surface pattern for the members not settled, the first time only (full): on
+    # 5 855 infeasible members, the s = 0 patterns tried again at each later polish took
+    # a fifth of the polish's time and settled 30 of 6 764 tries, which the iteration
+    # settled all the same (every best effort the same to the last bit without them)
+    stages = [[(0, fin, S0, L0), (1, zer, Sz, Lz)]]
+    if full:
+        stages.append([(0, fin, Sp, none) for Sp in pats] + [(1, zer, Sp, Lz) for Sp in pats])
     done = np.zeros(B, bool)
     for stage in stages:
         out = _run_stage(g, G, w, data, x0, rv, stage, done)
