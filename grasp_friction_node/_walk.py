@@ -245,10 +245,11 @@ def walk(g, G, k, n, S=(0, 1, 2)):
 
     Returns
     -------
-    (N, S, iterations) or None
-        A point with all multipliers non-negative and no face violated, its faces and the
-        Newton iterations taken; ``None`` where the walk fails (then the interior-point
-        method decides).
+    (N, S, iterations, f, lam) or None
+        A point with all multipliers non-negative and no face violated, its faces, the
+        Newton iterations taken, the friction there (6 floats) and the multipliers of
+        ``S`` (of the point before the last Newton step, 1e-10 away); ``None`` where the
+        walk fails (then the interior-point method decides). :func:`settle` certifies it.
 
     """
     S = tuple(S)
@@ -262,13 +263,13 @@ def walk(g, G, k, n, S=(0, 1, 2)):
                              walking=True)
                 if out is None:
                     return None
-                n, lam, _, it = out
+                n, lam, f, it = out
                 its += it
                 if n[0] < 0.0 or n[1] < 0.0 or n[2] < 0.0:
                     return None
                 l0, l1, l2 = lam
                 if l0 >= 0.0 and l1 >= 0.0 and l2 >= 0.0:
-                    return n, S, its
+                    return n, S, its, f, lam
                 # leave the face with the most negative multiplier
                 if l0 <= l1 and l0 <= l2:
                     S, lam = (1, 2), (l1, l2)
@@ -280,12 +281,12 @@ def walk(g, G, k, n, S=(0, 1, 2)):
             out = edge(g, G, k, S, n, 1.0, MAX_ITER, cap=STEP_CAP, lam=lam)
             if out is None:
                 return None
-            n, lam, viol, _, it = out
+            n, lam, viol, f, it = out
             its += it
             if n[0] < 0.0 or n[1] < 0.0 or n[2] < 0.0 or lam[0] < 0.0 or lam[1] < 0.0:
                 return None
             if viol is None:
-                return n, S, its
+                return n, S, its, f, lam
             S = (0, 1, 2)
     except (ZeroDivisionError, OverflowError, ValueError):
         return None
@@ -359,10 +360,10 @@ def cold_sum(g, G, k, lo, hi, start=None):
             # the first start settles most loads: the rest only when it fails
             out = walk(g, G, k, (t, t, t), (0, 1, 2))
             if out is not None:
-                N, S, it = out
-                cert = certify(g, G, k, lo, hi, S, N)
+                N, S, it, f, lam = out
+                cert = settle(k, lo, hi, S, N, f, lam)
                 if cert is not None:
-                    return cert[0], cert[1], S, it
+                    return cert, f, S, it
             tries = starts(g, k, t)[1:]
         else:
             tries = starts(g, k, t)
@@ -373,11 +374,48 @@ def cold_sum(g, G, k, lo, hi, start=None):
         out = walk(g, G, k, n, S)
         if out is None:
             continue
-        N, S, it = out
-        cert = certify(g, G, k, lo, hi, S, N)
+        N, S, it, f, lam = out
+        cert = settle(k, lo, hi, S, N, f, lam)
         if cert is not None:
-            return cert[0], cert[1], S, it
+            return cert, f, S, it
     return None
+
+
+def settle(k, lo, hi, S, n, f, lam, tol=1e-9):
+    """
+    Certify the end point of :func:`walk`: :func:`certify` without recomputing the rows.
+
+    The faces ``S`` hold to ``tol`` relative and are off their apex, no other face and no
+    force limit is violated, all at ``n`` (``f`` the friction there); the multipliers
+    ``lam`` are those :func:`walk` returns, of the point one Newton step before ``n``
+    (faces to ``tol / 10``, stationary to ``tol / 10`` on an edge, rows not dependent at
+    a vertex): as the warm start's :func:`vertex` certifies, with the rows of the last
+    evaluated point. Returns the forces (list) or ``None``.
+    """
+    sqrt = math.sqrt
+    n0, n1, n2 = n
+    scale = max(1.0, abs(n0), abs(n1), abs(n2))
+    ptol = tol * scale
+    # (comparisons written so that NaN fails them)
+    if not (lo[0] - n0 <= ptol and lo[1] - n1 <= ptol and lo[2] - n2 <= ptol
+            and n0 - hi[0] <= ptol and n1 - hi[1] <= ptol and n2 - hi[2] <= ptol):
+        return None
+    f0, f1, f2, f3, f4, f5 = f
+    ra = sqrt(f0 * f0 + f1 * f1)
+    rb = sqrt(f2 * f2 + f3 * f3)
+    rc = sqrt(f4 * f4 + f5 * f5)
+    va, vb, vc = ra - k[0] * n0, rb - k[1] * n1, rc - k[2] * n2
+    apex = 1e-7 * scale
+    if not ((-ptol <= va <= ptol and ra > apex) if 0 in S else va <= ptol):
+        return None
+    if not ((-ptol <= vb <= ptol and rb > apex) if 1 in S else vb <= ptol):
+        return None
+    if not ((-ptol <= vc <= ptol and rc > apex) if 2 in S else vc <= ptol):
+        return None
+    for v in lam:
+        if not v >= -tol:
+            return None
+    return [n0, n1, n2]
 
 
 def starts(g, k, t):
@@ -628,6 +666,11 @@ def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walking
     if walking:
         lam = (-(m00 + m01 + m02) * idet, -(m10 + m11 + m12) * idet,
                -(m20 + m21 + m22) * idet)
+        if lam[0] >= 0.0 and lam[1] >= 0.0 and lam[2] >= 0.0 and not (
+                abs(a0 * m00 + a1 * m01 + a2 * m02) > SINGULAR * sqrt(
+                    (a0 * a0 + a1 * a1 + a2 * a2) * (b0 * b0 + b1 * b1 + b2 * b2)
+                    * (c0 * c0 + c1 * c1 + c2 * c2))):
+            return None         # dependent rows: the multipliers are rounding noise
         return [n0, n1, n2], lam, [f0, f1, f2, f3, f4, f5], it - 1
     # certificate: off the apexes, R^T lam = -1 with lam >= 0, within the limits
     if not (ra > 1e-7 * size and rb > 1e-7 * size and rc > 1e-7 * size):
@@ -860,14 +903,15 @@ def edge(g, G, k, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, lam=None):
     a concave model along the edge (a negative multiplier far from the lowest point) is
     replaced by the convex one (``|lam|``). Tolerances are relative to ``max(unit, |N|)``;
     ``lam``: the multipliers to start from (default: least squares at ``n``). The warm
-    start's edge is :func:`edge_warm`. The result is uncertified: :func:`certify` decides.
+    start's edge is :func:`edge_warm`. The result is uncertified: :func:`settle` decides.
 
     Returns
     -------
     (N, lam, violated, f, iterations) or None
-        The converged point, its multipliers in the order of ``S``, the third face if the
-        point lies outside it (else ``None``), the friction there (6 floats) and the Newton
-        steps; ``None`` where it does not converge.
+        The converged point, its multipliers in the order of ``S`` (least squares, at the
+        point before the last step, where their stationarity residual was below
+        ``tol / 10``), the third face if the point lies outside it (else ``None``), the
+        friction there (6 floats) and the Newton steps; ``None`` where it does not converge.
 
     """
     sqrt = math.sqrt
@@ -925,6 +969,9 @@ def edge(g, G, k, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, lam=None):
                 last = (-st <= 1.0 + a0 * sa + b0 * sb <= st
                         and -st <= 1.0 + a1 * sa + b1 * sb <= st
                         and -st <= 1.0 + a2 * sa + b2 * sb <= st)
+                if last:
+                    # certificate-grade multipliers (stationary to 1e-10, 1e-10 away)
+                    last = (sa, sb)
             ya = -(gbb * ea - gab * eb) * idet
             yb = -(gaa * eb - gab * ea) * idet
             p0, p1, p2 = a0 * ya + b0 * yb, a1 * ya + b1 * yb, a2 * ya + b2 * yb
@@ -986,5 +1033,6 @@ def edge(g, G, k, S, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, lam=None):
     f = friction6(g, G, n0, n1, n2)
     fc0, fc1 = f[2 * ic], f[2 * ic + 1]
     third = sqrt(fc0 * fc0 + fc1 * fc1) - kc * (n0 if ic == 0 else n1 if ic == 1 else n2)
-    # (ia, ib) = S: the multipliers in the order of S
-    return [n0, n1, n2], (la, lb), (ic if third > 1e-12 * size else None), f, it - 1
+    # (ia, ib) = S: the multipliers in the order of S (the least-squares ones of the last
+    # check, which :func:`settle` takes as the certificate's)
+    return [n0, n1, n2], last, (ic if third > 1e-12 * size else None), f, it - 1

@@ -511,9 +511,9 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
             # faces only (no force limit active): the walk's Newton step and certificate
             out = _walk.walk(gs, Gf, k, (xw[0] * sc, xw[1] * sc, xw[2] * sc), S)
             if out is not None:
-                cert = _walk.certify(gs, Gf, k, los, his, out[1], out[0])
-                if cert is not None:
-                    (N, f), its = cert, out[2]
+                N = _walk.settle(k, los, his, out[1], out[0], out[3], out[4])
+                if N is not None:
+                    f, its = out[3], out[2]
                     pat = _pattern(out[1])
         if N is None:
             N, f, its = _socp.fast_sum(gs, Gf, k, los, his, pat,
