@@ -192,6 +192,11 @@ def _loop(g, G, k, rows, n, s, z, sl, zl, nl, nu, tol, max_iter, probe):
         if not err < math.inf:
             status = -2.0
             break
+        # the probe, after PROBE_AT iterations (not where the iterates head for a Farkas
+        # ray: an infeasible problem's probe fails)
+        if (probe is not None and it - 1 in PROBE_AT
+                and not (bz < 0.0 and atz <= PROBE_FARKAS * (-bz)) and probe(n, z, zl, sl)):
+            return n, z, s, zl, sl, 2.0, it - 1, err
         mu = gap / nu
         # Nesterov-Todd scaling per cone: wbar (det 1), eta; lam = W^-1 s
         W = []
@@ -380,9 +385,4 @@ def _loop(g, G, k, rows, n, s, z, sl, zl, nl, nu, tol, max_iter, probe):
         for r_ in range(nl):
             sl[r_] = wl[r_] * (laml[r_] + al * dSl[r_])
             zl[r_] = (laml[r_] + al * dZl[r_]) / wl[r_]
-        # (not where the iterates head for a Farkas ray: an infeasible problem's probe fails)
-        if (probe is not None and it in PROBE_AT
-                and not (bz < 0.0 and atz <= PROBE_FARKAS * (-bz))):
-            if probe(n, z, zl, sl):
-                return n, z, s, zl, sl, 2.0, it, err
     return n, z, s, zl, sl, status, it, err

@@ -893,6 +893,12 @@ def newton(cones, kind, pattern, x, ops, *, lam=None, max_iter=20, tol=1e-13):
     lam : list of m components
         Least-squares multipliers at the final point.
     iterations : int
+    converged : bool or bool array
+        Whether the last step was below ``tol`` (per member in a batch). Callers certify
+        only converged points: the certificate's tolerance is relative to ``max(1, |x|)``,
+        and on a nearly degenerate set (the thin second stage of ``'max'``) a point still
+        1e-5 from the optimum, after ``max_iter`` steps, had passed it with scaled forces
+        below one (its cones then 4e-9 off, relative to the forces in newtons).
 
     Notes
     -----
@@ -913,6 +919,7 @@ def newton(cones, kind, pattern, x, ops, *, lam=None, max_iter=20, tol=1e-13):
         raise ValueError(f'pattern {pattern} has {m} rows for {n} variables')
     x = list(x)
     it = 0
+    small = False
     for it in range(1, max_iter + 1):
         f = cones.friction(x)
         rows, res, surf = _evaluate(cones, kind, pattern, x, f, ops)
@@ -940,11 +947,12 @@ def newton(cones, kind, pattern, x, ops, *, lam=None, max_iter=20, tol=1e-13):
         for j in range(1, n):
             step = ops.maximum(step, ops.abs(dx[j]))
             scale = ops.maximum(scale, ops.abs(x[j]))
-        if ops.every(~(step > tol * scale)) if ops.batch else not step > tol * scale:
+        small = ~(step > tol * scale) if ops.batch else not step > tol * scale
+        if ops.every(small) if ops.batch else small:
             break
     f = cones.friction(x)
     rows, res, surf = _evaluate(cones, kind, pattern, x, f, ops)
-    return x, _multipliers(rows, c, ops), it
+    return x, _multipliers(rows, c, ops), it, small
 
 
 def certify(cones, kind, pattern, x, lam, ops, *, tol=1e-9):
@@ -1345,9 +1353,10 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None, farkas=True
         pattern, x = warm
         for _ in range(3):
             try:
-                x1, lam, it = newton(cones, kind, pattern, x, ops, max_iter=8)
+                x1, lam, it, conv = newton(cones, kind, pattern, x, ops, max_iter=8)
                 its += it
                 ok, viol, neg = certify(cones, kind, pattern, x1, lam, ops)
+                ok = ok and conv
             except (ZeroDivisionError, ValueError, OverflowError):
                 break
             if ok:
@@ -1380,7 +1389,7 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None, farkas=True
             pat = _trim(decode(guess_pattern(cones, kind, prob, xk, [zk[0:3], zk[3:6], zk[6:9]],
                                              zlk, slk, ops)), n)
             N1, _, it1 = fast_sum(gf, Gf, cones.w, cones.lo, cones.hi, pat, xk,
-                                  max_iter=PROBE_NEWTON, strict=True)
+                                  max_iter=PROBE_NEWTON)
             found[:] = [N1, pat, (found[2] if found else 0) + it1]
             return N1 is not None
 
@@ -1421,9 +1430,10 @@ def solve_scalar(cones, kind, *, warm=None, polish=True, start=None, farkas=True
         if pattern_rows(pattern) not in (n, n - 1):
             break
         try:
-            x1, lam, it = newton(cones, kind, pattern, xp, ops)
+            x1, lam, it, conv = newton(cones, kind, pattern, xp, ops)
             its += it
             ok, viol, neg = certify(cones, kind, pattern, x1, lam, ops)
+            ok = ok and conv
         except (ZeroDivisionError, ValueError, OverflowError):
             break
         if ok:
@@ -2547,9 +2557,10 @@ def active_newton(cones, kind, pattern, x, tries, max_iter=20, fewest=None):
         if not lowest <= pattern_rows(pattern) <= n:
             break
         try:
-            x1, lam, it = newton(cones, kind, pattern, x, SCALAR, max_iter=max_iter)
+            x1, lam, it, conv = newton(cones, kind, pattern, x, SCALAR, max_iter=max_iter)
             its += it
             ok, viol, neg = certify(cones, kind, pattern, x1, lam, SCALAR)
+            ok = ok and conv
         except (ZeroDivisionError, ValueError, OverflowError):
             break
         if ok:
@@ -2774,8 +2785,8 @@ def polish_batch(cones, kind, codes, x, *, max_iter=20):
             idx = np.nonzero(codes == code)[0]
             sub = cones_subset(cones, idx)
             xs = [v[idx] for v in x]
-            xn, lam, it = newton(sub, kind, pattern, xs, BATCH, max_iter=max_iter)
-            good = certify(sub, kind, pattern, xn, lam, BATCH)[0]
+            xn, lam, it, conv = newton(sub, kind, pattern, xs, BATCH, max_iter=max_iter)
+            good = certify(sub, kind, pattern, xn, lam, BATCH)[0] & conv
             sel = idx[good]
             for j in range(n):
                 x[j][sel] = xn[j][good]
@@ -2933,7 +2944,7 @@ def solve_batch(cones, kind, *, warm=None, start=None, max_iter=40):
 # ------------------------------------------------------------------------------------
 # One grasp, objective 'sum': unrolled warm start (the 1 kHz path)
 # ------------------------------------------------------------------------------------
-def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9, strict=False):
+def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9, strict=True):
     """
     Warm Newton and certificate for ``min sum N``, Python floats, no lists in the loop.
 
@@ -2963,7 +2974,8 @@ def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9, strict=False):
     strict : bool
         Certify only where the steps have become small (converged to rounding), not a
         point that passes the certificate after ``max_iter`` steps still on its way there
-        (from a rough start, such as an interior point's early iterate).
+        (from a rough start, such as an interior point's early iterate; see
+        :func:`newton`'s ``converged``).
 
     Returns
     -------

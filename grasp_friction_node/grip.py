@@ -660,7 +660,7 @@ def _least_total(cones, w, rho, N, pattern=None):
         # depend on the others' squeeze pins its force twice over)
         its = 0
         for cand in [pattern] + [pattern[:j] + pattern[j + 1:] for j in range(len(pattern))]:
-            pat, x, it = _socp.active_newton(c0, _socp.SUM, cand, N, 3, max_iter=8)
+            pat, x, it = _socp.active_newton(c0, _socp.SUM, cand, N, 3)
             its += it
             # N itself is least-bad: the least total is no larger, and as bad
             if pat is not None and sum(x) <= sum(N) * (1.0 + 1e-12) and max(

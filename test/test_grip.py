@@ -976,6 +976,37 @@ def test_two_fingers_pinned_best_effort_is_certified():
         assert worst >= use.max() * (1 - 1e-12)
 
 
+def test_max_second_stage_converges_to_rounding():
+    """
+    A ``'max'`` whose least-total stage is nearly one point: certified only once converged.
+
+    The second stage (``sum`` with ``N <= t``) has almost no interior here; warm-started
+    from the first stage, Newton had not converged after its 8 steps (1e-5 from the
+    optimum) but passed the certificate, whose 1e-9 is relative to ``max(1, |N|)`` in the
+    scaled problem, where these forces are below 0.2: the cones of fingers 1 and 3 came
+    out 5.6e-9 and 7.2e-9 N off (a review's case, 2026-12-15). Converged, they hold to
+    rounding.
+    """
+    P = np.array([[-0.40868146365607494, 0.008660287534471905, 0.3416037537337866],
+                  [-0.18358337266017763, 0.880613682937888, -0.563877072825353],
+                  [-0.3574818178483227, 0.004846588138758703, 0.0937026068968824]])
+    n = np.array([[-0.7928820321817918, -0.47781750194615175, 0.3781911129008869],
+                  [0.5190786239328131, 0.596617255805833, -0.6120500243041694],
+                  [0.5371820375659107, -0.437392466805749, 0.7211957352190307]])
+    load = np.array([-0.4594556726904811, -0.5954954228975083, 0.2638785565383306,
+                     -0.04229923397535552, 0.47721958283095867, 0.37196990099829835])
+    r = min_normal_forces(Grasp(P, n), load, 0.5, objective='max')
+    assert r.status == 'optimal'
+    N = r.normal_forces
+    slack = 0.5 * N - np.linalg.norm(r.friction_wrenches[:, :3], axis=1)
+    assert slack.min() >= -1e-13 * N.max()
+    # the least largest force is finger 2's, and the least total below it agrees with
+    # the first stage's point (the set is nearly that point)
+    assert N.argmax() == 1
+    first = min_normal_forces(Grasp(P, n), load, 0.5, objective='sum', max_force=N.max())
+    assert first.normal_forces.sum() == pytest.approx(N.sum(), rel=1e-9)
+
+
 def test_face_of_least_bad_forces_least_total():
     """
     On a face of least-bad forces, the least total is found on the ratio's active set.
@@ -985,9 +1016,12 @@ def test_face_of_least_bad_forces_least_total():
     a line of forces (a face of minimisers). The answer is that face's least-total point:
     the worst ratio exactly the least, and the same forces as the least-total stage by
     the walk / interior point with its cones widened by ``BEST_EFFORT_SLACK`` (which
-    trades about the square root of the slack in total for it).
+    trades about the square root of the slack in total for it). (Until session 9 Newton
+    on the face's 'sum' pattern certified a point here after its 8 steps, 3e-6 from where
+    it converges, which does not pass; the widened problem, which has the last word,
+    gives the same forces to the last bit either way.)
     """
-    from grasp_friction_node import _socp, grip
+    from grasp_friction_node import grip
     from grasp_friction_node.scenario import generate
     sc = generate(duration=1.5, rate=1000.0, contacts_rate=100.0, tilt_deg=50.0,
                   shake_accel=8.0)
@@ -997,21 +1031,13 @@ def test_face_of_least_bad_forces_least_total():
     assert r.status == 'infeasible'
     assert r.normal_forces[1] == pytest.approx(100.0, rel=1e-12)
     real = grip._least_total
-    real_newton = _socp.active_newton
-    found = []
     try:
-        # the face path itself settles it: Newton on 'sum' certifies a pattern
-        _socp.active_newton = lambda c, kind, *a, **k: found.append(
-            (kind, real_newton(c, kind, *a, **k))) or found[-1][1]
         again = g.min_normal_forces(load, 0.5, max_force=100.0)
-        _socp.active_newton = real_newton
-        assert any(kind == _socp.SUM and out[0] is not None for kind, out in found)
         np.testing.assert_array_equal(again.normal_forces, r.normal_forces)
         grip._least_total = lambda c, w, rho, N, pattern=None: real(c, w, rho, N)
         ref = g.min_normal_forces(load, 0.5, max_force=100.0)
     finally:
         grip._least_total = real
-        _socp.active_newton = real_newton
     rho = ref.friction_use.max()
     assert r.friction_use.max() <= rho * (1 + 1e-12)
     np.testing.assert_allclose(r.normal_forces, ref.normal_forces, rtol=1e-5)
