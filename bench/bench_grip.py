@@ -12,8 +12,8 @@ Rows (all in the same run, so the ratios are comparable):
   prediction exact.)
 - both again with ``required_mu`` read (it is solved on first access);
 - best efforts, cold and warm: loads that the grasp cannot hold within a 20 N limit;
-- Clarabel called directly on the reduced problem (3 variables, 3 cones; set-up + solve,
-  the matrices built straight in CSC form);
+- Clarabel called directly on the reduced problem (3 variables, 3 cones; set-up + solve;
+  its matrix, which depends on the grasp only, built once per grasp in CSC form);
 - Clarabel with one solver per grasp, each load passed by ``update(b=...)`` (the structure
   reused, the iterates not: a cold solve, and the strongest way to call it on many loads);
 - CVXPY + Clarabel on the full formulation (9 unknowns, parametrised, canonicalised once);
@@ -135,11 +135,13 @@ def bench_clarabel(grasps, loads, mu):
     """
     Median [µs] of Clarabel on the reduced problem: a new solver per load, and one per grasp.
 
-    ``s = b - A x`` in three 3-D cones ``(mu N_i, g_i + G_i N)``. ``A`` (per grasp) is built
-    straight in CSC form and ``b = M load`` (``M`` per grasp) inside the timing, as a user
-    would; ``P = 0`` is built once. The second figure keeps one solver per grasp and
-    passes each load by ``update(b=...)`` (Clarabel reuses the problem's structure; its
-    iterates start afresh, so this is a cold solve too).
+    ``s = b - A x`` in three 3-D cones ``(mu N_i, g_i + G_i N)``. ``A`` depends on the grasp
+    only: built once per grasp in CSC form; ``b = M load`` (``M`` per grasp) is computed
+    inside the timing, as a user would; ``P = 0`` is built once. The first figure makes a
+    new solver per load; the second keeps one per grasp and passes each load by
+    ``update(b=...)`` (Clarabel reuses the problem's structure; its iterates start afresh,
+    so this is a cold solve too). Default settings (tolerances 1e-8); the third figure is
+    the largest relative difference of its forces from ours.
     """
     import clarabel
     from scipy import sparse
@@ -150,37 +152,39 @@ def bench_clarabel(grasps, loads, mu):
     cones = [clarabel.SecondOrderConeT(3)] * 3
     rows, ptr = np.tile(np.arange(9), 3), np.arange(0, 28, 9)
     slots = [1, 2, 4, 5, 7, 8]
-    fresh, kept = [], []
+    fresh, kept, diff = [], [], 0.0
     for g, ld in zip(grasps, loads):
         _, GG = g.friction_affine(ld)
         A = np.zeros((9, 3))
         for i in range(3):
             A[3 * i, i] = -mu
             A[3 * i + 1:3 * i + 3] = -GG[i]
-        data = A.T.ravel()                          # column-major: CSC of a dense block
+        A = sparse.csc_matrix((A.T.ravel(), rows, ptr), (9, 3))   # CSC of a dense block
         # the load's friction is linear in the load: b = M load
         M = np.stack([g.friction_affine(e)[0].ravel() for e in np.eye(6)], axis=1)
         b = np.zeros(9)
         b[slots] = M @ ld
-        solver = clarabel.DefaultSolver(P, q, sparse.csc_matrix((data, rows, ptr), (9, 3)), b,
-                                        cones, settings)
+        solver = clarabel.DefaultSolver(P, q, A, b, cones, settings)
         solver.solve()
         for r in range(5):
             load = ld * (1 + 0.01 * r)
             t = time.perf_counter()
             b = np.zeros(9)
             b[slots] = M @ load
-            s = clarabel.DefaultSolver(P, q, sparse.csc_matrix((data, rows, ptr), (9, 3)), b,
-                                       cones, settings)
-            s.solve()
+            x1 = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve().x
             fresh.append(time.perf_counter() - t)
             t = time.perf_counter()
             b = np.zeros(9)
             b[slots] = M @ load
             solver.update(b=b)
-            solver.solve()
+            x2 = solver.solve().x
             kept.append(time.perf_counter() - t)
-    return median_us(fresh), median_us(kept)
+            ours = g.min_normal_forces(load, mu)
+            if ours.status == 'optimal':
+                top = ours.normal_forces.max()
+                diff = max(diff, np.abs(np.array(x1) - ours.normal_forces).max() / top,
+                           np.abs(np.array(x2) - ours.normal_forces).max() / top)
+    return median_us(fresh), median_us(kept), diff
 
 
 def bench_cvxpy(grasps, loads, mu):
@@ -277,12 +281,15 @@ def main(argv=None):
              'best effort (infeasible), warm', 'Clarabel direct, reduced problem',
              'Clarabel, solver per grasp, update(b)', 'CVXPY + Clarabel, full problem']
     rounds = {name: [] for name in names}
+    clar_diff = math.nan
     for _ in range(args.rounds):
         out = list(bench_single(grasps, loads, drifts, args.mu, args.repeat))
         out += bench_single(grasps, loads, drifts, args.mu, args.repeat, read_required=True)
         out += bench_best_effort(grasps, bad, bad_drifts, args.mu, 20.0, args.repeat // 4)
         try:
-            out += [*bench_clarabel(grasps, loads, args.mu), bench_cvxpy(grasps, loads, args.mu)]
+            *clar, diff = bench_clarabel(grasps, loads, args.mu)
+            clar_diff = diff if not clar_diff >= diff else clar_diff
+            out += [*clar, bench_cvxpy(grasps, loads, args.mu)]
         except ImportError as exc:          # the test extras are not installed
             out += [(math.nan, math.nan)] * 3
             print(f'(reference rows skipped: {exc})')
@@ -310,7 +317,8 @@ def main(argv=None):
     print(f'speed-up of cold over Clarabel direct: {clar / cold:.1f}x (per round '
           f'{min(per_round):.1f}-{max(per_round):.1f}x), over CVXPY full: {cvx / cold:.0f}x; '
           f'over Clarabel with its solver kept per grasp: cold {kept / cold:.1f}x, '
-          f'warm {kept / best["one grasp, warm"]:.1f}x')
+          f'warm {kept / best["one grasp, warm"]:.1f}x (Clarabel at its default tolerances: '
+          f'forces up to {clar_diff:.1e} of the largest from ours)')
     if args.batch:
         out = bench_batch(args.batch, args.mu, rng)
         t_grasp, t_basis, t_solve, t_req, feas, (nf, t_feas), (ni, t_inf) = out
