@@ -223,6 +223,14 @@ def _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start
     if (lo > hi).any():
         raise GraspError(f'`min_force` must not exceed `max_force`, got '
                          f'{float(lo[lo > hi].ravel()[0])!r} > {float(hi[lo > hi].ravel()[0])!r}.')
+    if objective == 'equal':
+        # one actuator: its force must lie within every finger's limits
+        L, U = lo.max(axis=-1), hi.min(axis=-1)
+        if (L > U).any():
+            raise GraspError("objective 'equal' needs one force within every finger's "
+                             'limits: the largest `min_force` must not exceed the least '
+                             f'`max_force`, got {float(L[L > U].ravel()[0])!r} > '
+                             f'{float(U[L > U].ravel()[0])!r}.')
     if warm_start is not None and not isinstance(warm_start, _Warm):
         raise GraspError('`warm_start` must be None or the `warm_start` of a previous '
                          f'GripResult, got {type(warm_start).__name__}.')
@@ -276,6 +284,8 @@ def _check_single(grasp, load, mu, safety_factor, min_force, max_force, objectiv
             m, lo, hi = mu3[i], lo3[i], hi3[i]
             good = good and (0.0 < m < math.inf and 0.0 <= lo < math.inf and lo <= hi
                              and hi > 0.0)
+        if objective == 'equal' and good:
+            good = max(lo3) <= min(hi3)
         if not good:
             _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start)
     else:
@@ -612,8 +622,12 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
     token = _Warm((), objective, main_w, ratio_w, alt)
     if required is None:
         required = _required_single((gs, Gf, k, los, his), objective, F0, token)
-    return _finish_single(grasp, prep, gf, Gf, [v * F0 for v in N], mu, status, best,
-                          required, its, objective, token)
+    N = [v * F0 for v in N]
+    if best:
+        # within the limits exactly (the iteration's point is inside to ~1e-11 of it)
+        N = [min(max(v, a), b) for v, a, b in zip(N, lo, hi)]
+    return _finish_single(grasp, prep, gf, Gf, N, mu, status, best, required, its,
+                          objective, token)
 
 
 def _scaled_answer(grasp, prep, gf, Gf, data, mu, F0, objective, pattern, N, f, its, ratio):

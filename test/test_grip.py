@@ -775,6 +775,11 @@ def test_feasibility_tolerance_is_small():
     ({'max_force': np.array([5.0, 0.0, 5.0])}, '`max_force` must be > 0'),
     ({'min_force': np.array([0.0, 3.0, 0.0]), 'max_force': np.array([5.0, 2.0, 5.0])},
      r'`min_force` must not exceed `max_force`, got 3.0 > 2.0'),
+    # one actuator: no common force within the limits (it had been 'optimal' above one)
+    ({'min_force': np.array([0.0, 0.0, 2.7]), 'max_force': np.array([30.0, 1.7, 30.0]),
+      'objective': 'equal'}, r"objective 'equal' needs one force .* got 2.7 > 1.7"),
+    ({'min_force': [0.0, 0.0, 2.7], 'max_force': [30.0, 1.7, 30.0], 'objective': 'equal'},
+     r"objective 'equal' needs one force"),
     ({'mu': np.array([0.5, 0.5, 0.5]), 'objective': 'least'}, '`objective`'),
     ({'mu': np.array([0.5, 0.5, 0.5]), 'safety_factor': 0.5}, '`safety_factor`'),
     ({'objective': 'least'}, '`objective`'),
@@ -786,6 +791,20 @@ def test_bad_arguments(kwargs, match):
     args.update(kwargs)
     with pytest.raises(GraspError, match=match):
         min_normal_forces(cylinder(), WEIGHT, **args)
+
+
+def test_equal_needs_a_common_force_within_the_limits():
+    """A batch raises for such a member, as for ``min_force > max_force``; 'sum' solves it."""
+    g = Grasp(np.stack([cylinder().points] * 2), np.stack([cylinder().normals] * 2))
+    lo = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 8.0]])
+    hi = np.array([[30.0, 30.0, 30.0], [30.0, 7.0, 30.0]])
+    with pytest.raises(GraspError, match=r"objective 'equal' needs one force .* 8.0 > 7.0"):
+        min_normal_forces(g, WEIGHT, 0.5, min_force=lo, max_force=hi, objective='equal')
+    r = min_normal_forces(g, WEIGHT, 0.5, min_force=lo, max_force=hi)
+    assert (r.status == 'optimal').all()
+    assert (r.normal_forces >= lo - 1e-12).all() and (r.normal_forces <= hi + 1e-12).all()
+    r1 = min_normal_forces(cylinder(), WEIGHT, 0.5, min_force=lo[1], max_force=hi[1])
+    np.testing.assert_allclose(r.normal_forces[1], r1.normal_forces, rtol=1e-9)
 
 
 @pytest.mark.parametrize('load', [[0, 0, -10], [0, 0, math.nan, 0, 0, 0], 'heavy'])
