@@ -597,6 +597,14 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
                 its += it2
                 if x2 is not None:
                     N = x2[:3]
+        elif (rho < 1.0 - FEASIBILITY_TOLERANCE and objective != 'equal'
+              and (x2 := _main_as_batch(cones, objective)) is not None):
+            # feasible: the ratios fall below one far out along the squeeze, where the
+            # least-bad point lies, but the one-grasp interior points stopped (a finger
+            # near its apex, the duals grown to ~1e2: a determinant cancelled to zero).
+            # The batch's interior point, a batch of one, solves those
+            N, it2 = x2
+            its += it2
         else:
             status, best = INFEASIBLE, True
             # best effort: weights mu_i (physical friction); the same minimiser, and
@@ -814,6 +822,19 @@ def _ratio_warm(ratio_w, sc, k):
         return None
     pat_r, xr = ratio_w
     return (pat_r, [xr[0] * sc, xr[1] * sc, xr[2] * sc, xr[3] / k[0]])
+
+
+def _main_as_batch(cones, objective):
+    """Solve one grasp's main problem (float cones) as a batch of one: ``(N, its)`` or None."""
+    def one(c):
+        return [one(v) for v in c] if isinstance(c, list) else np.array([c], dtype=float)
+    cb = _socp.Cones(one(cones.g), one(cones.G), one(list(cones.w)), one(list(cones.lo)),
+                     one(list(cones.hi)))
+    with np.errstate(all='ignore'):
+        x, solved, _, its, loose = _batch_main(cb, objective, None)
+    if not (solved[0] and not loose[0]):
+        return None
+    return [float(x[0][0]), float(x[1][0]), float(x[2][0])], int(np.sum(its))
 
 
 def _cones_of(g, G, k, lo, hi):

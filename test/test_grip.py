@@ -995,6 +995,33 @@ def test_two_fingers_pinned_best_effort_is_certified():
         assert worst >= use.max() * (1 - 1e-12)
 
 
+def test_feasible_far_out_along_the_squeeze():
+    """
+    A load held only by forces ~20x its friction scale, one finger near its apex.
+
+    Both one-grasp interior points stopped there (a dual cone's determinant cancelled to
+    zero as the duals grew), and the min-max ratio's infimum, 0.974, lies at an unbounded
+    squeeze: the load was reported infeasible with NaN forces (an audit's case,
+    2026-12-15). Below one, the ratio proves it holdable; the batch's interior point,
+    run on it as a batch of one, solves it, as a batch does (Clarabel: 3 105.397 N).
+    """
+    P = np.array([[0.010218705096784981, 0.010900771883264684, -0.012434659026995861],
+                  [-0.014342039670019537, -0.004003111503776342, 0.00337997874635224],
+                  [-0.04588098722976241, -0.0059965862983627815, 0.018020144659175993]])
+    n = np.array([[-2.519624599085843, -0.6517339140195506, 0.6509137641094558],
+                  [0.8567259891693544, 0.22160340169967968, -0.22132453327489604],
+                  [0.5888594308645331, 0.5246400380333027, 0.9374320427900211]])
+    load = np.array([8.410381918711218, -3.683701749272769, 0.17472569639966679,
+                     0.011983302430997692, -0.008615608750814215, 0.3468474793868668])
+    mu, s = 0.5605872536958152, 1.390357882554965
+    r = min_normal_forces(Grasp(P, n), load, mu, safety_factor=s)
+    rb = min_normal_forces(Grasp(P[None], n[None]), load[None], mu, safety_factor=s)
+    assert r.status == rb.status[0] == 'optimal'
+    np.testing.assert_allclose(r.normal_forces, rb.normal_forces[0], rtol=1e-9)
+    assert r.normal_forces.sum() == pytest.approx(3105.397, rel=1e-6)
+    check_solution(Grasp(P, n), load, r, mu, s, 0.0, math.inf, tol=1e-9)
+
+
 def test_max_second_stage_converges_to_rounding():
     """
     A ``'max'`` whose least-total stage is nearly one point: certified only once converged.
