@@ -1102,6 +1102,11 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                     wm = (wc[work], [wx[:, j] * sc for j in range(wx.shape[1])])
                 x, solved, cw, it, loose = _batch_main(cones, objective, wm)
                 one_by_one[work[loose]] = True
+                if objective == 'sum':
+                    # solved without a certified active set (the cones hold at the interior
+                    # point's answer, a finger near its apex): 3.5e-8 off where one grasp's
+                    # paths are exact (an audit's case); ~5 of 100 000 members
+                    one_by_one[work[solved & (cw < 0)]] = True
                 its[work] += it
                 Nw = np.stack(x[:3], axis=-1)
                 codes[work] = cw

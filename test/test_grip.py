@@ -1022,6 +1022,47 @@ def test_feasible_far_out_along_the_squeeze():
     check_solution(Grasp(P, n), load, r, mu, s, 0.0, math.inf, tol=1e-9)
 
 
+def test_batch_member_solved_without_a_certificate_is_exact():
+    """
+    A batch member the interior point solves but no active set certifies goes one by one.
+
+    Member 1 (finger 1 near its apex) was accepted from the batched interior point because
+    its cones held to the tolerance: 2.9e-9 N slack, 3.5e-8 relative off the forces that
+    one grasp finds (an audit's case, 2026-12-15; it needed member 0 beside it).
+    """
+    P = np.array([[[0.02581433790249512, -0.006879452898214264, -0.2750994132698304],
+                   [0.04703191605270906, -0.23175982391109154, 0.09917941306326863],
+                   [0.07819563223299338, 0.10711302310915581, 0.10680870030935104]],
+                  [[-0.14078280232708937, -0.12315711840918059, 0.05244232740056879],
+                   [0.05000414965101511, 0.11309841929852474, 0.04633544189650073],
+                   [-0.03756191213623012, 0.2770919605375862, 0.24351430340188818]]])
+    n = np.array([[[0.6624026057298917, -0.264854130224801, 0.7007674918438452],
+                   [-0.6003957648039482, 0.5764023847605179, -0.5543331276839497],
+                   [-0.25374172539386824, -0.6693814448791173, -0.6982432370210885]],
+                  [[0.2044971285702918, 0.9369601461106409, 0.28334891742661034],
+                   [-0.2044971285702918, -0.9369601461106409, -0.28334891742661034],
+                   [-0.04129252677305452, -0.9974284073842317, -0.058579001149317]]])
+    load = np.array([[-0.3770927135023928, 0.9486652125899944, 0.10299299470999831,
+                      0.09745719582832708, 0.3212747365727429, 0.1057836374015812],
+                     [0.2791396227508819, 2.4635705146598297, 0.21009165523272227,
+                      -0.19033183649474955, 0.03263873869483473, 0.020917481234832662]])
+    mu = np.array([[1.558125155687813] * 3, [7.1528680289301025] * 3])
+    lo = np.array([[0.6265772660988833] * 3, [0.0] * 3])
+    hi = np.array([[19.845571353159766, 33.78660933352264, 29.919141885760993],
+                   [math.inf] * 3])
+    s = 2.1320651324407063
+    rb = min_normal_forces(Grasp(P, n), load, mu, safety_factor=s, min_force=lo,
+                           max_force=hi)
+    for j in range(2):
+        r1 = min_normal_forces(Grasp(P[j], n[j]), load[j], mu[j], safety_factor=s,
+                               min_force=lo[j], max_force=hi[j])
+        assert rb.status[j] == r1.status == 'optimal'
+        np.testing.assert_allclose(rb.normal_forces[j], r1.normal_forces, rtol=1e-12,
+                                   atol=1e-12 * r1.normal_forces.max())
+        check_solution(Grasp(P[j], n[j]), load[j], rb, mu[j], s, lo[j], hi[j], tol=1e-12,
+                       member=j)
+
+
 def test_max_second_stage_converges_to_rounding():
     """
     A ``'max'`` whose least-total stage is nearly one point: certified only once converged.
