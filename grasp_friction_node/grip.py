@@ -102,9 +102,9 @@ class GripResult:
         gives ``'unsolved'``.
     slip_margin : ndarray, shape (..., 3)
         ``1 - |F_i| / (mu_i N_i)``: fraction of finger ``i``'s friction left unused
-        (0: about to slip; negative: slipping).
+        (0: about to slip; negative: slipping; NaN where the forces are NaN).
     friction_use : ndarray, shape (..., 3)
-        ``|F_i| / (mu_i N_i)`` (0 for an idle finger).
+        ``|F_i| / (mu_i N_i)`` (0 for an idle finger, NaN where the forces are NaN).
     required_mu : float or ndarray, shape (...)
         Smallest common friction coefficient that holds the load within the force limits
         (safety factor 1; 0 if any ``mu > 0`` does with enough squeeze).
@@ -984,8 +984,11 @@ def _finish_single(grasp, prep, g, G, N, mu, status, best, required, its, object
         use = [0.0 if fa <= idle and ca <= idle else fa / ca,
                0.0 if fb <= idle and cb <= idle else fb / cb,
                0.0 if fc <= idle and cc <= idle else fc / cc]
-    else:
+    elif n0 == n0 and n1 == n1 and n2 == n2:
         use = _use_floats((fa, fb, fc), (ca, cb, cc))
+    else:
+        # no finite command (a best effort at an unbounded squeeze): no margins either
+        use = [math.nan] * 3
     # one array for all the numbers, packed into its buffer; the fields are views of it
     a = np.empty(27)
     _PACK27(a, 0, n0, n1, n2,
@@ -1212,6 +1215,8 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
     bad = status == INVALID
     W[bad] = np.nan
     use[bad] = np.nan
+    # no finite command (a best effort at an unbounded squeeze): no margins either
+    use[np.isnan(N).any(axis=-1)] = np.nan
     warm_out = _Warm(shape, objective, (codes, xwarm), None)
     return GripResult(normal_forces=N.reshape(shape + (3,)),
                       friction_wrenches=W.reshape(shape + (3, 6)),

@@ -793,6 +793,18 @@ def test_bad_arguments(kwargs, match):
         min_normal_forces(cylinder(), WEIGHT, **args)
 
 
+@pytest.mark.parametrize('batch', [False, True])
+def test_no_finite_best_effort_has_no_margins(batch):
+    """Forces NaN (the least-bad ratio only at an unbounded squeeze): margins NaN, not 1."""
+    g = antipodal_plus_one()
+    if batch:
+        g = Grasp(g.points[None], g.normals[None])
+    r = min_normal_forces(g, WEIGHT, 0.5, objective='equal')
+    assert np.all(r.status == 'infeasible') and np.all(r.best_effort)
+    assert np.isnan(r.normal_forces).all()
+    assert np.isnan(r.friction_use).all() and np.isnan(r.slip_margin).all()
+
+
 def test_equal_needs_a_common_force_within_the_limits():
     """A batch raises for such a member, as for ``min_force > max_force``; 'sum' solves it."""
     g = Grasp(np.stack([cylinder().points] * 2), np.stack([cylinder().normals] * 2))
