@@ -487,42 +487,31 @@ def certify(g, G, k, lo, hi, S, n, tol=1e-9, c=(1.0, 1.0, 1.0)):
     sqrt = math.sqrt
     cx, cy, cz = c
     n0, n1, n2 = n
-    scale = max(1.0, abs(n0), abs(n1), abs(n2))
-    ptol = tol * scale
-    # (comparisons written so that NaN fails them)
-    if not (lo[0] - n0 <= ptol and lo[1] - n1 <= ptol and lo[2] - n2 <= ptol
-            and n0 - hi[0] <= ptol and n1 - hi[1] <= ptol and n2 - hi[2] <= ptol):
-        return None
+    apex = 1e-7 * max(1.0, abs(n0), abs(n1), abs(n2))
     (A0, A1, A2, A3, A4, A5, B0, B1, B2, B3, B4, B5, C0, C1, C2, C3, C4, C5) = G
     f = friction6(g, G, n0, n1, n2)
     f0, f1, f2, f3, f4, f5 = f
-    ra = sqrt(f0 * f0 + f1 * f1)
-    rb = sqrt(f2 * f2 + f3 * f3)
-    rc = sqrt(f4 * f4 + f5 * f5)
-    va, vb, vc = ra - k[0] * n0, rb - k[1] * n1, rc - k[2] * n2
-    apex = 1e-7 * scale
+    # the rows of the active faces at n (the faces' and limits' checks are settle's; the
+    # rows need only that a face is off its apex, which settle checks again)
     rows = []
     if 0 in S:
-        if not (-ptol <= va <= ptol and ra > apex):
+        ra = sqrt(f0 * f0 + f1 * f1)
+        if not ra > apex:
             return None
         u0, u1 = f0 / ra, f1 / ra
         rows.append((A0 * u0 + A3 * u1 - k[0], A1 * u0 + A4 * u1, A2 * u0 + A5 * u1))
-    elif not va <= ptol:
-        return None
     if 1 in S:
-        if not (-ptol <= vb <= ptol and rb > apex):
+        rb = sqrt(f2 * f2 + f3 * f3)
+        if not rb > apex:
             return None
         u0, u1 = f2 / rb, f3 / rb
         rows.append((B0 * u0 + B3 * u1, B1 * u0 + B4 * u1 - k[1], B2 * u0 + B5 * u1))
-    elif not vb <= ptol:
-        return None
     if 2 in S:
-        if not (-ptol <= vc <= ptol and rc > apex):
+        rc = sqrt(f4 * f4 + f5 * f5)
+        if not rc > apex:
             return None
         u0, u1 = f4 / rc, f5 / rc
         rows.append((C0 * u0 + C3 * u1, C1 * u0 + C4 * u1, C2 * u0 + C5 * u1 - k[2]))
-    elif not vc <= ptol:
-        return None
     if len(rows) == 3:
         lam = vertex_multipliers(rows, c)
         if lam is None:
@@ -543,10 +532,8 @@ def certify(g, G, k, lo, hi, S, n, tol=1e-9, c=(1.0, 1.0, 1.0)):
                 and abs(cz + a2 * la + b2 * lb) <= tol):
             return None
         lam = (la, lb)
-    for v in lam:
-        if not v >= -tol:
-            return None
-    return [n0, n1, n2], f
+    N = settle(k, lo, hi, S, n, f, lam, tol)
+    return None if N is None else (N, f)
 
 
 def vertex(g, G, k, lo, hi, n, unit=1.0, max_iter=8, tol=1e-9, cap=None, walking=False,
