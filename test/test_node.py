@@ -168,16 +168,35 @@ class Client:
         assert ok, 'the node under test was not discovered'
         self.spin_for(0.3)   # reliable endpoints: let the handshake finish
 
-    def answer(self, contacts=None, wrench=None, timeout=TIMEOUT):
-        """Publish, wait for one more normal_forces and friction wrenches; return them."""
+    def answer(self, contacts=None, wrench=None, timeout=TIMEOUT, resend=None):
+        """
+        Publish, wait for one more normal_forces and friction wrenches; return them.
+
+        ``resend``: messages to publish again (with the same stamps) every 2 s until the
+        answer comes: the first pair after discovery can be lost on a loaded machine (the
+        reliable handshake not finished), and a node that never saw its contacts waits.
+        """
         n, k = len(self.forces), [len(f) for f in self.friction]
         if contacts is not None:
             self.pub_contacts.publish(contacts)
         if wrench is not None:
             self.pub_wrench.publish(wrench)
-        ok = self.spin_until(lambda: len(self.forces) > n
-                             and all(len(f) > j for f, j in zip(self.friction, k)), timeout)
+
+        def got():
+            return len(self.forces) > n and all(len(f) > j for f, j in zip(self.friction, k))
+        end = time.monotonic() + timeout
+        ok = False
+        while not ok and time.monotonic() < end:
+            ok = self.spin_until(got, min(2.0, max(0.0, end - time.monotonic()))
+                                 if resend else timeout)
+            if not ok and resend:
+                for pub, msg in resend:
+                    pub.publish(msg)
+            if not resend:
+                break
         assert ok, 'no answer'
+        if resend:
+            self.spin_for(0.5)     # the answers to a resend that crossed the first one
         return (np.array(self.forces[-1].data), np.stack(
             [wrench_array(f[-1]) for f in self.friction]), self.friction[0][-1].header)
 
@@ -541,8 +560,10 @@ def test_installed_executable_with_params_file(context, namespace, node_process)
         client.wait_for_graph()
         assert proc.poll() is None
         # Example 2, then a generic grasp under random loads
-        client.pub_contacts.publish(pose_array(P2, N2, 7_000_000_000))
-        forces, friction, header = client.answer(wrench=wrench_msg(X2, 7_000_000_500))
+        contacts, wrench = pose_array(P2, N2, 7_000_000_000), wrench_msg(X2, 7_000_000_500)
+        client.pub_contacts.publish(contacts)
+        forces, friction, header = client.answer(
+            wrench=wrench, resend=[(client.pub_contacts, contacts), (client.pub_wrench, wrench)])
         assert_answer(forces, friction, expected(P2, N2, X2, s))
         assert (header.stamp.sec, header.stamp.nanosec, header.frame_id) == (7, 500, 'object')
         assert [d.label for d in client.forces[-1].layout.dim] == [','.join(s.joint_names)]
@@ -580,7 +601,10 @@ def test_installed_executable_with_params_file(context, namespace, node_process)
         forces, friction, _ = client.answer(wrench=wrench_msg(load, 7_000_005_000))
         assert_answer(forces, friction, expected(PG, NG, load, s.with_changes(
             {'friction_coefficient': [0.9]})))
-        status = client.last_status(lambda st: values(st)['answered'] == '9')
+        # (the node's count of answers is what this client received: 9, or more where the
+        # first pair was sent again)
+        status = client.last_status(
+            lambda st: values(st)['answered'] == str(len(client.forces)))
         assert status.level == DiagnosticStatus.OK
         assert proc.poll() is None
     finally:
