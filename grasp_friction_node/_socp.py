@@ -2326,11 +2326,7 @@ def zero_certificate(cones, y, rho, pattern=None):
     """
     if any(math.isfinite(v) for v in cones.hi):
         return None
-    cb = Cones([[np.array([v]) for v in gi] for gi in cones.g],
-               [[[np.array([v]) for v in r] for r in Gi] for Gi in cones.G],
-               [np.array([v]) for v in cones.w], [np.array([v]) for v in cones.lo],
-               [np.array([v]) for v in cones.hi])
-    g, G, w, lo, hi = _ratio_newton.stack(cb)
+    g, G, w, lo, hi = _ratio_newton.stack(batch_of_one(cones))
     Yz, rz, Sz, Lz, zero_data = _zero_start(G, w, np.array([y], dtype=float))
     if pattern is not None:
         Sp = np.zeros((1, 3), bool)
@@ -2417,6 +2413,13 @@ def _plausible(cones, x, x0):
 
 #: At most this many members left in a batched ratio iteration go on one by one.
 SCALAR_TAIL = 32
+
+
+def batch_of_one(cones):
+    """Return float :class:`Cones` as a batch of one member (arrays of shape ``(1,)``)."""
+    def one(c):
+        return [one(v) for v in c] if isinstance(c, (list, tuple)) else np.array([float(c)])
+    return Cones(one(cones.g), one(cones.G), one(cones.w), one(cones.lo), one(cones.hi))
 
 
 def cones_member(cones, j):
@@ -2944,7 +2947,7 @@ def solve_batch(cones, kind, *, warm=None, start=None, max_iter=40):
 # ------------------------------------------------------------------------------------
 # One grasp, objective 'sum': unrolled warm start (the 1 kHz path)
 # ------------------------------------------------------------------------------------
-def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9, strict=True):
+def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9):
     """
     Warm Newton and certificate for ``min sum N``, Python floats, no lists in the loop.
 
@@ -2971,11 +2974,6 @@ def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9, strict=True):
         Newton iteration limit.
     tol : float
         Relative tolerance of the certificate.
-    strict : bool
-        Certify only where the steps have become small (converged to rounding), not a
-        point that passes the certificate after ``max_iter`` steps still on its way there
-        (from a rough start, such as an interior point's early iterate; see
-        :func:`newton`'s ``converged``).
 
     Returns
     -------
@@ -3022,8 +3020,10 @@ def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9, strict=True):
             if max(abs(d0), abs(d1), abs(d2)) <= 1e-9 * max(1.0, abs(n0), abs(n1), abs(n2)):
                 break
         else:
-            if strict:
-                return None, None, it
+            # not converged: a point still on its way can pass the certificate (from a
+            # rough start, such as an interior point's early iterate; see newton's
+            # ``converged``)
+            return None, None, it
         # certificate at the final point
         rows, res, hs = _fast_rows(g, G, k, lo, hi, pattern, n0, n1, n2)
         scale = max(1.0, abs(n0), abs(n1), abs(n2))

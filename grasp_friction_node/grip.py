@@ -826,12 +826,8 @@ def _ratio_warm(ratio_w, sc, k):
 
 def _main_as_batch(cones, objective):
     """Solve one grasp's main problem (float cones) as a batch of one: ``(N, its)`` or None."""
-    def one(c):
-        return [one(v) for v in c] if isinstance(c, list) else np.array([c], dtype=float)
-    cb = _socp.Cones(one(cones.g), one(cones.G), one(list(cones.w)), one(list(cones.lo)),
-                     one(list(cones.hi)))
     with np.errstate(all='ignore'):
-        x, solved, _, its, loose = _batch_main(cb, objective, None)
+        x, solved, _, its, loose = _batch_main(_socp.batch_of_one(cones), objective, None)
     if not (solved[0] and not loose[0]):
         return None
     return [float(x[0][0]), float(x[1][0]), float(x[2][0])], int(np.sum(its))
