@@ -28,6 +28,7 @@ import faulthandler
 import gc
 import inspect
 from pathlib import Path
+import signal
 import sys
 import threading
 import time
@@ -48,13 +49,17 @@ import rclpy
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from rclpy.signals import install_signal_handlers, SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
+
+RCLError = rclpy_implementation.RCLError
 
 NODE_NAME = 'grasp_friction_node'
 #: Seconds between two log lines about the same kind of problem.
@@ -148,15 +153,23 @@ def spin(executor, context=None):
     Raises
     ------
     KeyboardInterrupt, rclpy.executors.ExternalShutdownException
-        As the executor's own ``spin()`` does, on SIGINT / SIGTERM.
+        As the executor's own ``spin()`` does, on SIGINT / SIGTERM. An
+        ``RCLError`` raised because the context was shut down meanwhile is a
+        return, not an error.
 
     """
-    if isinstance(executor, SingleThreadedExecutor):
-        executor.spin()
-        return
     context = rclpy.get_default_context() if context is None else context
-    while context.ok():
-        executor.spin_once(timeout_sec=SPIN_TIMEOUT)
+    try:
+        if isinstance(executor, SingleThreadedExecutor):
+            executor.spin()
+            return
+        while context.ok():
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT)
+    except RCLError:
+        # rclpy's signal handler shuts the context down from its own thread: between the
+        # executor's ok() and its next wait set that is "the given context is not valid"
+        if context.ok():
+            raise
 
 
 class _WithInfo:
@@ -550,14 +563,27 @@ def parse_options(args=None):
     return parser.parse_args(argv[1:])
 
 
+#: Stop signals. During start-up they are only noted (rclpy's handler would shut the
+#: context down under the node's constructors: an RCLError); rclpy's are installed to spin.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
 def main(args=None):
-    """Run the node until shutdown (Ctrl-C / SIGTERM); return the exit code."""
+    """
+    Run the node until shutdown (Ctrl-C / SIGTERM); return the exit code.
+
+    A SIGINT / SIGTERM during start-up is noted, and the node stops cleanly (exit
+    code 0) once it is made, without spinning.
+    """
+    stops = []
+    for signum in STOP_SIGNALS:
+        signal.signal(signum, lambda signum, frame: stops.append(signum))
     options = parse_options(args)
     # a crash in the middleware (C++) prints the Python stack it happened under
     faulthandler.enable()
-    rclpy.init(args=args)
     node = executor = None
     try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = GraspFrictionNode()
         executor = make_executor(options.executor)
         executor.add_node(node)
@@ -565,6 +591,10 @@ def main(args=None):
         # the start-up objects (modules, messages, the solver's tables) are permanent:
         # keep the collector from rescanning them, a pause of ~1 ms at 1 kHz
         gc.freeze()
+        # rclpy's handlers shut the context down (a stop in spin); they chain to the above
+        install_signal_handlers(SignalHandlerOptions.ALL)
+        if stops:
+            return 0
         spin(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -25,7 +25,7 @@ from grasp_friction_node.messages import point_cloud2_data, wrench_stamped_from_
 from grasp_friction_node.messages import point_cloud2_fields, slip_colour
 from grasp_friction_node.node import _WithInfo, _wrench_from_raw, EXECUTORS, GraspFrictionNode
 from grasp_friction_node.node import make_executor
-from grasp_friction_node.node import parse_options, spin
+from grasp_friction_node.node import parse_options, RCLError, spin
 from grasp_friction_node.pipeline import Settings
 from grasp_friction_node.scenario import quaternion_from_z_axis
 import numpy as np
@@ -640,6 +640,59 @@ def test_installed_executable_stops_cleanly_on_a_signal(context, namespace, exec
     text = proc.stdout.read()
     proc.stdout.close()
     assert 'Traceback' not in text and 'spinning in the' in text
+
+
+STOP_MID_START_UP = """
+import os, signal, sys, time
+from grasp_friction_node import node
+class StoppedMidStartUp(node.GraspFrictionNode):
+    def __init__(self, **kwargs):
+        os.kill(os.getpid(), signal.{sig})
+        time.sleep(0.3)   # rclpy's handler would shut the context down from its thread now
+        super().__init__(**kwargs)
+node.GraspFrictionNode = StoppedMidStartUp
+sys.exit(node.main(['grasp_friction_node', '--executor', '{executor}'] + sys.argv[1:]))
+"""
+
+
+@pytest.mark.parametrize('executor', EXECUTORS)
+@pytest.mark.parametrize('sig', ['SIGINT', 'SIGTERM'])
+def test_a_signal_during_start_up_stops_the_node_cleanly(namespace, executor, sig):
+    # (a SIGTERM while the node was being made had exited 1 with an RCLError: the context
+    # was shut down under its constructors)
+    proc = subprocess.run(
+        [sys.executable, '-c', STOP_MID_START_UP.format(sig=sig, executor=executor),
+         '--ros-args', '-r', f'__ns:={namespace}'],
+        env=ros_env(), capture_output=True, text=True, timeout=60)
+    text = proc.stdout + proc.stderr
+    assert proc.returncode == 0, text
+    assert 'Traceback' not in text and 'spinning in the' in text
+
+
+class _ShutDownWhileSpinning(SingleThreadedExecutor):
+    """An executor whose context is shut down from outside right before its next wait."""
+
+    def spin(self):
+        if self._shut_down:
+            rclpy.try_shutdown(context=self._context)
+        raise RCLError('failed to initialize wait set: the given context is not valid')
+
+
+@pytest.mark.parametrize('shut_down', [True, False])
+def test_spin_takes_an_invalid_context_for_a_shutdown(context, shut_down):
+    # rclpy's signal handler shuts the context down from its own thread, which can fall
+    # between the executor's ok() and its next wait set
+    executor = _ShutDownWhileSpinning(context=context)
+    executor._shut_down = shut_down
+    try:
+        if shut_down:
+            spin(executor, context)
+            assert not context.ok()
+        else:
+            with pytest.raises(RCLError, match='context is not valid'):
+                spin(executor, context)
+    finally:
+        executor.shutdown()
 
 
 def test_executable_options():
