@@ -548,6 +548,8 @@ def node_process(request, tmp_path, namespace):
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+    log.seek(0)
+    print(log.read())   # the node's own log: pytest shows it when the test failed
     log.close()
 
 
@@ -610,9 +612,10 @@ def test_installed_executable_with_params_file(context, namespace, node_process)
     finally:
         client.destroy()
     proc.send_signal(signal.SIGINT)
-    assert proc.wait(timeout=20) == 0
+    rc = proc.wait(timeout=20)
     log.seek(0)
     text = log.read()
+    assert rc == 0, text
     assert 'differs from contacts frame' in text      # logged, throttled
     assert f'grasp_friction_node package at {package}' in text   # the installed copy
     single = kind == 'venv-single'
@@ -629,9 +632,9 @@ def test_installed_executable_stops_cleanly_on_a_signal(context, namespace, exec
         stdin=subprocess.DEVNULL, text=True)
     client = Client(context, namespace)
     try:
-        client.wait_for_graph()   # the node is up and spinning
+        client.wait_for_graph()   # the node is up (maybe not spinning yet)
         proc.send_signal(sig)
-        assert proc.wait(timeout=20) == 0
+        rc = proc.wait(timeout=20)
     finally:
         client.destroy()
         if proc.poll() is None:
@@ -639,7 +642,8 @@ def test_installed_executable_stops_cleanly_on_a_signal(context, namespace, exec
             proc.wait()
     text = proc.stdout.read()
     proc.stdout.close()
-    assert 'Traceback' not in text and 'spinning in the' in text
+    assert rc == 0, text
+    assert 'Traceback' not in text and 'spinning in the' in text, text
 
 
 STOP_MID_START_UP = """
