@@ -66,6 +66,10 @@ OBJECTIVES = ('sum', 'max', 'equal')
 #: Relative width of the feasibility boundary: see the module docstring.
 FEASIBILITY_TOLERANCE = 1e-7
 
+#: One grasp with a common ``mu / s`` below this is solved on cones of this slope, its
+#: friction rows divided to match (thin cones: see :func:`_thin_cones`).
+MIN_SLOPE = 0.1
+
 #: Status strings.
 OPTIMAL, INFEASIBLE, INVALID = 'optimal', 'infeasible', 'invalid'
 
@@ -410,19 +414,7 @@ def _solve(grasp, load, mu, safety_factor, min_force, max_force, objective, warm
     if not grasp._shape:
         ld, mu3, s, lo3, hi3 = _check_single(grasp, load, mu, safety_factor, min_force,
                                              max_force, objective, warm_start)
-        if warm_start is not None and (warm_start.shape != () or
-                                       warm_start.objective != objective):
-            warm_start = None
-        res = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm_start)
-        if hi3[0] + hi3[1] + hi3[2] < math.inf:
-            n0, n1, n2 = res.normal_forces.tolist()
-            h = 1.0 + 1e-9
-            if not (n0 <= hi3[0] * h and n1 <= hi3[1] * h and n2 <= hi3[2] * h
-                    and -math.inf < n0 + n1 + n2 < math.inf):
-                # a limit treated as none (beyond CAP) is in the way after all: the true
-                # limits
-                res = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm_start, clamp=False)
-        return res
+        return _one(grasp, ld, mu3, s, lo3, hi3, objective, warm_start)
     mu, s, lo, hi = _check(grasp, mu, safety_factor, min_force, max_force, objective,
                            warm_start)
     load = _check_load(grasp, load)
@@ -430,6 +422,65 @@ def _solve(grasp, load, mu, safety_factor, min_force, max_force, objective, warm
                                    or warm_start.objective != objective):
         warm_start = None
     return _batch(grasp, load, mu, s, lo, hi, objective, warm_start)
+
+
+def _one(grasp, ld, mu3, s, lo3, hi3, objective, warm):
+    """One grasp, checked arguments as lists of floats: thin cones or :func:`_single`."""
+    if mu3[0] == mu3[1] == mu3[2] and mu3[0] < MIN_SLOPE * s:
+        return _thin_cones(grasp, ld, mu3[0], s, lo3, hi3, objective, warm)
+    if warm is not None and (warm.shape != () or warm.objective != objective):
+        warm = None
+    return _single_limited(grasp, ld, mu3, s, lo3, hi3, objective, warm)
+
+
+def _single_limited(grasp, ld, mu3, s, lo3, hi3, objective, warm, prep=None):
+    """:func:`_single`, again with the true limits where a clamped one was in the way."""
+    res = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm, prep=prep)
+    if hi3[0] + hi3[1] + hi3[2] < math.inf:
+        n0, n1, n2 = res.normal_forces.tolist()
+        h = 1.0 + 1e-9
+        if not (n0 <= hi3[0] * h and n1 <= hi3[1] * h and n2 <= hi3[2] * h
+                and -math.inf < n0 + n1 + n2 < math.inf):
+            # a limit treated as none (beyond CAP) is in the way after all: the true limits
+            res = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm, clamp=False,
+                          prep=prep)
+    return res
+
+
+def _thin_cones(grasp, load, mu, s, lo, hi, objective, warm):
+    """
+    One grasp with a small common slope ``k = mu / s``: solved at the slope ``MIN_SLOPE``.
+
+    On thin cones ``|f_i| <= k N_i`` the solvers lose their way: a load held by a small
+    total read as infeasible at a worst ratio of 42.6, a best effort came out 93x worse
+    than the least bad (docs/grip.md, "Known issues", H and I). ``|f_i / c| <= MIN_SLOPE
+    N_i`` with ``c = k / MIN_SLOPE`` is the same set: the same forces and friction uses;
+    the friction wrenches and ``required_mu`` are ``c`` times its own. (Slope 1 serves
+    as well but converges more slowly.) The token is marked with ``k``: it warm-starts
+    only this problem.
+    """
+    key = ('thin', mu / s)
+    if warm is not None and (warm.shape != key or warm.objective != objective):
+        warm = None
+    if warm is not None:
+        warm = _Warm((), objective, warm.main, warm.ratio, warm.ratio_alt, warm.sens)
+    c = mu / s / MIN_SLOPE
+    prep = grasp._tangent_affine()
+    prep = ([a / c for a in prep[0]], [v / c for v in prep[1]]) + prep[2:]
+    m = s * MIN_SLOPE
+    r = _single_limited(grasp, load, [m, m, m], s, lo, hi, objective, warm, prep=prep)
+    token = r.warm_start
+    token.shape = key       # (the same object: reading required_mu updates its ratio)
+    a = np.concatenate([r.normal_forces, c * r.friction_wrenches.ravel(), r.slip_margin,
+                        r.friction_use])
+    return _result(a[0:3], a[3:21].reshape(3, 6), r.status, a[21:24], a[24:27],
+                   r.best_effort, r.iterations, objective, token,
+                   _Lazy((_times, r._required, c)))
+
+
+def _times(value, k):
+    """``k`` times ``value`` (a number, or a :class:`_Lazy` computed now)."""
+    return k * (value() if isinstance(value, _Lazy) else value)
 
 
 def optimal_batch(grasp, load, mu, *, safety_factor=1.0, min_force=0.0, max_force=math.inf,
@@ -469,16 +520,18 @@ def _load_friction(A, load):
             a50 * l0 + a51 * l1 + a52 * l2 + a53 * l3 + a54 * l4 + a55 * l5]
 
 
-def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True):
+def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True, prep=None):
     """
     One grasp; ``load``, ``mu``, ``lo``, ``hi`` are lists of floats.
 
     ``clamp``: a force limit beyond ``CAP`` times the load's friction scale counts as no
     limit for the solvers (their scaling breaks down out there; such a limit used to make
     a holdable load infeasible); the caller checks the answer against the true limits.
+    ``prep``: the grasp's data (default ``grasp._tangent_affine()``).
     """
     # the grasp's data as floats (built on its first solve, then cached)
-    prep = grasp._tangent_affine()
+    if prep is None:
+        prep = grasp._tangent_affine()
     gf = _load_friction(prep[0], load)
     Gf = prep[1]
     k = [mu[0] / s, mu[1] / s, mu[2] / s]
@@ -1072,9 +1125,16 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
     work = np.nonzero(ok & (F0 > 0))[0]
     one_by_one = np.zeros(B, bool)      # members the batch could not settle exactly
     if work.size:
-        sc = 1.0 / F0[work]
-        gs = g[work] * sc[:, None, None]
-        k = mu[work] / s
+        # a small common slope mu / s: the cones of slope MIN_SLOPE, friction rows divided
+        # by c (as for one grasp, _thin_cones); their forces are scaled by F0 / c
+        mw = mu[work]
+        c = np.where((mw.max(axis=-1) == mw.min(axis=-1)) & (mw[:, 0] < MIN_SLOPE * s),
+                     mw[:, 0] / s / MIN_SLOPE, 1.0)
+        F0w = F0[work] / c
+        sc = 1.0 / F0w
+        gs = g[work] / F0[work, None, None]
+        Gw = G[work] / c[:, None, None, None]
+        k = mw / s / c[:, None]
 
         def comps(gw, Gw, w, lw, h):
             return _socp.Cones([[gw[:, i, a] for a in range(2)] for i in range(3)],
@@ -1085,7 +1145,7 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
         los = lo[work] * sc[:, None]
         his = hi[work] * sc[:, None]
         his = np.where(his > _socp.CAP, np.inf, his)    # as for one grasp (_single)
-        cones = comps(gs, G[work], k, los, his)
+        cones = comps(gs, Gw, k, los, his)
         Nw = np.full((work.size, 3), np.nan)
         solved = np.zeros(work.size, bool)
         with np.errstate(all='ignore'):
@@ -1109,7 +1169,7 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                 its[work] += it
                 Nw = np.stack(x[:3], axis=-1)
                 codes[work] = cw
-                xwarm[work, :len(x)] = np.stack(x, axis=-1) * F0[work, None]
+                xwarm[work, :len(x)] = np.stack(x, axis=-1) * F0w[:, None]
             st = np.where(solved, OPTIMAL, INFEASIBLE).astype(object)
             bw = np.zeros(work.size, bool)
             rest = np.nonzero(~solved)[0]
@@ -1163,7 +1223,7 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                     its[work[rest[lt]]] += it
                 Nw[rest[inf]] = np.where(fb[inf, None], Nb[inf], np.nan)
                 bw[rest[inf]] = True
-        N[work] = Nw * F0[work, None]
+        N[work] = Nw * F0w[:, None]
         status[work] = st
         best[work] = bw
     # one by one, as one grasp (rare): members feasible by the ratio whose least forces
@@ -1171,18 +1231,15 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
     # is in the way after all (with the true limits, as _single's caller does)
     redo = {}
     if work.size and settle:
-        clamped = (hi[work] > _socp.CAP * F0[work, None]) & np.isfinite(hi[work])
+        clamped = (hi[work] > _socp.CAP * F0w[:, None]) & np.isfinite(hi[work])
         over = np.zeros(B, bool)
         over[work[clamped.any(axis=1) & ~_within(N[work], hi[work])]] = True
         for j in np.nonzero(one_by_one | over)[0].tolist():
             member = type(grasp)(grasp.points.reshape(B, 3, 3)[j],
                                  grasp.normals.reshape(B, 3, 3)[j])
             ld = np.broadcast_to(load, shape + (6,)).reshape(B, 6)[j]
-            args = (member, ld.tolist(), mu[j].tolist(), s, lo[j].tolist(), hi[j].tolist(),
-                    objective, None)
-            r = _single(*args)
-            if not _within(r.normal_forces, hi[j]) and max(hi[j]) < math.inf:
-                r = _single(*args, clamp=False)
+            r = _one(member, ld.tolist(), mu[j].tolist(), s, lo[j].tolist(), hi[j].tolist(),
+                     objective, None)
             N[j], status[j], best[j] = r.normal_forces, r.status, r.best_effort
             its[j] += r.iterations
             redo[j] = r
@@ -1194,6 +1251,7 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                 # from this load's own answer, as for one grasp (its fingers at the
                 # worst ratio are the likely set); members without one start cold
                 rho1 = _batch_ratio(cones, [ones, ones, ones], objective, start=Nw)[0]
+            rho1 = rho1 * c         # (the divided rows' ratio)
             out[work] = np.where(rho1 > _ZERO_MU, rho1, 0.0)
             for j, r in redo.items():
                 out[j] = r.required_mu

@@ -349,3 +349,156 @@ def test_single_best_effort_is_least_bad(objective):
         if checked == 40:
             break
     assert checked == 40
+
+
+# Thin cones (mu / s ~ 0.003-0.005, the accuracy audit of 2026-12-15, cases H and I): the
+# one-grasp solvers lost the feasible set or the least-bad point there; an infeasible
+# answer is now checked on the cones with their friction rows divided by mu / s.
+THIN_HELD = {   # mu 1e-6 above the threshold: was 'infeasible' with a worst ratio of 42.6
+    'P': np.array([[0.0077436324529676585, -0.004330677480416543, 0.028096411674418433],
+                   [0.012849557060123633, 0.015601183069116759, -0.015083121759943164],
+                   [-0.02339254365981715, -0.03144865959349162, 3.629795881708217e-05]]),
+    'n': np.array([[0.6513502157537339, 0.315790102071303, -0.6899416699050437],
+                   [0.2702297938952822, 0.6298787492671826, -0.7281679886625908],
+                   [0.4912863065980456, 0.4749340422087691, -0.7301201411415045]]),
+    'load': np.array([-2.345534512442328, -2.0495391820500823, 3.2869781749834304,
+                      -0.023201683877299085, -0.02406834320980929, -0.021526837325466466]),
+    'mu': 0.0032241835125912544, 's': 1.0, 'lo': np.zeros(3), 'hi': np.full(3, np.inf)}
+THIN_DROPPED = {   # infeasible: the best effort's worst ratio was 200.5 (least: 2.158)
+    # (normals of any length, as the audit drew them; the oracle takes unit ones)
+    'P': np.array([[-0.002251373335403402, 0.025095571363774258, -0.003689923379473885],
+                   [-0.0013747811219425414, -0.0074365781567642935, -0.005823623315928644],
+                   [-0.019525836432332546, 0.012800880530572562, -0.0010508081960259737]]),
+    'n': np.array([[-0.30124258550663485, -1.306613129792642, -2.3105074209225758],
+                   [0.1358961908841029, 0.5894377350378476, 1.0423133136530427],
+                   [-1.4714924228801265, -0.22064907363613126, 0.10427059912857567]]),
+    'load': np.array([1.240592670173998, 0.19366529433094662, -0.18015134873213845,
+                      0.0460728137075931, -0.0017421223738028628, -0.027538734413327087]),
+    'mu': 0.007716509899141919, 's': 1.6966291247770675, 'lo': np.zeros(3),
+    'hi': np.full(3, np.inf)}
+
+
+for _case in (THIN_HELD, THIN_DROPPED):
+    _case['n'] = _case['n'] / np.linalg.norm(_case['n'], axis=1, keepdims=True)
+
+
+def _thin(case):
+    g = Grasp(case['P'], case['n'])
+    return g, min_normal_forces(g, case['load'], case['mu'], safety_factor=case['s'])
+
+
+def test_thin_cones_held_load_is_optimal():
+    g, r = _thin(THIN_HELD)
+    assert r.status == 'optimal' and not r.best_effort
+    st, value, _ = oracle_solve(THIN_HELD, 'sum')
+    assert st == 'optimal'
+    assert r.normal_forces.sum() == pytest.approx(value, rel=1e-6)
+    check_solution(g, THIN_HELD['load'], r, THIN_HELD['mu'])
+    # the wrenches are those of the forces (the rows were divided: scaled back)
+    np.testing.assert_allclose(r.friction_wrenches,
+                               g.friction_wrenches(THIN_HELD['load'], r.normal_forces),
+                               atol=1e-12 * r.normal_forces.max())
+    assert probe(THIN_HELD, 'sum', r.required_mu, +1) == 'optimal'
+    assert probe(THIN_HELD, 'sum', r.required_mu, -1) == 'infeasible'
+
+
+def test_thin_cones_best_effort_is_least_bad():
+    g, r = _thin(THIN_DROPPED)
+    assert r.status == 'infeasible' and r.best_effort
+    rho = r.friction_use.max()
+    assert rho < 2.2
+    c = THIN_DROPPED
+    assert probe(c, 'sum', c['mu'] * rho, -1) == 'infeasible'
+    assert probe(c, 'sum', c['mu'] * rho, +1) == 'optimal'
+    assert r.required_mu == pytest.approx(c['mu'] * rho, rel=1e-9)
+    np.testing.assert_allclose(r.friction_wrenches,
+                               g.friction_wrenches(c['load'], r.normal_forces),
+                               atol=1e-12 * r.normal_forces.max())
+    # the next call from its token gives the same answer (the token starts it cold)
+    r2 = min_normal_forces(g, c['load'], c['mu'], safety_factor=c['s'],
+                           warm_start=r.warm_start)
+    np.testing.assert_allclose(r2.normal_forces, r.normal_forces, rtol=1e-9)
+
+
+def make_thin_cases(n=60, seed=77):
+    """Cases as :func:`make_cases`, with one small ``mu`` for all fingers: ``mu / s < 0.1``."""
+    cases = make_cases(seed)[:n]
+    rng = np.random.default_rng(seed)
+    for b, c in enumerate(cases):
+        k = 10 ** rng.uniform(-2.7, -1.05)
+        c['mu'] = np.full(3, c['s'] * k)
+        if b % 2:       # a squeeze plus a disturbance that friction of that slope can hold
+            nu = Grasp(c['P'], c['n']).nu
+            scale = np.linalg.norm(c['P'], axis=1).max()
+            c['load'] = -(rng.uniform(0.5, 2.0, size=3) @ nu) + k * rng.normal(
+                size=6) * np.r_[1, 1, 1, scale, scale, scale]
+    return cases
+
+
+THIN = make_thin_cases()
+
+
+@pytest.mark.parametrize('objective, n', [('sum', 60), ('max', 20), ('equal', 20)])
+def test_thin_cones_agree_with_the_oracle(objective, n):
+    """One grasp, ``mu / s`` 0.002-0.09: feasibility, objective, residuals, best efforts."""
+    statuses, least_bad = set(), 0
+    for c in THIN[:n]:
+        g = Grasp(c['P'], c['n'])
+        r = min_normal_forces(g, c['load'], c['mu'][0], safety_factor=c['s'],
+                              min_force=c['lo'], max_force=c['hi'], objective=objective)
+        statuses.add(r.status)
+        st, value, _ = oracle_solve(c, objective)
+        assert st != 'error'
+        if st != r.status:
+            assert on_boundary(c, objective), (r.status, st)
+            continue
+        N = r.normal_forces
+        if not np.isfinite(N).all():
+            continue
+        np.testing.assert_allclose(r.friction_wrenches, g.friction_wrenches(c['load'], N),
+                                   rtol=0, atol=1e-12 * max(np.abs(N).max(), 1.0))
+        if r.status == 'optimal':
+            check_solution(g, c['load'], r, c['mu'][0], c['s'], c['lo'], c['hi'])
+            total = N.sum() if objective == 'sum' else N.max()
+            assert total == pytest.approx(value, rel=1e-6)
+            continue
+        rho = r.friction_use.max()
+        if 1e-6 < rho < 1e3:
+            below = probe(c, objective, c['mu'][0] * rho, -1)
+            above = probe(c, objective, c['mu'][0] * rho, +1)
+            if 'error' in (below, above):
+                continue        # the oracle failed at both margins: no evidence either way
+            least_bad += 1
+            assert (below, above) == ('infeasible', 'optimal')
+    # (an equal squeeze rarely holds these loads: 'equal' checks the best efforts)
+    assert statuses == ({'infeasible'} if objective == 'equal' else {'optimal', 'infeasible'})
+    assert least_bad >= n // 4
+
+
+@pytest.mark.parametrize('objective', ['sum', 'max', 'equal'])
+def test_thin_cones_batch_agrees_with_one_grasp(objective):
+    """A batch takes thin cones as one grasp does: status, objective, worst ratio, required_mu."""
+    for s in (1.0, 1.5):
+        sub = [c for c in THIN if c['s'] == s]
+        rb = min_normal_forces(
+            Grasp(np.stack([c['P'] for c in sub]), np.stack([c['n'] for c in sub])),
+            np.stack([c['load'] for c in sub]), np.stack([c['mu'] for c in sub]),
+            safety_factor=s, min_force=np.stack([c['lo'] for c in sub]),
+            max_force=np.stack([c['hi'] for c in sub]), objective=objective)
+        for j, c in enumerate(sub):
+            r = min_normal_forces(Grasp(c['P'], c['n']), c['load'], c['mu'][0],
+                                  safety_factor=s, min_force=c['lo'], max_force=c['hi'],
+                                  objective=objective)
+            assert r.status == rb.status[j]
+            assert r.required_mu == pytest.approx(rb.required_mu[j], rel=1e-7, abs=1e-12)
+            N, Nb = r.normal_forces, rb.normal_forces[j]
+            if not np.isfinite(N).all():
+                assert not np.isfinite(Nb).all()
+            elif r.status == 'infeasible':
+                # (the least total among the least-bad points, a tie-break, to ~1e-5)
+                assert r.friction_use.max() == pytest.approx(rb.friction_use[j].max(),
+                                                             rel=1e-7)
+            elif objective == 'max':
+                assert N.max() == pytest.approx(Nb.max(), rel=1e-8)
+            else:
+                np.testing.assert_allclose(N, Nb, rtol=1e-8, atol=1e-8 * N.max())
