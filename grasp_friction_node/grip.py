@@ -462,20 +462,22 @@ def _thin_cones(grasp, load, mu, s, lo, hi, objective, warm):
     key = ('thin', mu / s)
     if warm is not None and (warm.shape != key or warm.objective != objective):
         warm = None
-    if warm is not None:
-        warm = _Warm((), objective, warm.main, warm.ratio, warm.ratio_alt, warm.sens)
     c = mu / s / MIN_SLOPE
-    prep = grasp._tangent_affine()
-    prep = ([a / c for a in prep[0]], [v / c for v in prep[1]]) + prep[2:]
+    kept = grasp._cache.get('thin')     # the last slope's divided rows
+    if kept is not None and kept[0] == key:
+        prep = kept[1]
+    else:
+        prep = grasp._tangent_affine()
+        prep = ([a / c for a in prep[0]], [v / c for v in prep[1]]) + prep[2:]
+        grasp._cache['thin'] = (key, prep)
     m = s * MIN_SLOPE
     r = _single_limited(grasp, load, [m, m, m], s, lo, hi, objective, warm, prep=prep)
-    token = r.warm_start
-    token.shape = key       # (the same object: reading required_mu updates its ratio)
-    a = np.concatenate([r.normal_forces, c * r.friction_wrenches.ravel(), r.slip_margin,
-                        r.friction_use])
-    return _result(a[0:3], a[3:21].reshape(3, 6), r.status, a[21:24], a[24:27],
-                   r.best_effort, r.iterations, objective, token,
-                   _Lazy((_times, r._required, c)))
+    # (r is this call's alone, its arrays views of one new buffer: scaled in place)
+    w = r.friction_wrenches
+    w *= c
+    r.warm_start.shape = key     # (the same token: reading required_mu updates its ratio)
+    r.__dict__['_required'] = _Lazy((_times, r._required, c))
+    return r
 
 
 def _times(value, k):
