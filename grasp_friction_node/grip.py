@@ -1134,7 +1134,7 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                      mw[:, 0] / s / MIN_SLOPE, 1.0)
         F0w = F0[work] / c
         sc = 1.0 / F0w
-        gs = g[work] / F0[work, None, None]
+        gs = g[work] / c[:, None, None] * sc[:, None, None]
         Gw = G[work] / c[:, None, None, None]
         k = mw / s / c[:, None]
 
