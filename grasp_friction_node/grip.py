@@ -66,7 +66,7 @@ OBJECTIVES = ('sum', 'max', 'equal')
 #: Relative width of the feasibility boundary: see the module docstring.
 FEASIBILITY_TOLERANCE = 1e-7
 
-#: One grasp with a common ``mu / s`` below this is solved on cones of this slope, its
+#: A grasp with a slope ``mu_i / s`` below this is solved on cones of this slope, its
 #: friction rows divided to match (thin cones: see :func:`_thin_cones`).
 MIN_SLOPE = 0.1
 
@@ -426,8 +426,8 @@ def _solve(grasp, load, mu, safety_factor, min_force, max_force, objective, warm
 
 def _one(grasp, ld, mu3, s, lo3, hi3, objective, warm):
     """One grasp, checked arguments as lists of floats: thin cones or :func:`_single`."""
-    if mu3[0] == mu3[1] == mu3[2] and mu3[0] < MIN_SLOPE * s:
-        return _thin_cones(grasp, ld, mu3[0], s, lo3, hi3, objective, warm)
+    if min(mu3) < MIN_SLOPE * s:
+        return _thin_cones(grasp, ld, mu3, s, lo3, hi3, objective, warm)
     if warm is not None and (warm.shape != () or warm.objective != objective):
         warm = None
     return _single_limited(grasp, ld, mu3, s, lo3, hi3, objective, warm)
@@ -449,34 +449,51 @@ def _single_limited(grasp, ld, mu3, s, lo3, hi3, objective, warm, prep=None):
 
 def _thin_cones(grasp, load, mu, s, lo, hi, objective, warm):
     """
-    One grasp with a small common slope ``k = mu / s``: solved at the slope ``MIN_SLOPE``.
+    One grasp with a thin cone (a slope ``k_i = mu_i / s`` below ``MIN_SLOPE``).
 
-    On thin cones ``|f_i| <= k N_i`` the solvers lose their way: a load held by a small
+    On thin cones ``|f_i| <= k_i N_i`` the solvers lose their way: a load held by a small
     total read as infeasible at a worst ratio of 42.6, a best effort came out 93x worse
-    than the least bad (docs/grip.md, "Known issues", H and I). ``|f_i / c| <= MIN_SLOPE
-    N_i`` with ``c = k / MIN_SLOPE`` is the same set: the same forces and friction uses;
-    the friction wrenches and ``required_mu`` are ``c`` times its own. (Slope 1 serves
-    as well but converges more slowly.) The token is marked with ``k``: it warm-starts
-    only this problem.
+    than the least bad (docs/grip.md, "Known issues", H and I). ``|f_i / c_i| <=
+    MIN_SLOPE N_i`` with ``c_i = k_i / MIN_SLOPE`` is the same set: the same forces and
+    friction uses (the best effort's weights ``mu_i`` are ``s MIN_SLOPE`` there, for every
+    finger); the friction wrenches are ``c_i`` times its own and, with a common ``c``,
+    ``required_mu`` is ``c`` times its own (else it is solved on the rows as they are:
+    that problem does not depend on ``mu``). (Slope 1 serves as well but converges more
+    slowly.) The token is marked with the slopes: it warm-starts only this problem.
     """
-    key = ('thin', mu / s)
+    k = [mu[0] / s, mu[1] / s, mu[2] / s]
+    key = ('thin', k[0], k[1], k[2])
     if warm is not None and (warm.shape != key or warm.objective != objective):
         warm = None
-    c = mu / s / MIN_SLOPE
-    kept = grasp._cache.get('thin')     # the last slope's divided rows
+    c = [k[0] / MIN_SLOPE, k[1] / MIN_SLOPE, k[2] / MIN_SLOPE]
+    kept = grasp._cache.get('thin')     # the last slopes' divided rows
     if kept is not None and kept[0] == key:
         prep = kept[1]
     else:
-        prep = grasp._tangent_affine()
-        prep = ([a / c for a in prep[0]], [v / c for v in prep[1]]) + prep[2:]
+        A, G = grasp._tangent_affine()[:2]      # rows 2 i + a of A, 6 i + 3 a + j of G
+        prep = ([v / c[r // 12] for r, v in enumerate(A)],
+                [v / c[r // 6] for r, v in enumerate(G)]) + grasp._tangent_affine()[2:]
         grasp._cache['thin'] = (key, prep)
     m = s * MIN_SLOPE
     r = _single_limited(grasp, load, [m, m, m], s, lo, hi, objective, warm, prep=prep)
     # (r is this call's alone, its arrays views of one new buffer: scaled in place)
     w = r.friction_wrenches
-    w *= c
+    w[0] *= c[0]
+    w[1] *= c[1]
+    w[2] *= c[2]
     r.warm_start.shape = key     # (the same token: reading required_mu updates its ratio)
-    r.__dict__['_required'] = _Lazy((_times, r._required, c))
+    if c[0] == c[1] == c[2]:
+        r.__dict__['_required'] = _Lazy((_times, r._required, c[0]))
+    else:
+        A, G = grasp._tangent_affine()[:2]
+        gf = _load_friction(A, load)
+        F0 = max(math.hypot(gf[0], gf[1]), math.hypot(gf[2], gf[3]),
+                 math.hypot(gf[4], gf[5]), lo[0], lo[1], lo[2])
+        N = r.normal_forces.tolist()
+        guess = _Warm((), objective, (None, N), None) if math.isfinite(sum(N)) else \
+            _Warm((), objective, None, None)
+        r.__dict__['_required'] = 0.0 if F0 == 0.0 else _required_single(
+            (gf, G, k, lo, hi), objective, F0, guess, scaled=False)
     return r
 
 
@@ -1127,16 +1144,17 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
     work = np.nonzero(ok & (F0 > 0))[0]
     one_by_one = np.zeros(B, bool)      # members the batch could not settle exactly
     if work.size:
-        # a small common slope mu / s: the cones of slope MIN_SLOPE, friction rows divided
-        # by c (as for one grasp, _thin_cones); their forces are scaled by F0 / c
-        mw = mu[work]
-        c = np.where((mw.max(axis=-1) == mw.min(axis=-1)) & (mw[:, 0] < MIN_SLOPE * s),
-                     mw[:, 0] / s / MIN_SLOPE, 1.0)
-        F0w = F0[work] / c
+        # thin cones (a slope mu_i / s below MIN_SLOPE): every cone of the member at the
+        # slope MIN_SLOPE, finger i's friction rows divided by c_i (as for one grasp,
+        # _thin_cones); the divided problem is scaled by its own F0w
+        k = mu[work] / s
+        c = np.where((k.min(axis=-1) < MIN_SLOPE)[:, None], k / MIN_SLOPE, 1.0)
+        F0w = np.maximum((gn[work] / c).max(axis=-1), lo[work].max(axis=-1))
         sc = 1.0 / F0w
-        gs = g[work] / c[:, None, None] * sc[:, None, None]
-        Gw = G[work] / c[:, None, None, None]
-        k = mw / s / c[:, None]
+        gs = g[work] / c[:, :, None] * sc[:, None, None]
+        Gw = G[work] / c[:, :, None, None]
+        k = k / c
+        mu_d = mu[work] / c          # the best effort's weights mu_i, divided alike
 
         def comps(gw, Gw, w, lw, h):
             return _socp.Cones([[gw[:, i, a] for a in range(2)] for i in range(3)],
@@ -1203,7 +1221,7 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                 # feasible but the least-bad point lies at an unbounded squeeze: one by one
                 one_by_one[work[rest[(rho < 1.0 - FEASIBILITY_TOLERANCE) & ~fin]]] = True
                 inf = ~feas
-                mr = mu[work[rest]]
+                mr = mu_d[rest]
                 common = mr.max(axis=-1) == mr.min(axis=-1)
                 Nb = Nr.copy()
                 fb = fin.copy()
@@ -1248,12 +1266,12 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
     if work.size:
         def compute():
             out = required.copy()
-            ones = np.ones(work.size)
             with np.errstate(all='ignore'):
                 # from this load's own answer, as for one grasp (its fingers at the
-                # worst ratio are the likely set); members without one start cold
-                rho1 = _batch_ratio(cones, [ones, ones, ones], objective, start=Nw)[0]
-            rho1 = rho1 * c         # (the divided rows' ratio)
+                # worst ratio are the likely set); members without one start cold. The
+                # weights 1 / c_i undo the division: max_i c_i |f_i / c_i| / N_i
+                rho1 = _batch_ratio(cones, [1.0 / c[:, i] for i in range(3)], objective,
+                                    start=Nw)[0]
             out[work] = np.where(rho1 > _ZERO_MU, rho1, 0.0)
             for j, r in redo.items():
                 out[j] = r.required_mu

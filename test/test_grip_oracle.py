@@ -421,12 +421,17 @@ def test_thin_cones_best_effort_is_least_bad():
 
 
 def make_thin_cases(n=60, seed=77):
-    """Cases as :func:`make_cases`, with one small ``mu`` for all fingers: ``mu / s < 0.1``."""
+    """
+    Cases as :func:`make_cases` with a small ``mu / s`` (below 0.1) for one finger or all.
+
+    Every third case has per-finger ``mu``: one finger's slope below 0.1, the others' up to
+    15 times it (some above 0.1).
+    """
     cases = make_cases(seed)[:n]
     rng = np.random.default_rng(seed)
     for b, c in enumerate(cases):
         k = 10 ** rng.uniform(-2.7, -1.05)
-        c['mu'] = np.full(3, c['s'] * k)
+        c['mu'] = c['s'] * k * (np.r_[1.0, rng.uniform(1, 15, 2)] if b % 3 == 2 else np.ones(3))
         if b % 2:       # a squeeze plus a disturbance that friction of that slope can hold
             nu = Grasp(c['P'], c['n']).nu
             scale = np.linalg.norm(c['P'], axis=1).max()
@@ -438,13 +443,27 @@ def make_thin_cases(n=60, seed=77):
 THIN = make_thin_cases()
 
 
-@pytest.mark.parametrize('objective, n', [('sum', 60), ('max', 20), ('equal', 20)])
+def probe_scaled(case, objective, rho, side):
+    """Return the oracle's status with every ``mu_i`` times ``rho (1 + side MARGIN)``."""
+    for m in (MARGIN, 10 * MARGIN):
+        st = oracle_solve(case, objective, mu=case['mu'] * rho * (1 + side * m), s=1.0)[0]
+        if st != 'error':
+            return st
+    return st
+
+
+def _mu_arg(c):
+    """Return a common ``mu`` as a number (as most callers pass it), else the array."""
+    return float(c['mu'][0]) if (c['mu'] == c['mu'][0]).all() else c['mu']
+
+
+@pytest.mark.parametrize('objective, n', [('sum', 60), ('max', 21), ('equal', 21)])
 def test_thin_cones_agree_with_the_oracle(objective, n):
-    """One grasp, ``mu / s`` 0.002-0.09: feasibility, objective, residuals, best efforts."""
+    """One grasp, ``mu_i / s`` 0.002-0.09 somewhere: feasibility, objective, best efforts."""
     statuses, least_bad = set(), 0
     for c in THIN[:n]:
         g = Grasp(c['P'], c['n'])
-        r = min_normal_forces(g, c['load'], c['mu'][0], safety_factor=c['s'],
+        r = min_normal_forces(g, c['load'], _mu_arg(c), safety_factor=c['s'],
                               min_force=c['lo'], max_force=c['hi'], objective=objective)
         statuses.add(r.status)
         st, value, _ = oracle_solve(c, objective)
@@ -458,14 +477,14 @@ def test_thin_cones_agree_with_the_oracle(objective, n):
         np.testing.assert_allclose(r.friction_wrenches, g.friction_wrenches(c['load'], N),
                                    rtol=0, atol=1e-12 * max(np.abs(N).max(), 1.0))
         if r.status == 'optimal':
-            check_solution(g, c['load'], r, c['mu'][0], c['s'], c['lo'], c['hi'])
+            check_solution(g, c['load'], r, c['mu'], c['s'], c['lo'], c['hi'])
             total = N.sum() if objective == 'sum' else N.max()
             assert total == pytest.approx(value, rel=1e-6)
             continue
         rho = r.friction_use.max()
         if 1e-6 < rho < 1e3:
-            below = probe(c, objective, c['mu'][0] * rho, -1)
-            above = probe(c, objective, c['mu'][0] * rho, +1)
+            below = probe_scaled(c, objective, rho, -1)
+            above = probe_scaled(c, objective, rho, +1)
             if 'error' in (below, above):
                 continue        # the oracle failed at both margins: no evidence either way
             least_bad += 1
@@ -486,7 +505,7 @@ def test_thin_cones_batch_agrees_with_one_grasp(objective):
             safety_factor=s, min_force=np.stack([c['lo'] for c in sub]),
             max_force=np.stack([c['hi'] for c in sub]), objective=objective)
         for j, c in enumerate(sub):
-            r = min_normal_forces(Grasp(c['P'], c['n']), c['load'], c['mu'][0],
+            r = min_normal_forces(Grasp(c['P'], c['n']), c['load'], _mu_arg(c),
                                   safety_factor=s, min_force=c['lo'], max_force=c['hi'],
                                   objective=objective)
             assert r.status == rb.status[j]
