@@ -414,7 +414,16 @@ def _solve(grasp, load, mu, safety_factor, min_force, max_force, objective, warm
     if not grasp._shape:
         ld, mu3, s, lo3, hi3 = _check_single(grasp, load, mu, safety_factor, min_force,
                                              max_force, objective, warm_start)
-        return _one(grasp, ld, mu3, s, lo3, hi3, objective, warm_start)
+        if min(mu3) < MIN_SLOPE * s:
+            return _thin_cones(grasp, ld, mu3, s, lo3, hi3, objective, warm_start)
+        if warm_start is not None and (warm_start.shape != () or
+                                       warm_start.objective != objective):
+            warm_start = None
+        res = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm_start)
+        if hi3[0] + hi3[1] + hi3[2] < math.inf:
+            # (the 1 kHz path: _single_limited inline)
+            res = _limits_in_the_way(grasp, ld, mu3, s, lo3, hi3, objective, warm_start, res)
+        return res
     mu, s, lo, hi = _check(grasp, mu, safety_factor, min_force, max_force, objective,
                            warm_start)
     load = _check_load(grasp, load)
@@ -437,13 +446,18 @@ def _single_limited(grasp, ld, mu3, s, lo3, hi3, objective, warm, prep=None):
     """:func:`_single`, again with the true limits where a clamped one was in the way."""
     res = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm, prep=prep)
     if hi3[0] + hi3[1] + hi3[2] < math.inf:
-        n0, n1, n2 = res.normal_forces.tolist()
-        h = 1.0 + 1e-9
-        if not (n0 <= hi3[0] * h and n1 <= hi3[1] * h and n2 <= hi3[2] * h
-                and -math.inf < n0 + n1 + n2 < math.inf):
-            # a limit treated as none (beyond CAP) is in the way after all: the true limits
-            res = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm, clamp=False,
-                          prep=prep)
+        res = _limits_in_the_way(grasp, ld, mu3, s, lo3, hi3, objective, warm, res, prep)
+    return res
+
+
+def _limits_in_the_way(grasp, ld, mu3, s, lo3, hi3, objective, warm, res, prep=None):
+    """Return ``res``, or the answer with the true limits if a clamped one is in the way."""
+    n0, n1, n2 = res.normal_forces.tolist()
+    h = 1.0 + 1e-9
+    if not (n0 <= hi3[0] * h and n1 <= hi3[1] * h and n2 <= hi3[2] * h
+            and -math.inf < n0 + n1 + n2 < math.inf):
+        # a limit treated as none (beyond CAP) is in the way after all: the true limits
+        res = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm, clamp=False, prep=prep)
     return res
 
 
