@@ -70,6 +70,11 @@ FEASIBILITY_TOLERANCE = 1e-7
 #: friction rows divided to match (thin cones: see :func:`_thin_cones`).
 MIN_SLOPE = 0.1
 
+#: The least slope ``mu_i / s`` accepted: friction that small holds nothing, and below it
+#: the divided rows of thin cones (up to ``MIN_SLOPE / MU_MIN`` times the load's) and the
+#: squares of the slopes leave the floats' range.
+MU_MIN = 1e-9
+
 #: Status strings.
 OPTIMAL, INFEASIBLE, INVALID = 'optimal', 'infeasible', 'invalid'
 
@@ -216,6 +221,9 @@ def _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start
                          f'{safety_factor!r}.') from None
     if not (math.isfinite(s) and s >= 1.0):
         raise GraspError(f'`safety_factor` must be finite and >= 1, got {s!r}.')
+    if not (mu >= MU_MIN * s).all():
+        raise GraspError(f'`mu` / `safety_factor` must be at least {MU_MIN:g} (friction that '
+                         f'small holds nothing), got {float(mu.min()) / s:g}.')
     lo = _per_finger(min_force, 'min_force', shape)
     hi = _per_finger(max_force, 'max_force', shape)
     if not (np.isfinite(lo).all() and (lo >= 0).all()):
@@ -272,6 +280,7 @@ def _check_single(grasp, load, mu, safety_factor, min_force, max_force, objectiv
             and type(objective) is str):
         m, s, lo, hi = float(mu), float(safety_factor), float(min_force), float(max_force)
         good = (objective in OBJECTIVES and 0.0 < m < math.inf and 1.0 <= s < math.inf
+                and m >= MU_MIN * s
                 and 0.0 <= lo < math.inf and lo <= hi and hi > 0.0
                 and (warm_start is None or isinstance(warm_start, _Warm)))
         if not good:
@@ -286,7 +295,7 @@ def _check_single(grasp, load, mu, safety_factor, min_force, max_force, objectiv
                 and (warm_start is None or isinstance(warm_start, _Warm)))
         for i in range(3):
             m, lo, hi = mu3[i], lo3[i], hi3[i]
-            good = good and (0.0 < m < math.inf and 0.0 <= lo < math.inf and lo <= hi
+            good = good and (MU_MIN * s <= m < math.inf and 0.0 <= lo < math.inf and lo <= hi
                              and hi > 0.0)
         if objective == 'equal' and good:
             good = max(lo3) <= min(hi3)
@@ -442,22 +451,25 @@ def _one(grasp, ld, mu3, s, lo3, hi3, objective, warm):
     return _single_limited(grasp, ld, mu3, s, lo3, hi3, objective, warm)
 
 
-def _single_limited(grasp, ld, mu3, s, lo3, hi3, objective, warm, prep=None):
+def _single_limited(grasp, ld, mu3, s, lo3, hi3, objective, warm, prep=None, rows=None):
     """:func:`_single`, again with the true limits where a clamped one was in the way."""
-    res = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm, prep=prep)
+    res = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm, prep=prep, rows=rows)
     if hi3[0] + hi3[1] + hi3[2] < math.inf:
-        res = _limits_in_the_way(grasp, ld, mu3, s, lo3, hi3, objective, warm, res, prep)
+        res = _limits_in_the_way(grasp, ld, mu3, s, lo3, hi3, objective, warm, res, prep,
+                                 rows)
     return res
 
 
-def _limits_in_the_way(grasp, ld, mu3, s, lo3, hi3, objective, warm, res, prep=None):
+def _limits_in_the_way(grasp, ld, mu3, s, lo3, hi3, objective, warm, res, prep=None,
+                       rows=None):
     """Return ``res``, or the answer with the true limits if a clamped one is in the way."""
     n0, n1, n2 = res.normal_forces.tolist()
     h = 1.0 + 1e-9
     if not (n0 <= hi3[0] * h and n1 <= hi3[1] * h and n2 <= hi3[2] * h
             and -math.inf < n0 + n1 + n2 < math.inf):
         # a limit treated as none (beyond CAP) is in the way after all: the true limits
-        res = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm, clamp=False, prep=prep)
+        res = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm, clamp=False, prep=prep,
+                      rows=rows)
     return res
 
 
@@ -470,16 +482,17 @@ def _thin_cones(grasp, load, mu, s, lo, hi, objective, warm):
     than the least bad (docs/grip.md, "Known issues", H and I). ``|f_i / c_i| <=
     MIN_SLOPE N_i`` with ``c_i = k_i / MIN_SLOPE`` is the same set: the same forces and
     friction uses (the best effort's weights ``mu_i`` are ``s MIN_SLOPE`` there, for every
-    finger); the friction wrenches are ``c_i`` times its own and, with a common ``c``,
-    ``required_mu`` is ``c`` times its own (else it is solved on the rows as they are:
-    that problem does not depend on ``mu``). (Slope 1 serves as well but converges more
-    slowly.) The token is marked with the slopes: it warm-starts only this problem.
+    finger); the friction wrenches are ``c_i`` times its own. ``required_mu`` does not
+    depend on ``mu``: it is solved on the rows as they are. (Slope 1 serves as well but
+    converges more slowly.) The token is marked with the slopes: it warm-starts only this
+    problem.
     """
     k = [mu[0] / s, mu[1] / s, mu[2] / s]
     key = ('thin', k[0], k[1], k[2])
     if warm is not None and (warm.shape != key or warm.objective != objective):
         warm = None
     c = [k[0] / MIN_SLOPE, k[1] / MIN_SLOPE, k[2] / MIN_SLOPE]
+    m = [s * MIN_SLOPE] * 3
     kept = grasp._cache.get('thin')     # the last slopes' divided rows
     if kept is not None and kept[0] == key:
         prep = kept[1]
@@ -488,32 +501,28 @@ def _thin_cones(grasp, load, mu, s, lo, hi, objective, warm):
         prep = ([v / c[r // 12] for r, v in enumerate(A)],
                 [v / c[r // 6] for r, v in enumerate(G)]) + grasp._tangent_affine()[2:]
         grasp._cache['thin'] = (key, prep)
-    m = s * MIN_SLOPE
-    r = _single_limited(grasp, load, [m, m, m], s, lo, hi, objective, warm, prep=prep)
+    # 'max' at the undivided problem's scale: at the divided one's, its forces are small
+    # and the second stage stopped early (a review: 0.58 % above the least total)
+    r = _single_limited(grasp, load, m, s, lo, hi, objective, warm, prep=prep,
+                        rows=c if objective == 'max' else None)
     # (r is this call's alone, its arrays views of one new buffer: scaled in place)
     w = r.friction_wrenches
     w[0] *= c[0]
     w[1] *= c[1]
     w[2] *= c[2]
-    r.warm_start.shape = key     # (the same token: reading required_mu updates its ratio)
-    if c[0] == c[1] == c[2]:
-        r.__dict__['_required'] = _Lazy((_times, r._required, c[0]))
-    else:
-        A, G = grasp._tangent_affine()[:2]
-        gf = _load_friction(A, load)
-        F0 = max(math.hypot(gf[0], gf[1]), math.hypot(gf[2], gf[3]),
-                 math.hypot(gf[4], gf[5]), lo[0], lo[1], lo[2])
-        N = r.normal_forces.tolist()
-        guess = _Warm((), objective, (None, N), None) if math.isfinite(sum(N)) else \
-            _Warm((), objective, None, None)
-        r.__dict__['_required'] = 0.0 if F0 == 0.0 else _required_single(
-            (gf, G, k, lo, hi), objective, F0, guess, scaled=False)
+    r.warm_start.shape = key
+    # required_mu does not depend on mu: solved on the rows as they are (from the divided
+    # problem's ratio, which needs the slopes, it was off where a divisor is floored)
+    A, G = grasp._tangent_affine()[:2]
+    gf = _load_friction(A, load)
+    F0 = max(math.hypot(gf[0], gf[1]), math.hypot(gf[2], gf[3]), math.hypot(gf[4], gf[5]),
+             lo[0], lo[1], lo[2])
+    N = r.normal_forces.tolist()
+    # (the walk starts from this answer's forces, as for one grasp)
+    guess = _Warm((), objective, (None, N) if math.isfinite(sum(N)) else None, None)
+    r.__dict__['_required'] = 0.0 if F0 == 0.0 else _required_single(
+        (gf, G, k, lo, hi), objective, F0, guess, scaled=False)
     return r
-
-
-def _times(value, k):
-    """``k`` times ``value`` (a number, or a :class:`_Lazy` computed now)."""
-    return k * (value() if isinstance(value, _Lazy) else value)
 
 
 def optimal_batch(grasp, load, mu, *, safety_factor=1.0, min_force=0.0, max_force=math.inf,
@@ -553,14 +562,15 @@ def _load_friction(A, load):
             a50 * l0 + a51 * l1 + a52 * l2 + a53 * l3 + a54 * l4 + a55 * l5]
 
 
-def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True, prep=None):
+def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True, prep=None, rows=None):
     """
     One grasp; ``load``, ``mu``, ``lo``, ``hi`` are lists of floats.
 
     ``clamp``: a force limit beyond ``CAP`` times the load's friction scale counts as no
     limit for the solvers (their scaling breaks down out there; such a limit used to make
     a holdable load infeasible); the caller checks the answer against the true limits.
-    ``prep``: the grasp's data (default ``grasp._tangent_affine()``).
+    ``prep``: the grasp's data (default ``grasp._tangent_affine()``); ``rows``: the
+    divisors of its friction rows, to scale the problem as the undivided one is.
     """
     # the grasp's data as floats (built on its first solve, then cached)
     if prep is None:
@@ -568,8 +578,14 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True, prep=None):
     gf = _load_friction(prep[0], load)
     Gf = prep[1]
     k = [mu[0] / s, mu[1] / s, mu[2] / s]
-    F0 = max(math.sqrt(gf[0] * gf[0] + gf[1] * gf[1]), math.sqrt(gf[2] * gf[2] + gf[3] * gf[3]),
-             math.sqrt(gf[4] * gf[4] + gf[5] * gf[5]), lo[0], lo[1], lo[2])
+    if rows is None:
+        F0 = max(math.sqrt(gf[0] * gf[0] + gf[1] * gf[1]),
+                 math.sqrt(gf[2] * gf[2] + gf[3] * gf[3]),
+                 math.sqrt(gf[4] * gf[4] + gf[5] * gf[5]), lo[0], lo[1], lo[2])
+    else:
+        F0 = max(rows[0] * math.sqrt(gf[0] * gf[0] + gf[1] * gf[1]),
+                 rows[1] * math.sqrt(gf[2] * gf[2] + gf[3] * gf[3]),
+                 rows[2] * math.sqrt(gf[4] * gf[4] + gf[5] * gf[5]), lo[0], lo[1], lo[2])
     if F0 == 0.0:
         # no load and no minimum force: nothing to hold
         return _finish_single(grasp, prep, gf, Gf, [0.0, 0.0, 0.0], mu, OPTIMAL, False, 0.0,
@@ -1162,13 +1178,14 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
         # slope MIN_SLOPE, finger i's friction rows divided by c_i (as for one grasp,
         # _thin_cones); the divided problem is scaled by its own F0w
         k = mu[work] / s
-        c = np.where((k.min(axis=-1) < MIN_SLOPE)[:, None], k / MIN_SLOPE, 1.0)
+        thin = (k.min(axis=-1) < MIN_SLOPE)[:, None]
+        c = np.where(thin, k / MIN_SLOPE, 1.0)
         F0w = np.maximum((gn[work] / c).max(axis=-1), lo[work].max(axis=-1))
         sc = 1.0 / F0w
         gs = g[work] / c[:, :, None] * sc[:, None, None]
         Gw = G[work] / c[:, :, None, None]
-        k = k / c
-        mu_d = mu[work] / c          # the best effort's weights mu_i, divided alike
+        k = np.where(thin, MIN_SLOPE, k)
+        mu_d = k * s                # the best effort's weights mu_i, divided alike
 
         def comps(gw, Gw, w, lw, h):
             return _socp.Cones([[gw[:, i, a] for a in range(2)] for i in range(3)],

@@ -48,6 +48,7 @@ import numpy as np
 
 from .decomposition import Grasp
 from .errors import GraspError, SingularGraspError
+from .grip import MU_MIN
 from .messages import contacts_from_point_cloud2, contacts_from_pose_array
 from .messages import MessageError, wrench_from_msg
 
@@ -281,6 +282,9 @@ class Settings:
             reason = check_parameter(f.name, getattr(self, f.name))
             if reason:
                 return reason
+        if min(self.friction_coefficient) < MU_MIN * self.safety_factor:
+            return (f'friction_coefficient / safety_factor must be at least {MU_MIN:g}, got '
+                    f'{min(self.friction_coefficient) / self.safety_factor:g}')
         if not self.max_normal_force > self.min_normal_force:
             return (f'max_normal_force ({self.max_normal_force:g} N) must exceed '
                     f'min_normal_force ({self.min_normal_force:g} N)')

@@ -769,6 +769,11 @@ def test_feasibility_tolerance_is_small():
     ({'max_force': [1.0, 2.0]}, '`max_force`'),
     ({'min_force': 2.0, 'max_force': 1.0}, '`min_force` must not exceed `max_force`'),
     # per-finger (3,) float arrays (as the node passes them: their own fast checks)
+    # friction too small to hold anything (the thin cones' divided rows would overflow)
+    ({'mu': 1e-10}, r'`mu` / `safety_factor` must be at least 1e-09 .* got 1e-10'),
+    ({'mu': 1e-8, 'safety_factor': 20.0}, r'`mu` / `safety_factor` must be at least 1e-09'),
+    ({'mu': np.array([0.5, 1e-12, 0.5])}, r'`mu` / `safety_factor` .* got 1e-12'),
+    ({'mu': [0.5, 0.5, 1e-300]}, r'`mu` / `safety_factor` .* got 1e-300'),
     ({'mu': np.array([0.5, math.nan, 0.5])}, '`mu` must be finite and > 0, got nan'),
     ({'mu': np.array([0.5, 0.5, -0.1])}, '`mu` must be finite and > 0, got -0.1'),
     ({'min_force': np.array([0.0, -1.0, 0.0])}, '`min_force` must be finite and >= 0'),

@@ -521,3 +521,70 @@ def test_thin_cones_batch_agrees_with_one_grasp(objective):
                 assert N.max() == pytest.approx(Nb.max(), rel=1e-8)
             else:
                 np.testing.assert_allclose(N, Nb, rtol=1e-8, atol=1e-8 * N.max())
+
+
+@pytest.mark.parametrize('objective', ['sum', 'max'])
+def test_thin_cones_best_effort_does_not_depend_on_mu(objective):
+    """
+    With one common ``mu``, the least-bad forces minimise ``max_i |F_i| / N_i``.
+
+    ``mu`` only scales that ratio, so from ``mu = 1e-3`` down to the least accepted
+    ``1e-9`` (THIN_HELD needs 0.00322) the best effort is one point, its worst friction
+    use ``required_mu / mu``; batch and one grasp alike. (Divided rows with a floored
+    divisor had lost it below 1e-12: NaN forces, ``required_mu`` 34 for 0.0032.)
+    """
+    c = THIN_HELD
+    g = Grasp(c['P'], c['n'])
+    gb = Grasp(c['P'][None], c['n'][None])
+    ref = None
+    for mu in (1e-3, 1e-5, 1e-7, 1e-9):
+        for lo, hi in ((0.0, math.inf), (0.1, 100.0)):
+            r = min_normal_forces(g, c['load'], mu, min_force=lo, max_force=hi,
+                                  objective=objective)
+            rb = min_normal_forces(gb, c['load'], mu, min_force=lo, max_force=hi,
+                                   objective=objective)
+            assert r.status == rb.status[0] == 'infeasible'
+            ref = r.normal_forces if ref is None else ref
+            for N, use, req in ((r.normal_forces, r.friction_use, r.required_mu),
+                                (rb.normal_forces[0], rb.friction_use[0], rb.required_mu[0])):
+                np.testing.assert_allclose(N, ref, rtol=1e-7)
+                assert use.max() * mu == pytest.approx(req, rel=1e-7)
+                assert req == pytest.approx(0.0032241803, rel=1e-8)
+
+
+def test_thin_cones_required_mu_below_its_resolution_is_zero():
+    """A ``required_mu`` under ``ZERO_MU`` reads 0 at any ``mu`` (a review's case: 4.9e-6)."""
+    P = np.array([[0.00635707945290372, 0.01118597838217256, -0.00961391098381854],
+                  [0.02065005775604702, 0.0252537240844526, 0.02481130339441986],
+                  [0.00726762075150119, -0.00627567759237126, 0.03256197187394828]])
+    n = np.array([[0.5384845311219671, -0.4698098800943628, 0.699509175285125],
+                  [-0.36545428297341465, -0.9258523180247896, 0.09612831146187614],
+                  [0.2625359254278205, 0.7501780060731472, -0.6068837179096792]])
+    load = np.array([-0.8168290756863703, 0.6199108352222578, -0.3229328825113805,
+                     -0.00228460423817502, 0.00796389088506274, 0.01400720416758763])
+    for mu in (0.01, 0.099, 1.0):
+        r = min_normal_forces(Grasp(P, n), load, mu, min_force=0.18691890950871748)
+        rb = min_normal_forces(Grasp(P[None], n[None]), load, mu,
+                               min_force=0.18691890950871748)
+        assert r.required_mu == rb.required_mu[0] == 0.0
+
+
+def test_thin_cones_max_second_stage_is_least():
+    """A thin ``'max'``: the least total among the least-largest commands (a review)."""
+    c = {'P': np.array([[0.035, 0, 0.01], [-0.03, 0.018, -0.005], [-0.028, -0.02, 0.004]]),
+         'n': np.array([[-0.9938079899999066, 0.04969039949999533, -0.09938079899999064],
+                        [0.8608284620211166, -0.5063696835418333, 0.05063696835418352],
+                        [0.8, 0.6, 0]]),
+         'load': np.array([-3.7982822001134902, 0.09041413861449242, 0.19394757159235021,
+                           0.022987494772058619, 0.034655000763398496,
+                           -0.0032668712613541013]),
+         'mu': np.full(3, 0.003), 's': 1.5, 'lo': np.full(3, 0.5), 'hi': np.full(3, 100.0)}
+    r = min_normal_forces(Grasp(c['P'], c['n']), c['load'], 0.003, safety_factor=1.5,
+                          min_force=0.5, max_force=100.0, objective='max')
+    st, t, _ = oracle_solve(c, 'max')
+    assert st == r.status == 'optimal'
+    assert r.normal_forces.max() == pytest.approx(t, rel=1e-7)
+    st, least, _ = oracle_solve(dict(c, hi=np.full(3, t * (1 + 1e-9))), 'sum')
+    assert st == 'optimal'
+    # (the divided problem at its own scale had stopped 0.27 % above: 15.3275 for 15.2860)
+    assert r.normal_forces.sum() <= least * (1 + 1e-5)
