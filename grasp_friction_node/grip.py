@@ -70,10 +70,10 @@ FEASIBILITY_TOLERANCE = 1e-7
 #: friction rows divided to match (thin cones: see :func:`_thin_cones`).
 MIN_SLOPE = 0.1
 
-#: The least slope ``mu_i / s`` accepted: friction that small holds nothing, and below it
-#: the divided rows of thin cones (up to ``MIN_SLOPE / MU_MIN`` times the load's) and the
-#: squares of the slopes leave the floats' range.
-MU_MIN = 1e-9
+#: The least slope ``mu_i / s`` accepted: friction that small holds nothing. Below it the
+#: thin cones' divided rows (up to ``MIN_SLOPE / MU_MIN`` times the load's) lose the
+#: answer: slopes of 1e-8 beside 0.5 gave NaN forces (a review), 1e-160 overflowed.
+MU_MIN = 1e-6
 
 #: Status strings.
 OPTIMAL, INFEASIBLE, INVALID = 'optimal', 'infeasible', 'invalid'
@@ -221,9 +221,9 @@ def _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start
                          f'{safety_factor!r}.') from None
     if not (math.isfinite(s) and s >= 1.0):
         raise GraspError(f'`safety_factor` must be finite and >= 1, got {s!r}.')
-    if not (mu >= MU_MIN * s).all():
+    if not (mu / s >= MU_MIN).all():
         raise GraspError(f'`mu` / `safety_factor` must be at least {MU_MIN:g} (friction that '
-                         f'small holds nothing), got {float(mu.min()) / s:g}.')
+                         f'small holds nothing), got {float(mu.min()) / s!r}.')
     lo = _per_finger(min_force, 'min_force', shape)
     hi = _per_finger(max_force, 'max_force', shape)
     if not (np.isfinite(lo).all() and (lo >= 0).all()):
@@ -280,7 +280,7 @@ def _check_single(grasp, load, mu, safety_factor, min_force, max_force, objectiv
             and type(objective) is str):
         m, s, lo, hi = float(mu), float(safety_factor), float(min_force), float(max_force)
         good = (objective in OBJECTIVES and 0.0 < m < math.inf and 1.0 <= s < math.inf
-                and m >= MU_MIN * s
+                and m / s >= MU_MIN
                 and 0.0 <= lo < math.inf and lo <= hi and hi > 0.0
                 and (warm_start is None or isinstance(warm_start, _Warm)))
         if not good:
@@ -295,8 +295,8 @@ def _check_single(grasp, load, mu, safety_factor, min_force, max_force, objectiv
                 and (warm_start is None or isinstance(warm_start, _Warm)))
         for i in range(3):
             m, lo, hi = mu3[i], lo3[i], hi3[i]
-            good = good and (MU_MIN * s <= m < math.inf and 0.0 <= lo < math.inf and lo <= hi
-                             and hi > 0.0)
+            good = good and (0.0 < m < math.inf and m / s >= MU_MIN and 0.0 <= lo < math.inf
+                             and lo <= hi and hi > 0.0)
         if objective == 'equal' and good:
             good = max(lo3) <= min(hi3)
         if not good:

@@ -282,9 +282,9 @@ class Settings:
             reason = check_parameter(f.name, getattr(self, f.name))
             if reason:
                 return reason
-        if min(self.friction_coefficient) < MU_MIN * self.safety_factor:
+        if not min(self.friction_coefficient) / self.safety_factor >= MU_MIN:
             return (f'friction_coefficient / safety_factor must be at least {MU_MIN:g}, got '
-                    f'{min(self.friction_coefficient) / self.safety_factor:g}')
+                    f'{min(self.friction_coefficient) / self.safety_factor!r}')
         if not self.max_normal_force > self.min_normal_force:
             return (f'max_normal_force ({self.max_normal_force:g} N) must exceed '
                     f'min_normal_force ({self.min_normal_force:g} N)')

@@ -87,6 +87,27 @@ def test_cylinder_example_2(objective, mu, s):
     check_solution(g, WEIGHT, res, mu, s)
 
 
+@pytest.mark.parametrize('k1', [0.05, 1e-3, 1e-6])
+def test_cylinder_with_one_slippery_finger(k1):
+    """
+    Example 2 with ``mu = (k1, 0.5, 0.5)``: thin cone at finger 1, down to the least accepted.
+
+    Each finger's vertical friction is ``a = 10/3`` whatever the squeeze (the normals lie in
+    the plane of the contacts), so ``N_1 >= a / k1``, tight with no in-plane friction at
+    finger 1 (symmetry). Fingers 2 and 3 (at +-120 degrees) balance ``N_1`` radially with
+    ``N + sqrt(3) t = N_1`` and their cones ``a^2 + t^2 <= N^2 / 4``: the least ``N`` solves
+    ``N^2 - 8 N_1 N + 4 N_1^2 + 12 a^2 = 0``, ``N = 4 N_1 - 2 sqrt(3) sqrt(N_1^2 - a^2)``.
+    """
+    a = 10.0 / 3.0
+    N1 = a / k1
+    N = 4.0 * N1 - 2.0 * math.sqrt(3.0) * math.sqrt(N1 * N1 - a * a)
+    mu = np.array([k1, 0.5, 0.5])
+    for g in (cylinder(), Grasp(cylinder().points[None], cylinder().normals[None])):
+        r = min_normal_forces(g, WEIGHT, mu)
+        assert (np.asarray(r.status) == 'optimal').all()
+        np.testing.assert_allclose(np.reshape(r.normal_forces, 3), [N1, N, N], rtol=1e-9)
+
+
 @pytest.mark.parametrize('objective', OBJECTIVES)
 def test_cylinder_force_limit(objective):
     """With ``N_i <= M``, the least friction is ``(10/3) / M``; below it, best effort."""
@@ -770,8 +791,8 @@ def test_feasibility_tolerance_is_small():
     ({'min_force': 2.0, 'max_force': 1.0}, '`min_force` must not exceed `max_force`'),
     # per-finger (3,) float arrays (as the node passes them: their own fast checks)
     # friction too small to hold anything (the thin cones' divided rows would overflow)
-    ({'mu': 1e-10}, r'`mu` / `safety_factor` must be at least 1e-09 .* got 1e-10'),
-    ({'mu': 1e-8, 'safety_factor': 20.0}, r'`mu` / `safety_factor` must be at least 1e-09'),
+    ({'mu': 1e-7}, r'`mu` / `safety_factor` must be at least 1e-06 .* got 1e-07'),
+    ({'mu': 1e-5, 'safety_factor': 20.0}, r'`mu` / `safety_factor` must be at least 1e-06'),
     ({'mu': np.array([0.5, 1e-12, 0.5])}, r'`mu` / `safety_factor` .* got 1e-12'),
     ({'mu': [0.5, 0.5, 1e-300]}, r'`mu` / `safety_factor` .* got 1e-300'),
     ({'mu': np.array([0.5, math.nan, 0.5])}, '`mu` must be finite and > 0, got nan'),

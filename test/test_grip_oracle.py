@@ -529,20 +529,21 @@ def test_thin_cones_best_effort_does_not_depend_on_mu(objective):
     With one common ``mu``, the least-bad forces minimise ``max_i |F_i| / N_i``.
 
     ``mu`` only scales that ratio, so from ``mu = 1e-3`` down to the least accepted
-    ``1e-9`` (THIN_HELD needs 0.00322) the best effort is one point, its worst friction
+    ``1e-6`` (THIN_HELD needs 0.00322) the best effort is one point, its worst friction
     use ``required_mu / mu``; batch and one grasp alike. (Divided rows with a floored
-    divisor had lost it below 1e-12: NaN forces, ``required_mu`` 34 for 0.0032.)
+    divisor had lost it below 1e-12: NaN forces, ``required_mu`` 34 for 0.0032.) And
+    ``mu / s`` exactly at the least accepted passes.
     """
     c = THIN_HELD
     g = Grasp(c['P'], c['n'])
     gb = Grasp(c['P'][None], c['n'][None])
     ref = None
-    for mu in (1e-3, 1e-5, 1e-7, 1e-9):
+    for mu, s in ((1e-3, 1.0), (1e-4, 1.0), (1e-5, 1.0), (1e-6, 1.0), (1.5e-6, 1.5)):
         for lo, hi in ((0.0, math.inf), (0.1, 100.0)):
-            r = min_normal_forces(g, c['load'], mu, min_force=lo, max_force=hi,
-                                  objective=objective)
-            rb = min_normal_forces(gb, c['load'], mu, min_force=lo, max_force=hi,
-                                   objective=objective)
+            r = min_normal_forces(g, c['load'], mu, safety_factor=s, min_force=lo,
+                                  max_force=hi, objective=objective)
+            rb = min_normal_forces(gb, c['load'], mu, safety_factor=s, min_force=lo,
+                                   max_force=hi, objective=objective)
             assert r.status == rb.status[0] == 'infeasible'
             ref = r.normal_forces if ref is None else ref
             for N, use, req in ((r.normal_forces, r.friction_use, r.required_mu),
