@@ -493,13 +493,14 @@ def _thin_cones(grasp, load, mu, s, lo, hi, objective, warm):
         warm = None
     c = [k[0] / MIN_SLOPE, k[1] / MIN_SLOPE, k[2] / MIN_SLOPE]
     m = [s * MIN_SLOPE] * 3
+    aff = grasp._tangent_affine()
+    A, G = aff[:2]              # rows 2 i + a of A, 6 i + 3 a + j of G
     kept = grasp._cache.get('thin')     # the last slopes' divided rows
     if kept is not None and kept[0] == key:
         prep = kept[1]
     else:
-        A, G = grasp._tangent_affine()[:2]      # rows 2 i + a of A, 6 i + 3 a + j of G
         prep = ([v / c[r // 12] for r, v in enumerate(A)],
-                [v / c[r // 6] for r, v in enumerate(G)]) + grasp._tangent_affine()[2:]
+                [v / c[r // 6] for r, v in enumerate(G)]) + aff[2:]
         grasp._cache['thin'] = (key, prep)
     # 'max' at the undivided problem's scale: at the divided one's, its forces are small
     # and the second stage stopped early (a review: 0.58 % above the least total)
@@ -511,9 +512,7 @@ def _thin_cones(grasp, load, mu, s, lo, hi, objective, warm):
     w[1] *= c[1]
     w[2] *= c[2]
     r.warm_start.shape = key
-    # required_mu does not depend on mu: solved on the rows as they are (from the divided
-    # problem's ratio, which needs the slopes, it was off where a divisor is floored)
-    A, G = grasp._tangent_affine()[:2]
+    # required_mu does not depend on mu: solved on the rows as they are
     gf = _load_friction(A, load)
     F0 = max(math.hypot(gf[0], gf[1]), math.hypot(gf[2], gf[3]), math.hypot(gf[4], gf[5]),
              lo[0], lo[1], lo[2])
@@ -578,14 +577,10 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True, prep=None, 
     gf = _load_friction(prep[0], load)
     Gf = prep[1]
     k = [mu[0] / s, mu[1] / s, mu[2] / s]
-    if rows is None:
-        F0 = max(math.sqrt(gf[0] * gf[0] + gf[1] * gf[1]),
-                 math.sqrt(gf[2] * gf[2] + gf[3] * gf[3]),
-                 math.sqrt(gf[4] * gf[4] + gf[5] * gf[5]), lo[0], lo[1], lo[2])
-    else:
-        F0 = max(rows[0] * math.sqrt(gf[0] * gf[0] + gf[1] * gf[1]),
-                 rows[1] * math.sqrt(gf[2] * gf[2] + gf[3] * gf[3]),
-                 rows[2] * math.sqrt(gf[4] * gf[4] + gf[5] * gf[5]), lo[0], lo[1], lo[2])
+    r0, r1, r2 = (1.0, 1.0, 1.0) if rows is None else rows
+    F0 = max(r0 * math.sqrt(gf[0] * gf[0] + gf[1] * gf[1]),
+             r1 * math.sqrt(gf[2] * gf[2] + gf[3] * gf[3]),
+             r2 * math.sqrt(gf[4] * gf[4] + gf[5] * gf[5]), lo[0], lo[1], lo[2])
     if F0 == 0.0:
         # no load and no minimum force: nothing to hold
         return _finish_single(grasp, prep, gf, Gf, [0.0, 0.0, 0.0], mu, OPTIMAL, False, 0.0,
