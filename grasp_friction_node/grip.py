@@ -309,8 +309,10 @@ def _check_single(grasp, load, mu, safety_factor, min_force, max_force, objectiv
         ld = load.tolist()
     else:
         ld = _check_load(grasp, load).tolist()
-    if not max(abs(ld[0]), abs(ld[1]), abs(ld[2]), abs(ld[3]), abs(ld[4]), abs(ld[5])) \
-            <= LOAD_MAX:
+    # (each compared: max() passes over a NaN that is not first)
+    if not (-LOAD_MAX <= ld[0] <= LOAD_MAX and -LOAD_MAX <= ld[1] <= LOAD_MAX
+            and -LOAD_MAX <= ld[2] <= LOAD_MAX and -LOAD_MAX <= ld[3] <= LOAD_MAX
+            and -LOAD_MAX <= ld[4] <= LOAD_MAX and -LOAD_MAX <= ld[5] <= LOAD_MAX):
         _load_error(ld)
     return ld, mu3, s, lo3, hi3
 

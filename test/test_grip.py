@@ -851,6 +851,19 @@ def test_bad_load(load):
         min_normal_forces(cylinder(), load, 0.5)
 
 
+@pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf, -1e200])
+@pytest.mark.parametrize('c', range(6))
+def test_a_bad_component_of_a_float_array_load(c, bad):
+    # (a float64 array takes the one-grasp fast check: it had let a NaN through anywhere
+    # but in the first component, and returned NaN forces)
+    load = np.array(WEIGHT, dtype=float)
+    load[c] = bad
+    match = '`load` must be finite' if not math.isfinite(bad) else '`load` components'
+    for g in (cylinder(), Grasp(cylinder().points[None], cylinder().normals[None])):
+        with pytest.raises(GraspError, match=match):
+            min_normal_forces(g, load, 0.5)
+
+
 @pytest.mark.parametrize('batch', [False, True])
 def test_load_beyond_the_range_is_an_error(batch):
     """A load of 1e200 N overflowed the solvers' squares (inf, NaN or ZeroDivisionError)."""
