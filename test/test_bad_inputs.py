@@ -63,9 +63,11 @@ def test_a_bad_wrench_or_load(bad):
 
 
 # (an infinite max_force is no limit: valid)
-@pytest.mark.parametrize('name, bad', [(n, b) for n in ('mu', 'min_force', 'max_force',
-                                                         'safety_factor') for b in BAD
-                                       if not (n == 'max_force' and b == math.inf)])
+ARGUMENTS = ('mu', 'min_force', 'max_force', 'safety_factor')
+CASES = [(n, b) for n in ARGUMENTS for b in BAD if not (n == 'max_force' and b == math.inf)]
+
+
+@pytest.mark.parametrize('name, bad', CASES)
 def test_a_bad_solver_argument(name, bad):
     g = Grasp(POINTS, NORMALS)
     base = {'mu': 0.5, 'min_force': 0.0, 'max_force': 100.0, 'safety_factor': 1.0}
