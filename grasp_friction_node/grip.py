@@ -1055,6 +1055,10 @@ def _solve_main(cones, objective, warm, start=None, walk=True):
 
 
 _PACK27 = struct.Struct('27d').pack_into
+_new = object.__new__
+_empty = np.empty
+#: The buffer of one grasp's result (its last three entries unused).
+_SHAPE56 = (5, 6)
 
 
 def _finish_single(grasp, prep, g, G, N, mu, status, best, required, its, objective,
@@ -1084,25 +1088,34 @@ def _finish_single(grasp, prep, g, G, N, mu, status, best, required, its, object
     else:
         # no finite command (a best effort at an unbounded squeeze): no margins either
         use = [math.nan] * 3
-    # one array for all the numbers, packed into its buffer; the fields are views of it
-    a = np.empty(27)
-    _PACK27(a, 0, n0, n1, n2,
+    # one (5, 6) array for all the numbers, packed into its buffer; the fields are views
+    # of it (rows: forces and margins, the three wrenches, the uses): no reshape
+    a = _empty(_SHAPE56)
+    _PACK27(a, 0, n0, n1, n2, 1.0 - use[0], 1.0 - use[1], 1.0 - use[2],
             x0, y0, z0, q0 * z0 - r0 * y0, r0 * x0 - p0 * z0, p0 * y0 - q0 * x0,
             x1, y1, z1, q1 * z1 - r1 * y1, r1 * x1 - p1 * z1, p1 * y1 - q1 * x1,
             x2, y2, z2, q2 * z2 - r2 * y2, r2 * x2 - p2 * z2, p2 * y2 - q2 * x2,
-            1.0 - use[0], 1.0 - use[1], 1.0 - use[2], use[0], use[1], use[2])
-    return _result(a[0:3], a[3:21].reshape(3, 6), status, a[21:24], a[24:27], bool(best),
-                   int(its), objective, warm, required)
+            use[0], use[1], use[2])
+    return _result(a[0, 0:3], a[1:4], status, a[0, 3:6], a[4, 0:3], bool(best), int(its),
+                   objective, warm, required)
 
 
-_FIELDS = ('normal_forces', 'friction_wrenches', 'status', 'slip_margin', 'friction_use',
-           'best_effort', 'iterations', 'objective', 'warm_start', '_required')
-
-
-def _result(*values):
+def _result(normal_forces, friction_wrenches, status, slip_margin, friction_use,
+            best_effort, iterations, objective, warm_start, required):
     """Make a :class:`GripResult` without the frozen dataclass's per-field ``__setattr__``."""
-    r = object.__new__(GripResult)
-    r.__dict__.update(zip(_FIELDS, values))
+    r = _new(GripResult)
+    # (item by item: half the time of update(zip(...)) on the 1 kHz path)
+    d = r.__dict__
+    d['normal_forces'] = normal_forces
+    d['friction_wrenches'] = friction_wrenches
+    d['status'] = status
+    d['slip_margin'] = slip_margin
+    d['friction_use'] = friction_use
+    d['best_effort'] = best_effort
+    d['iterations'] = iterations
+    d['objective'] = objective
+    d['warm_start'] = warm_start
+    d['_required'] = required
     return r
 
 

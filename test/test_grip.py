@@ -891,8 +891,18 @@ def test_fast_result_matches_the_dataclass():
     """The single-grasp path builds results field by field: the names must be the fields."""
     import dataclasses
     from grasp_friction_node import grip
-    assert [f.name for f in dataclasses.fields(grip.GripResult)] == list(grip._FIELDS)
     res = min_normal_forces(cylinder(), WEIGHT, 0.5)
+    assert list(vars(res)) == [f.name for f in dataclasses.fields(grip.GripResult)]
+    # the arrays are views of one buffer: each its own shape, contiguous, no overlap
+    shapes = {'normal_forces': (3,), 'friction_wrenches': (3, 6), 'slip_margin': (3,),
+              'friction_use': (3,)}
+    for name, shape in shapes.items():
+        a = getattr(res, name)
+        assert a.shape == shape and a.flags.c_contiguous and a.dtype == float
+    arrays = [getattr(res, n) for n in shapes]
+    for i, a in enumerate(arrays):
+        assert not any(np.shares_memory(a, b) for b in arrays[i + 1:])
+    np.testing.assert_allclose(res.slip_margin, 1.0 - res.friction_use, rtol=0, atol=0)
     with pytest.raises(dataclasses.FrozenInstanceError):
         res.status = 'x'
     assert res == dataclasses.replace(res)
