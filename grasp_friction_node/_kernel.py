@@ -263,6 +263,7 @@ _S18 = struct.Struct('18d')
 _SHAPE36 = (3, 6)
 _empty = np.empty
 _isfinite = math.isfinite
+_F64 = np.dtype(float)
 
 
 # The one-shot form of ``Grasp.decompose``, fused. For one grasp given as float arrays
@@ -277,7 +278,10 @@ def decompose(points, normals, wrench):
     # (operator()'s first lines again: a call passing its ~25 values would cost an eighth
     # of the whole, and this is the path that must beat a 6x6 solve three times over)
     try:
-        if points.size != 9:            # a batch: not through tolist
+        # a batch, or not float64 (tolist would give exact ints or long doubles): the
+        # general path converts
+        if (points.size != 9 or points.dtype is not _F64 or normals.dtype is not _F64
+                or wrench.dtype is not _F64):
             raise ValueError
         (p0x, p0y, p0z), (p1x, p1y, p1z), (p2x, p2y, p2z) = points.tolist()
         (n0x, n0y, n0z), (n1x, n1y, n1z), (n2x, n2y, n2z) = normals.tolist()

@@ -1,5 +1,7 @@
 """The one-shot ``decompose(points, normals, wrench)``: the Grasp path's answers and errors."""
 
+import warnings
+
 from grasp_friction_node import decompose, Grasp, GraspError, reference, SingularGraspError
 from grasps import KINDS, random_grasp
 import numpy as np
@@ -39,6 +41,29 @@ def test_other_input_types_take_the_general_path():
     ip = np.array([[2, 0, 0], [-1, 2, 0], [-1, -2, 1]])
     np.testing.assert_allclose(decompose(ip, -ip, np.ones(6, int)),
                                Grasp(ip, -ip).decompose(np.ones(6)), rtol=0, atol=1e-14)
+
+
+def test_arrays_other_than_float64_are_converted_as_the_grasp_path_does():
+    # (the fused path had read any array through tolist: int64 coordinates as exact Python
+    # ints, long doubles as long doubles; the Grasp path converts to float64 first)
+    w = np.array([0.0, 0.0, -10.0, 0.0, 0.0, 0.0])
+    ip = np.array([[0, 0, 0], [100, 0, 0], [0, 100, 0]], np.int64) + 2 ** 60
+    n = np.array([[1.0, 1.0, 1.0], [-1.0, 1.0, 1.0], [1.0, -1.0, 1.0]])
+    with pytest.raises(GraspError, match='coincide'):       # 2**60 + 100 is 2**60 in float64
+        Grasp(ip, n)
+    with pytest.raises(GraspError, match='coincide'):
+        decompose(ip, n, w)
+    big = P.astype(np.longdouble) * np.longdouble('1e400')
+    if np.isfinite(big).all():          # (where long double is wider than float64)
+        with pytest.raises(GraspError, match='`points` must be finite'), \
+                warnings.catch_warnings():
+            warnings.simplefilter('ignore', RuntimeWarning)     # (numpy's cast to inf)
+            decompose(big, N, w)
+    for dtype in (np.float32, np.float16, np.longdouble):
+        for args in ((P.astype(dtype), N, w), (P, N.astype(dtype), w), (P, N, w.astype(dtype))):
+            want = Grasp(*(np.asarray(a, float) for a in args[:2])).decompose(
+                np.asarray(args[2], float))
+            np.testing.assert_array_equal(decompose(*args), want)
 
 
 def test_a_batch_equals_the_grasp_path_member_by_member():
