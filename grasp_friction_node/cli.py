@@ -289,7 +289,7 @@ def solve_problem(data, where='input'):
             raise UserError(f'{where}: missing {key!r} (in the file or with --{key})')
         try:
             value = np.asarray(data[key], dtype=float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise UserError(f'{where}: {key!r} must be numbers, got {data[key]!r}') from None
         if value.shape != shape:
             raise UserError(f'{where}: {key!r} must have shape {shape}, got {value.shape}')
@@ -300,7 +300,10 @@ def solve_problem(data, where='input'):
     load = array('load', (6,))
     if data.get('mu') is None:
         raise UserError(f"{where}: missing 'mu' (in the file or with --mu)")
-    mu = np.atleast_1d(np.asarray(data['mu'], dtype=float))
+    try:
+        mu = np.atleast_1d(np.asarray(data['mu'], dtype=float))
+    except (TypeError, ValueError, OverflowError):
+        raise UserError(f"{where}: 'mu' must be one number or three, got {data['mu']!r}") from None
     if mu.shape not in ((1,), (3,)):
         raise UserError(f"{where}: 'mu' must be one number or three, got {mu.tolist()}")
     mu = np.broadcast_to(mu, (3,)).copy()
@@ -309,7 +312,7 @@ def solve_problem(data, where='input'):
         value = data.get(key, default)
         try:
             limits[key] = float(value)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise UserError(f'{where}: {key!r} must be a number, got {value!r}') from None
     limits['objective'] = str(data.get('objective') or 'sum')
     try:

@@ -64,7 +64,7 @@ class GraspStatus(enum.IntEnum):
 def _as_array(value, name, tail):
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise GraspError(f'Expected `{name}` to be an array of numbers: {exc}') from None
     if arr.shape == tail:
         return arr
@@ -206,7 +206,7 @@ class Grasp:
     def __init__(self, points, normals):
         try:
             pts, nrm = np.asarray(points, _F), np.asarray(normals, _F)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             pts = nrm = None
         self._cache = {}
         self._margin = None
@@ -493,7 +493,7 @@ class Grasp:
         if op is not None:                          # one grasp, the common case inline
             try:
                 w = np.asarray(wrench, _F)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 w = None
             if w is not None and w.shape == _SHAPE6:
                 W = w.tolist()

@@ -53,6 +53,7 @@ Definitions (see ``docs/grip.md`` for the reasoning):
 
 from dataclasses import dataclass, field
 import math
+import reprlib
 import struct
 
 import numpy as np
@@ -191,12 +192,17 @@ class _Warm:
 # ------------------------------------------------------------------------------------
 # Argument checks
 # ------------------------------------------------------------------------------------
+def _brief(value):
+    """``repr(value)``, abbreviated (an argument in an error message can be huge)."""
+    return reprlib.repr(value)
+
+
 def _per_finger(value, name, shape):
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise GraspError(f'Expected `{name}` to be a number or an array of numbers, '
-                         f'got {value!r}.') from None
+                         f'got {_brief(value)}.') from None
     try:
         return np.broadcast_to(arr if arr.ndim else arr[()], shape + (3,)) if arr.ndim \
             else np.broadcast_to(arr, shape + (3,))
@@ -216,9 +222,9 @@ def _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start
         raise GraspError(f'`mu` must be finite and > 0, got {float(bad)!r}.')
     try:
         s = float(safety_factor)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise GraspError(f'Expected `safety_factor` to be a number, got '
-                         f'{safety_factor!r}.') from None
+                         f'{_brief(safety_factor)}.') from None
     if not (math.isfinite(s) and s >= 1.0):
         raise GraspError(f'`safety_factor` must be finite and >= 1, got {s!r}.')
     if not (mu / s >= MU_MIN).all():
@@ -278,7 +284,10 @@ def _check_single(grasp, load, mu, safety_factor, min_force, max_force, objectiv
     if (type(mu) in _NUMBER and type(safety_factor) in _NUMBER
             and type(min_force) in _NUMBER and type(max_force) in _NUMBER
             and type(objective) is str):
-        m, s, lo, hi = float(mu), float(safety_factor), float(min_force), float(max_force)
+        try:
+            m, s, lo, hi = float(mu), float(safety_factor), float(min_force), float(max_force)
+        except OverflowError:           # an int beyond float64: the full checks say which
+            m = s = lo = hi = math.nan
         good = (objective in OBJECTIVES and 0.0 < m < math.inf and 1.0 <= s < math.inf
                 and m / s >= MU_MIN
                 and 0.0 <= lo < math.inf and lo <= hi and hi > 0.0
@@ -320,8 +329,9 @@ def _check_single(grasp, load, mu, safety_factor, min_force, max_force, objectiv
 def _check_load(grasp, load):
     try:
         w = np.asarray(load, dtype=float)
-    except (TypeError, ValueError):
-        raise GraspError(f'Expected `load` to be an array of numbers, got {load!r}.') from None
+    except (TypeError, ValueError, OverflowError):
+        raise GraspError(f'Expected `load` to be an array of numbers, got '
+                         f'{_brief(load)}.') from None
     shape = grasp.shape
     if w.ndim == 0 or w.shape[-1] != 6 or (not shape and w.ndim != 1):
         want = '(6,)' if not shape else f'(6,) or {shape + (6,)}'

@@ -86,3 +86,27 @@ def test_bad_normal_forces(bad):
     for v in poisoned(np.ones(3), bad):
         with pytest.raises(GraspError, match='`normal_forces`'):
             g.friction_wrenches(WRENCH, v)
+
+
+def test_integers_beyond_float64():
+    # (a bare OverflowError had come out of every conversion: no argument named)
+    big = 10 ** 400
+    g = Grasp(POINTS, NORMALS)
+    wrench = [big, 0, 0, 0, 0, 0]
+    cases = [('points', lambda: Grasp([[big, 0, 0], [0, 1, 0], [0, 0, 1]], NORMALS)),
+             ('normals', lambda: decompose(POINTS, [[big, 0, 0], [0, 1, 0], [0, 0, 1]],
+                                           WRENCH)),
+             ('wrench', lambda: decompose(POINTS, NORMALS, wrench)),
+             ('wrench', lambda: g.decompose(wrench)),
+             ('load', lambda: g.friction_wrenches(wrench, [1.0, 1.0, 1.0])),
+             ('normal_forces', lambda: g.friction_wrenches(WRENCH, [big, 1, 1])),
+             ('load', lambda: min_normal_forces(g, wrench, 0.5)),
+             ('mu', lambda: min_normal_forces(g, WRENCH, big)),
+             ('mu', lambda: min_normal_forces(g, WRENCH, [0.5, big, 0.5])),
+             ('safety_factor', lambda: min_normal_forces(g, WRENCH, 0.5, safety_factor=big)),
+             ('min_force', lambda: min_normal_forces(g, WRENCH, 0.5, min_force=big)),
+             ('max_force', lambda: min_normal_forces(g, WRENCH, 0.5, max_force=big))]
+    for name, fn in cases:
+        with pytest.raises(GraspError, match=f'`{name}`') as info:
+            fn()
+        assert len(str(info.value)) < 200        # the huge value abbreviated
