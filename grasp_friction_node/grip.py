@@ -1295,6 +1295,11 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                 Nw[rest[inf]] = np.where(fb[inf, None], Nb[inf], np.nan)
                 bw[rest[inf]] = True
         N[work] = Nw * F0w[:, None]
+        # best efforts within the limits exactly, as for one grasp (the iteration's point
+        # is inside to its tolerance, ~1e-9 of the load's scale; a limit far below it had
+        # been passed by 1e-6 of itself)
+        wb = work[bw]
+        N[wb] = np.clip(N[wb], lo[wb], hi[wb])
         status[work] = st
         best[work] = bw
     # one by one, as one grasp (rare): members feasible by the ratio whose least forces

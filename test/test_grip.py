@@ -258,6 +258,24 @@ def test_batch_equals_loop(objective):
             check_solution(Grasp(P[b], n[b]), load[b], r1, mu[b], 1.2, 0.05, hi[b])
 
 
+@pytest.mark.parametrize('objective', ['sum', 'max'])
+def test_batch_best_efforts_stay_within_a_tight_limit(objective):
+    # (a limit far below the load's scale: the batch's best efforts had passed it by up to
+    # 1e-6 of itself, one grasp's are clipped; a review's find)
+    rng = np.random.default_rng(41)
+    cases = [random_case(rng, kind) for kind in ('generic', 'parallel', 'infinity') * 8]
+    P, n, load = (np.stack([c[k] for c in cases]) for k in range(3))
+    hi = np.array([1e-3, 1e-2, 0.3])[np.arange(len(cases)) % 3]
+    rb = min_normal_forces(Grasp(P, n), load, 0.5, max_force=hi[:, None], objective=objective)
+    assert rb.best_effort.sum() >= len(cases) // 2
+    N = rb.normal_forces
+    assert (N <= hi[:, None]).all() and (N >= 0.0).all()
+    for b in np.flatnonzero(rb.best_effort):
+        r1 = min_normal_forces(Grasp(P[b], n[b]), load[b], 0.5, max_force=hi[b],
+                               objective=objective)
+        np.testing.assert_allclose(rb.friction_use[b].max(), r1.friction_use.max(), rtol=1e-6)
+
+
 def test_batched_walk_is_certified_and_equals_one_grasp():
     """
     The batch's cold path (``_batch_sum``) decides most members, each one exactly.
