@@ -76,14 +76,23 @@ MIN_SLOPE = 0.1
 #: answer: slopes of 1e-8 beside 0.5 gave NaN forces (a review), 1e-160 overflowed.
 MU_MIN = 1e-6
 
+#: The largest slope ``mu / s`` accepted: a cone that wide constrains nothing a physical
+#: contact has (rubber is ~1-2). Far beyond it the solvers lose the answer: a finger at
+#: ``mu = 1e9`` beside 0.5 made a batch's ``'max'`` infeasible, and a common ``mu = 1e55``
+#: gave forces 160 times the least (a review); at 1e6 beside a thin cone one ``'max'`` in 24
+#: came out above the answer with 1e2.
+MU_MAX = 1e3
+
 #: Status strings.
 OPTIMAL, INFEASIBLE, INVALID = 'optimal', 'infeasible', 'invalid'
 
 # Cone constraints of a returned optimal solution hold to this relative tolerance.
 _CONE_TOL = 1e-10
 
-#: A finger whose friction and ``mu_i N_i`` are both below this fraction of the largest
-#: in the grip is idle: its ``friction_use`` is 0 (not the ratio of two round-off errors).
+#: A finger whose friction and normal force are both below this fraction of the largest
+#: force in the grip (friction or normal) is idle: its ``friction_use`` is 0 (not the ratio
+#: of two round-off errors). (Forces against forces: a finger with a huge ``mu_i`` had
+#: made the others' ``mu_j N_j`` look negligible, and their use read 0.)
 IDLE = 1e-9
 
 #: Resolution of ``required_mu``: smaller values are reported as 0 ("any mu > 0 will do
@@ -230,6 +239,9 @@ def _check(grasp, mu, safety_factor, min_force, max_force, objective, warm_start
     if not (mu / s >= MU_MIN).all():
         raise GraspError(f'`mu` / `safety_factor` must be at least {MU_MIN:g} (friction that '
                          f'small holds nothing), got {float(mu.min()) / s!r}.')
+    if not (mu / s <= MU_MAX).all():
+        raise GraspError(f'`mu` / `safety_factor` must be at most {MU_MAX:g} (no contact has '
+                         f'friction that large), got {float(mu.max()) / s!r}.')
     lo = _per_finger(min_force, 'min_force', shape)
     hi = _per_finger(max_force, 'max_force', shape)
     if not (np.isfinite(lo).all() and (lo >= 0).all()):
@@ -289,7 +301,7 @@ def _check_single(grasp, load, mu, safety_factor, min_force, max_force, objectiv
         except OverflowError:           # an int beyond float64: the full checks say which
             m = s = lo = hi = math.nan
         good = (objective in OBJECTIVES and 0.0 < m < math.inf and 1.0 <= s < math.inf
-                and m / s >= MU_MIN
+                and MU_MIN <= m / s <= MU_MAX
                 and 0.0 <= lo < math.inf and lo <= hi and hi > 0.0
                 and (warm_start is None or isinstance(warm_start, _Warm)))
         if not good:
@@ -299,12 +311,16 @@ def _check_single(grasp, load, mu, safety_factor, min_force, max_force, objectiv
     elif ((mu3 := _floats3(mu)) is not None and (lo3 := _floats3(min_force)) is not None
           and (hi3 := _floats3(max_force)) is not None
           and type(safety_factor) in _NUMBER and type(objective) is str):
-        s = float(safety_factor)
+        try:
+            s = float(safety_factor)
+        except OverflowError:           # (the full checks below raise the message)
+            s = math.nan
         good = (objective in OBJECTIVES and 1.0 <= s < math.inf
                 and (warm_start is None or isinstance(warm_start, _Warm)))
         for i in range(3):
             m, lo, hi = mu3[i], lo3[i], hi3[i]
-            good = good and (0.0 < m < math.inf and m / s >= MU_MIN and 0.0 <= lo < math.inf
+            good = good and (0.0 < m < math.inf and MU_MIN <= m / s <= MU_MAX
+                             and 0.0 <= lo < math.inf
                              and lo <= hi and hi > 0.0)
         if objective == 'equal' and good:
             good = max(lo3) <= min(hi3)
@@ -1089,12 +1105,12 @@ def _finish_single(grasp, prep, g, G, N, mu, status, best, required, its, object
     ca, cb, cc = mu[0] * n0, mu[1] * n1, mu[2] * n2
     if ca > 0.0 and cb > 0.0 and cc > 0.0:
         # every finger pressing (the usual case): the ratios, unless idle
-        idle = IDLE * max(fa, fb, fc, ca, cb, cc)
-        use = [0.0 if fa <= idle and ca <= idle else fa / ca,
-               0.0 if fb <= idle and cb <= idle else fb / cb,
-               0.0 if fc <= idle and cc <= idle else fc / cc]
+        idle = IDLE * max(fa, fb, fc, n0, n1, n2)
+        use = [0.0 if fa <= idle and n0 <= idle else fa / ca,
+               0.0 if fb <= idle and n1 <= idle else fb / cb,
+               0.0 if fc <= idle and n2 <= idle else fc / cc]
     elif n0 == n0 and n1 == n1 and n2 == n2:
-        use = _use_floats((fa, fb, fc), (ca, cb, cc))
+        use = _use_floats((fa, fb, fc), (ca, cb, cc), N)
     else:
         # no finite command (a best effort at an unbounded squeeze): no margins either
         use = [math.nan] * 3
@@ -1129,12 +1145,12 @@ def _result(normal_forces, friction_wrenches, status, slip_margin, friction_use,
     return r
 
 
-def _use_floats(fn, cap):
+def _use_floats(fn, cap, N):
     """:func:`_use` for one grasp (3 floats each)."""
-    big = max(max(fn), max(cap))
+    big = max(max(fn), max(N))
     use = [0.0, 0.0, 0.0]
     for i in range(3):
-        if fn[i] <= IDLE * big and cap[i] <= IDLE * big:
+        if fn[i] <= IDLE * big and N[i] <= IDLE * big:
             pass
         elif cap[i] > 0.0:
             use[i] = fn[i] / cap[i]
@@ -1143,12 +1159,12 @@ def _use_floats(fn, cap):
     return use
 
 
-def _use(fnorm, cap):
-    """``|F_i| / (mu_i N_i)``, 0 for an idle finger (both below ``IDLE`` of the largest)."""
+def _use(fnorm, cap, N):
+    """``|F_i| / (mu_i N_i)``, 0 for an idle finger (``|F_i|``, ``N_i`` below ``IDLE``)."""
     with np.errstate(all='ignore'):
         big = np.maximum(np.max(fnorm, axis=-1, keepdims=True),
-                         np.max(cap, axis=-1, keepdims=True))
-        idle = (fnorm <= IDLE * big) & (cap <= IDLE * big)
+                         np.max(N, axis=-1, keepdims=True))
+        idle = (fnorm <= IDLE * big) & (N <= IDLE * big)
         use = np.where(fnorm > 0, fnorm / cap, 0.0)
         use = np.where((fnorm > 0) & ~(cap > 0), np.inf, use)
     return np.where(idle, 0.0, use)
@@ -1341,7 +1357,7 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
         f = g + np.einsum('biaj,bj->bia', G, N)
         force = np.einsum('bia,biad->bid', f, Tf)
         W = np.concatenate([force, np.cross(P, force)], axis=-1)
-        use = _use(np.linalg.norm(f, axis=-1), mu * N)
+        use = _use(np.linalg.norm(f, axis=-1), mu * N, N)
     bad = status == INVALID
     W[bad] = np.nan
     use[bad] = np.nan

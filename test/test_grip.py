@@ -258,6 +258,54 @@ def test_batch_equals_loop(objective):
             check_solution(Grasp(P[b], n[b]), load[b], r1, mu[b], 1.2, 0.05, hi[b])
 
 
+@pytest.mark.parametrize('objective', OBJECTIVES)
+def test_more_friction_never_needs_more_force(objective):
+    # physics: widening one finger's cone keeps every feasible command feasible; up to
+    # MU_MAX the answers agree with that, batch and one grasp alike
+    from grasp_friction_node.grip import MU_MAX
+    rng = np.random.default_rng(43)
+    cases = [random_case(rng, kind) for kind in ('generic', 'parallel', 'infinity') * 4]
+    P, n, load = (np.stack([c[k] for c in cases]) for k in range(3))
+    value = (lambda N: N.sum(-1)) if objective == 'sum' else (lambda N: N.max(-1))
+    prev = None
+    for m0 in (0.8, 1e2, MU_MAX):
+        mu = np.tile([m0, 0.8, 0.8], (len(cases), 1))
+        rb = min_normal_forces(Grasp(P, n), load, mu, max_force=50.0, objective=objective)
+        ok = rb.status == 'optimal'
+        v = np.where(ok, value(rb.normal_forces), np.inf)
+        if prev is not None:
+            assert (ok | ~prev[0]).all()                # nothing held before is lost
+            assert (v <= prev[1] * (1 + 1e-9)).all()
+        for b in range(0, len(cases), 3):
+            r1 = min_normal_forces(Grasp(P[b], n[b]), load[b], mu[b], max_force=50.0,
+                                   objective=objective)
+            assert r1.status == rb.status[b]
+            if ok[b]:
+                np.testing.assert_allclose(value(r1.normal_forces), v[b], rtol=1e-7)
+        prev = ok, v
+    assert prev[0].sum() >= 3
+
+
+def test_friction_use_of_a_finger_beside_one_with_huge_mu():
+    # (the idle test compared mu_i N_i: one finger's huge capacity hid the others, whose
+    # use read 0 and margin 1 on the verge of slipping; it compares forces now)
+    from grasp_friction_node.grip import _use, _use_floats
+    fn, N, mu = np.array([1e-3, 2.0, 2.5]), np.array([1.0, 4.0, 5.0]), np.array([1e12, 0.5, 0.5])
+    want = fn / (mu * N)
+    np.testing.assert_allclose(_use(fn, mu * N, N), want, rtol=1e-15)
+    np.testing.assert_allclose(_use_floats(fn.tolist(), (mu * N).tolist(), N.tolist()), want,
+                               rtol=1e-15)
+    # a finger with no force and no friction is idle, whatever the others
+    fn0, N0 = np.array([1e-13, 2.0, 2.5]), np.array([1e-12, 4.0, 5.0])
+    assert _use(fn0, mu * N0, N0)[0] == 0.0
+    assert _use_floats(fn0.tolist(), (mu * N0).tolist(), N0.tolist())[0] == 0.0
+    g = cylinder()
+    r = min_normal_forces(g, WEIGHT, [MU := 1e3, 0.5, 0.5])
+    F = np.linalg.norm(r.friction_wrenches[:, :3], axis=1)
+    np.testing.assert_allclose(r.friction_use, F / (np.array([MU, 0.5, 0.5]) * r.normal_forces),
+                               rtol=1e-12, atol=1e-15)
+
+
 @pytest.mark.parametrize('objective', ['sum', 'max'])
 def test_batch_best_efforts_stay_within_a_tight_limit(objective):
     # (a limit far below the load's scale: the batch's best efforts had passed it by up to
@@ -813,6 +861,12 @@ def test_feasibility_tolerance_is_small():
     ({'mu': 1e-5, 'safety_factor': 20.0}, r'`mu` / `safety_factor` must be at least 1e-06'),
     ({'mu': np.array([0.5, 1e-12, 0.5])}, r'`mu` / `safety_factor` .* got 1e-12'),
     ({'mu': [0.5, 0.5, 1e-300]}, r'`mu` / `safety_factor` .* got 1e-300'),
+    # friction beyond any contact's (far out the solvers had lost the answer)
+    ({'mu': 1e3 * (1 + 1e-12)}, r'`mu` / `safety_factor` must be at most 1000 .* got 1000.0'),
+    ({'mu': 5e3, 'safety_factor': 2.0}, r'`mu` / `safety_factor` must be at most 1000'),
+    ({'mu': np.array([0.5, 1e9, 0.5])}, r'must be at most 1000 .* got 1000000000\.0'),
+    ({'mu': [0.5, 0.5, 1e55]}, r'`mu` / `safety_factor` must be at most .* got 1e\+55'),
+    ({'mu': np.array([0.5, 0.5, 0.5]), 'safety_factor': 10 ** 400}, '`safety_factor`'),
     ({'mu': np.array([0.5, math.nan, 0.5])}, '`mu` must be finite and > 0, got nan'),
     ({'mu': np.array([0.5, 0.5, -0.1])}, '`mu` must be finite and > 0, got -0.1'),
     ({'min_force': np.array([0.0, -1.0, 0.0])}, '`min_force` must be finite and >= 0'),
