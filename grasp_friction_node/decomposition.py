@@ -30,6 +30,11 @@ _operator_into, _apply_into = _kernel.operator_into, _kernel.apply_into
 #: Results lose about ``eps / margin`` relative accuracy, so at most ~1e-10 here.
 SINGULARITY_TOLERANCE = 1e-6
 
+#: The RMS distance of the contacts from their centroid [m] must lie in this range: the
+#: operator's denominator grows as its cube and leaves float64 beyond ~1e-100 and ~1e102 m
+#: (a scale sweep: answers exact to 1e-15 from 1e-100 to 1e102, NaN or wrong outside).
+SIZE_RANGE = (1e-90, 1e90)
+
 #: Batches are processed in chunks of this many grasps, so temporaries stay in cache.
 _CHUNK = 4096
 #: The chunk of the one-shot :func:`decompose` (it keeps nothing; fewer numpy calls pay
@@ -53,7 +58,8 @@ class GraspStatus(enum.IntEnum):
 
     #: Theorem 1 holds: the decomposition is unique.
     OK = 0
-    #: A point or normal is NaN/inf, or a normal has zero length.
+    #: A point or normal is NaN/inf, a normal has zero length, or the contacts' spread is
+    #: outside :data:`SIZE_RANGE`.
     INVALID = 1
     #: Two contacts coincide or the three are collinear.
     DEGENERATE = 2
@@ -97,6 +103,25 @@ def _unit_normals_list(N):
         s = s ** -0.5
         out += (x * s, y * s, z * s)
     return out
+
+
+def _pow2_scale(P):
+    """
+    Return the exact power of two that brings the largest ``|coordinate|`` to [0.5, 1).
+
+    ``P``: 9 floats (one, for any non-finite or zero input), or ``(9, m)`` components (one
+    per member). The exact checks and the margin are scale-free but square lengths up to
+    the eighth power: at 1e52 m or 1e-55 m they had overflowed or underflowed (a NaN
+    margin, a regular grasp called singular). Scaled by a power of two, their numbers are
+    the same to the last bit wherever nothing overflows.
+    """
+    if isinstance(P, list):
+        top = max(abs(P[0]), abs(P[1]), abs(P[2]), abs(P[3]), abs(P[4]), abs(P[5]),
+                  abs(P[6]), abs(P[7]), abs(P[8]))
+        return math.ldexp(1.0, -math.frexp(top)[1]) if 0.0 < top < math.inf else 1.0
+    top = np.abs(P).max(axis=0)
+    ok = (top > 0.0) & (top < math.inf)
+    return np.where(ok, np.ldexp(1.0, -np.frexp(np.where(ok, top, 1.0))[1]), 1.0)
 
 
 def _unit_normals_array(n):
@@ -242,18 +267,23 @@ class Grasp:
         _check_finite_list(P, 'points', (3, 3))
         _check_finite_list(N, 'normals', (3, 3))
         N = _unit_normals_list(N)
-        b = _kernel.basis(P, N)
+        c = _pow2_scale(P)                  # (the checks are scale-free; see there)
+        b = _kernel.basis(P if c == 1.0 else [v * c for v in P], N)
         _, _, L2, sigma, nT, l, mS, x, w, u, e, den_xi, den_eta = b
         tol2 = _TOL2
         sig2 = [s[0] * s[0] + s[1] * s[1] + s[2] * s[2] for s in sigma]
         if min(sig2) <= tol2 * L2:
             i = sig2.index(min(sig2))
             raise GraspError(f'`points[{(i + 1) % 3}]` and `points[{(i + 2) % 3}]` coincide '
-                             f'(distance {math.sqrt(sig2[i]):.3g}); the contacts must be '
+                             f'(distance {math.sqrt(sig2[i]) / c:.3g}); the contacts must be '
                              'distinct.')
         nT2 = nT[0] * nT[0] + nT[1] * nT[1] + nT[2] * nT[2]
         if nT2 <= tol2 * max(sig2) ** 2:
             raise GraspError('`points` are collinear; the three contacts must span a plane.')
+        size = math.sqrt(L2) / c
+        if not SIZE_RANGE[0] <= size <= SIZE_RANGE[1]:
+            raise GraspError(f'`points` are spread over {size:.3g} m (RMS distance from their '
+                             f'centroid); supported: {SIZE_RANGE[0]:g} to {SIZE_RANGE[1]:g} m.')
         for i in range(3):
             ui, ei, li, mi = u[i], e[i], l[i], mS[i]
             u2 = ui[0] * ui[0] + ui[1] * ui[1] + ui[2] * ui[2]
@@ -264,7 +294,8 @@ class Grasp:
                     or den_eta[i] * den_eta[i] <= tol2 * e2 * s2):
                 self._singular(b)
         self._cache['unit'] = N
-        self._cache['basis'] = b
+        if c == 1.0:
+            self._cache['basis'] = b
         return _kernel.operator(P, N)[0]
 
     @staticmethod
@@ -319,7 +350,9 @@ class Grasp:
             for lo, p, n in self._blocks():
                 with np.errstate(all='ignore'):
                     n = _unit_normals_array(n)
-                    st, margin = self._chunk_status(p, n, _kernel.basis(p, n), _TOL2)
+                    c = _pow2_scale(p)
+                    ps = p * c
+                    st, margin = self._chunk_status(ps, n, _kernel.basis(ps, n), _TOL2, c)
                 margins[lo:lo + p.shape[1]] = margin
             self._margin = margins
         return self._margin
@@ -348,7 +381,9 @@ class Grasp:
                     idx = np.flatnonzero(~_regular(*checks))
                     if idx.size:
                         ps, nu = p[:, idx], _unit_normals_array(n[:, idx])
-                        st, _ = self._chunk_status(ps, nu, _kernel.basis(ps, nu), _TOL2)
+                        c = _pow2_scale(ps)
+                        ps = ps * c
+                        st, _ = self._chunk_status(ps, nu, _kernel.basis(ps, nu), _TOL2, c)
                         status[lo + idx] = st
                         keep = st == GraspStatus.OK
                         idx, nu = idx[keep], nu[:, keep]
@@ -370,8 +405,11 @@ class Grasp:
             self._status = status
 
     @staticmethod
-    def _chunk_status(p, n, b, tol2):
+    def _chunk_status(p, n, b, tol2, scale=1.0):
+        # (p scaled by ``scale``: see _pow2_scale)
         valid = np.isfinite(p).all(axis=0) & np.isfinite(n).all(axis=0)
+        size = np.sqrt(b[2]) / scale
+        sized = (size >= SIZE_RANGE[0]) & (size <= SIZE_RANGE[1])
         sig2 = [s[0] * s[0] + s[1] * s[1] + s[2] * s[2] for s in b[3]]
         nT2 = b[4][0] * b[4][0] + b[4][1] * b[4][1] + b[4][2] * b[4][2]
         smax = np.maximum(np.maximum(sig2[0], sig2[1]), sig2[2])
@@ -383,6 +421,7 @@ class Grasp:
             ratio = r if ratio is None else np.fmin(ratio, r)
         st = np.full(p.shape[1], GraspStatus.OK, dtype=np.int8)
         st[~(ratio >= tol2)] = GraspStatus.SINGULAR
+        st[~sized] = GraspStatus.INVALID
         st[degenerate] = GraspStatus.DEGENERATE
         st[~valid] = GraspStatus.INVALID
         return st, np.where(st == GraspStatus.OK, np.sqrt(ratio), 0.0)
@@ -405,7 +444,10 @@ class Grasp:
         """Dimensionless singularity margin, shape ``(...)``; 0 at a singular grasp."""
         if not self._shape:
             if self._margin is None:
-                self._margin = _margin(_kernel.margin_terms(self._full_basis()))
+                c = _pow2_scale(self._P)
+                b = (self._full_basis() if c == 1.0 else
+                     _kernel.basis([v * c for v in self._P], self._components()[1]))
+                self._margin = _margin(_kernel.margin_terms(b))
             return self._margin
         return self._batch_margin().reshape(self._shape)
 

@@ -85,6 +85,46 @@ def test_invariant_under_rigid_motion(case):
     assert rel_err(h.decompose(move(w)), move(g.decompose(w))) < 1e-9
 
 
+@pytest.mark.parametrize('e', [-88, -80, -60, -40, 40, 60, 80, 88])
+def test_invariant_under_any_scale_float64_covers(e):
+    # a power of 2 times the grasp: the same margin and parts (moments scaled) to the last
+    # bits, for one grasp, the one-shot function and a batch. (The exact checks had
+    # overflowed from 1e52 m: a NaN margin, a regular grasp called singular.)
+    from grasp_friction_node import decompose
+    rng = np.random.default_rng(e + 100)
+    c = 2.0 ** round(e * 3.321928)
+    for kind in KINDS:
+        p, n = random_grasp(rng, kind)
+        w = rng.normal(size=6)
+        g, gs = Grasp(p, n), Grasp(p * c, n)
+        ws = w * np.array([1, 1, 1, c, c, c])
+        assert abs(gs.margin - g.margin) <= 1e-12 * g.margin
+        F = g.decompose(w) * np.array([1, 1, 1, c, c, c])
+        for Fs in (gs.decompose(ws), decompose(p * c, n, ws),
+                   Grasp((p * c)[None], n[None]).decompose(ws)[0]):
+            assert rel_err(Fs[:, :3], F[:, :3]) < 1e-12
+            assert rel_err(Fs[:, 3:], F[:, 3:]) < 1e-12
+        gb = Grasp((p * c)[None], n[None])
+        assert gb.status[0] == GraspStatus.OK and abs(gb.margin[0] - g.margin) <= 1e-12
+
+
+@pytest.mark.parametrize('scale', [1e-95, 1e-120, 1e95, 1e200])
+def test_a_grasp_beyond_the_size_range_is_refused(scale):
+    from grasp_friction_node import decompose, GraspError
+    from grasp_friction_node.decomposition import SIZE_RANGE
+    assert SIZE_RANGE == (1e-90, 1e90)
+    p, n = random_grasp(np.random.default_rng(3), 'generic')
+    with pytest.raises(GraspError, match=r'`points` are spread over .* m .* supported: '
+                                         r'1e-90 to 1e\+90 m'):
+        Grasp(p * scale, n)
+    with pytest.raises(GraspError, match='`points` are spread over'):
+        decompose(p * scale, n, np.ones(6))
+    g = Grasp(np.stack([p, p * scale]), np.stack([n, n]))
+    assert g.status.tolist() == [GraspStatus.OK, GraspStatus.INVALID]
+    F = g.decompose(np.ones(6))
+    assert np.isfinite(F[0]).all() and np.isnan(F[1]).all()
+
+
 @given(grasps())
 def test_invariant_under_change_of_units(case):
     p, n, w, _ = case
