@@ -280,8 +280,7 @@ def decompose(points, normals, wrench):
     try:
         # a batch, or not float64 (tolist would give exact ints or long doubles): the
         # general path converts
-        if (points.size != 9 or points.dtype is not _F64 or normals.dtype is not _F64
-                or wrench.dtype is not _F64):
+        if points.size != 9 or not (points.dtype is normals.dtype is wrench.dtype is _F64):
             raise ValueError
         (p0x, p0y, p0z), (p1x, p1y, p1z), (p2x, p2y, p2z) = points.tolist()
         (n0x, n0y, n0z), (n1x, n1y, n1z), (n2x, n2y, n2z) = normals.tolist()
