@@ -1594,6 +1594,8 @@ BATCH_RATIO_ITER = 25
 #: converges superlinearly (each gain about 100 times the square of the last), so what
 #: is left after such a step is far below it.
 RATIO_GAIN = 1e-9
+#: The same in a batch, for a member at an unbounded squeeze with a worst ratio far from 1.
+UNBOUNDED_GAIN = 1e-7
 #: Newton iterations of the ratio problem's warm start (near-degenerate optima converge
 #: slowly: a finger with a tiny multiplier).
 WARM_RATIO_ITER = 20
@@ -2095,8 +2097,13 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
             s[act] = np.where(better, sn, s[act])
             gain = np.where(better, rho[act] - rnew, 0.0)
             rho[act] = np.where(better, rnew, rho[act])
-            # no gain: a plain step next (as for one grasp), then stop
-            weak = ~(gain > RATIO_GAIN * np.maximum(rho[act], 1e-12)) & (outer >= ROUGH_STEPS)
+            # no gain: a plain step next (as for one grasp), then stop. At an unbounded
+            # squeeze (no finite command: only the infimum is used) whose ratio is far
+            # from one (no status at stake) a gain of UNBOUNDED_GAIN will do: a finger
+            # near its apex there lets the iteration creep, ~1e-8 per step, uncertified
+            rel = np.where(_unbounded(sub, [v[act] for v in y], s[act], ops)
+                           & (np.abs(rho[act] - 1.0) > 1e-3), UNBOUNDED_GAIN, RATIO_GAIN)
+            weak = ~(gain > rel * np.maximum(rho[act], 1e-12)) & (outer >= ROUGH_STEPS)
             finished[act] = weak & plain[act]
             plain[act] = weak & ~plain[act]
             if polish:

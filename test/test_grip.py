@@ -306,6 +306,44 @@ def test_friction_use_of_a_finger_beside_one_with_huge_mu():
                                rtol=1e-12, atol=1e-15)
 
 
+# A grasp whose least worst ratio (3.576...) lies at an unbounded squeeze with finger 2
+# near its apex: no certificate settles it, and the ratio iteration creeps (~1e-8 per step).
+CREEP_P = [[-0.014817359110160168, -0.0475093753545048, 0.004827537925829955],
+           [0.0038686913389018706, -0.04355626283652555, -0.024246343952023144],
+           [-0.0037815148302171725, -0.04958925317255673, -0.005158111609583461]]
+CREEP_N = [[0.3145048515368794, 0.9066630060339703, -0.2811563476950333],
+           [0.11590158421079906, 0.8885527236757056, 0.4438928699876945],
+           [-0.19174408261637146, 0.97863450492306, -0.0742207016647211]]
+CREEP_LOAD = [-0.557333740297493, -3.418572343174938, 0.6131704400600992,
+              0.0009515688850961421, -0.0002411834433815119, 0.005407403389300486]
+
+
+def test_batch_members_at_an_unbounded_squeeze_report_the_infimum():
+    # such members stop once a step gains less than UNBOUNDED_GAIN (1e-7) of their ratio
+    # (since session 11; it had been RATIO_GAIN, 1e-9, and on a large batch a few dozen
+    # went on one by one, 10-45 ms each): what they report is still the infimum, to that
+    # precision, the same as one grasp's, with no finite command
+    from grasp_friction_node import _socp
+    assert _socp.UNBOUNDED_GAIN == 1e-7
+    rng = np.random.default_rng(44)
+    B = 40
+    load = np.array(CREEP_LOAD) * (1.0 + 0.01 * rng.normal(size=(B, 1)))
+    g = Grasp(np.broadcast_to(CREEP_P, (B, 3, 3)), np.broadcast_to(CREEP_N, (B, 3, 3)))
+    r = min_normal_forces(g, load, 1.2)
+    assert (r.status == 'infeasible').all() and r.best_effort.all()
+    assert np.isnan(r.normal_forces).all() and np.isnan(r.friction_use).all()
+    for b in range(0, B, 8):
+        r1 = min_normal_forces(Grasp(CREEP_P, CREEP_N), load[b], 1.2)
+        assert r1.status == 'infeasible' and np.isnan(r1.normal_forces).all()
+        np.testing.assert_allclose(r.required_mu[b], r1.required_mu, rtol=3e-7)
+    # the infimum: no finite squeeze does better (along the least-bad direction, far out)
+    y = np.array([0.563, 0.0, 0.437]) + [0.0, 2e-5, 0.0]
+    for t in (1e3, 1e5):
+        use = min_normal_forces(Grasp(CREEP_P, CREEP_N), load[0], 1.2, min_force=t * y,
+                                max_force=t * y * (1 + 1e-12) + 1e-9).friction_use
+        assert use.max() * 1.2 >= r.required_mu[0] * (1 - 1e-7)
+
+
 @pytest.mark.parametrize('objective', ['sum', 'max'])
 def test_batch_best_efforts_stay_within_a_tight_limit(objective):
     # (a limit far below the load's scale: the batch's best efforts had passed it by up to
