@@ -250,9 +250,11 @@ def load_grasp_file(path):
     """
     import yaml
     try:
-        text = Path(path).read_text()
+        text = Path(path).read_text(encoding='utf-8')
     except OSError as exc:
         raise UserError(f'cannot read {path}: {exc.strerror}') from None
+    except UnicodeDecodeError as exc:
+        raise UserError(f'{path} is not UTF-8 text ({exc.reason} at byte {exc.start})') from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

@@ -115,13 +115,16 @@ def _pow2_scale(P):
     margin, a regular grasp called singular). Scaled by a power of two, their numbers are
     the same to the last bit wherever nothing overflows.
     """
+    # (at most 2**1000: subnormal points stay tiny, and SIZE_RANGE refuses them)
     if isinstance(P, list):
         top = max(abs(P[0]), abs(P[1]), abs(P[2]), abs(P[3]), abs(P[4]), abs(P[5]),
                   abs(P[6]), abs(P[7]), abs(P[8]))
-        return math.ldexp(1.0, -math.frexp(top)[1]) if 0.0 < top < math.inf else 1.0
+        return (math.ldexp(1.0, min(1000, -math.frexp(top)[1])) if 0.0 < top < math.inf
+                else 1.0)
     top = np.abs(P).max(axis=0)
     ok = (top > 0.0) & (top < math.inf)
-    return np.where(ok, np.ldexp(1.0, -np.frexp(np.where(ok, top, 1.0))[1]), 1.0)
+    k = np.minimum(1000, -np.frexp(np.where(ok, top, 1.0))[1])
+    return np.where(ok, np.ldexp(1.0, k), 1.0)
 
 
 def _unit_normals_array(n):

@@ -24,6 +24,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from .grip import LOAD_MAX
+
 #: PointCloud2 fields a contacts cloud must carry (sensor_msgs/PointField names).
 CLOUD_FIELDS = ('x', 'y', 'z', 'normal_x', 'normal_y', 'normal_z')
 
@@ -354,7 +356,7 @@ def wrench_from_msg(msg):
     Raises
     ------
     MessageError
-        If a component is not finite.
+        If a component is not finite, or beyond ``LOAD_MAX`` in magnitude.
 
     """
     f, m = msg.wrench.force, msg.wrench.torque
@@ -362,6 +364,9 @@ def wrench_from_msg(msg):
     # map, not a generator: this runs for every wrench, at up to 1 kHz in the node
     if not all(map(math.isfinite, values)):
         raise MessageError(f'WrenchStamped: wrench {list(values)} is not finite')
+    if max(map(abs, values)) > LOAD_MAX:       # (the solver's limit: it squares loads)
+        raise MessageError(f'WrenchStamped: wrench {list(values)} has a component beyond '
+                           f'{LOAD_MAX:g} (N, N·m)')
     return Wrench(np.array(values, dtype=float), msg.header.frame_id,
                   stamp_to_ns(msg.header.stamp))
 

@@ -77,7 +77,7 @@ import time
 import numpy as np
 
 from .decomposition import Grasp, GraspStatus
-from .grip import optimal_batch
+from .grip import LOAD_MAX, optimal_batch
 from .messages import build_header, build_normal_forces, build_wrench_stamped
 from .messages import contacts_from_point_cloud2, contacts_from_pose_array
 from .messages import MessageTypes, normal_forces_layout
@@ -207,9 +207,12 @@ def load_params_file(path):
 
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding='utf-8')
     except OSError as exc:
         raise ReplayError(f'cannot read parameters file {path}: {exc.strerror}') from None
+    except UnicodeDecodeError as exc:
+        raise ReplayError(f'parameters file {path} is not UTF-8 text ({exc.reason} at byte '
+                          f'{exc.start})') from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -346,7 +349,8 @@ class DecodedWrenches:
     ``decoded[k]`` says message ``k`` had exactly the little-endian layout (header,
     NUL-terminated UTF-8 frame, the six doubles, nothing after); only then are its
     ``sec``, ``nanosec``, ``frames[k]`` and ``values[k]`` set (else 0, None, NaN).
-    ``valid[k]``: decoded, finite and ``nanosec < 1e9`` (what the node accepts).
+    ``valid[k]``: decoded, finite, within ``LOAD_MAX`` and ``nanosec < 1e9`` (what the
+    node accepts).
     """
 
     decoded: np.ndarray
@@ -357,8 +361,8 @@ class DecodedWrenches:
 
     @property
     def valid(self):
-        """Say which messages the node accepts (decoded, finite, ``nanosec`` below 1e9)."""
-        return self.decoded & np.isfinite(self.values).all(axis=1) & (
+        """Say which messages the node accepts (decoded, finite loads, ``nanosec`` < 1e9)."""
+        return self.decoded & (np.abs(self.values) <= LOAD_MAX).all(axis=1) & (
             self.nanosec < 1_000_000_000)
 
     @property
@@ -680,7 +684,7 @@ class _BatchAnswers:
             grasp = Grasp(points, normals)
             # The pipeline refuses non-finite wrenches and grasps that are not OK: keep
             # them out of the batch (the batched solver also rejects a non-finite load).
-            keep = np.isfinite(loads).all(axis=1) & (grasp.status == GraspStatus.OK)
+            keep = (np.abs(loads) <= LOAD_MAX).all(axis=1) & (grasp.status == GraspStatus.OK)
             if not keep.all():
                 keep = np.flatnonzero(keep)
                 renumber = np.full(n, -1)
@@ -1272,7 +1276,8 @@ class _Replayer:
                            if geo_of[ci[-1]] >= 0 else None)
         if n and wi[-1] >= 0:
             row = table[load_of[wi[-1]]]
-            self.last_w = (int(stamps[wi[-1]]), row if np.isfinite(row).all() else None)
+            self.last_w = (int(stamps[wi[-1]]),
+                           row if (np.abs(row) <= LOAD_MAX).all() else None)
         return self._feed(is_c.tolist(), conns, times, raws, msgs, valid.tolist(), frames,
                           same.tolist(), answered, waiting, out_stamp)
 

@@ -108,7 +108,7 @@ def test_invariant_under_any_scale_float64_covers(e):
         assert gb.status[0] == GraspStatus.OK and abs(gb.margin[0] - g.margin) <= 1e-12
 
 
-@pytest.mark.parametrize('scale', [1e-95, 1e-120, 1e95, 1e200])
+@pytest.mark.parametrize('scale', [1e-95, 1e-120, 1e-310, 1e95, 1e200])
 def test_a_grasp_beyond_the_size_range_is_refused(scale):
     from grasp_friction_node import decompose, GraspError
     from grasp_friction_node.decomposition import SIZE_RANGE

@@ -319,6 +319,12 @@ def test_wrench(flavour):
     assert (w.frame_id, w.stamp_ns) == ('tool0', 2_000_000_005)
     with pytest.raises(MessageError, match='not finite'):
         wrench_from_msg(make_wrench(flavour, [0, 0, math.inf, 0, 0, 0]))
+    # finite but beyond what the solver takes (it squares loads): refused here, so that the
+    # node counts it invalid and keeps its last good wrench (it had counted solver errors)
+    w = wrench_from_msg(make_wrench(flavour, [1e100, 0, 0, 0, 0, -1e100]))
+    assert w.wrench.tolist() == [1e100, 0, 0, 0, 0, -1e100]
+    with pytest.raises(MessageError, match=r'component beyond 1e\+100'):
+        wrench_from_msg(make_wrench(flavour, [0, 0, -1e200, 0, 0, 0]))
 
 
 # -- builders ------------------------------------------------------------------------------

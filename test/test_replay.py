@@ -534,6 +534,8 @@ def wrench_variants():
         out.append(wrench(rng.normal(size=6) * 10.0 ** rng.integers(-3, 4), stamp, frame))
     out.append(wrench([float('nan'), 1, 2, 3, 4, float('inf')], 5, 'object'))
     out.append(wrench([-0.0, 1e-310, -1e308, 3, 4, 5], 0, 'wörld/ünïcode'))
+    out.append(wrench([1e100, -1e100, 0, 0, 0, 1e100], 0, 'object'))      # the limit: valid
+    out.append(wrench([0, 0, 0, 0, 0, -1.0000000000000002e100], 0, 'object'))
     m = wrench([1, 2, 3, 4, 5, 6], 0, 'object')
     m.header.stamp.sec, m.header.stamp.nanosec = -7, 1_999_999_999   # not a valid stamp
     out.append(m)
@@ -719,6 +721,8 @@ def random_items(seed, contacts_type='pose_array', n=160):
                 load[1] = float('nan')
             elif x < 0.06:
                 load *= 60.0                     # beyond max_normal_force
+            elif x < 0.08:
+                load[2] = -1e200                 # finite, beyond the solver's LOAD_MAX
             s = stamp - int(rng.integers(0, 10_000_000 if rng.random() > 0.05 else 90_000_000))
             msg = wrench(load, s, frame)
             if rng.random() < 0.02:
