@@ -60,6 +60,8 @@ from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
 RCLError = rclpy_implementation.RCLError
+#: rcl's refusal of the command line, a params file it cannot parse among them.
+RCLInvalidROSArgsError = rclpy_implementation.RCLInvalidROSArgsError
 
 NODE_NAME = 'grasp_friction_node'
 #: Seconds between two log lines about the same kind of problem.
@@ -578,7 +580,11 @@ def main(args=None):
     stops = []
     for signum in STOP_SIGNALS:
         signal.signal(signum, lambda signum, frame: stops.append(signum))
-    options = parse_options(args)
+    try:
+        options = parse_options(args)
+    except RCLInvalidROSArgsError as exc:   # e.g. a params file rcl cannot parse
+        print(f'{NODE_NAME}: {" ".join(str(exc).split())}', file=sys.stderr)
+        return 1
     # a crash in the middleware (C++) prints the Python stack it happened under
     faulthandler.enable()
     node = executor = None
@@ -600,6 +606,9 @@ def main(args=None):
         pass
     except (ValueError, ParameterException) as exc:  # bad start-up parameters: say why, stop
         print(f'{NODE_NAME}: {exc}', file=sys.stderr)
+        return 1
+    except RCLInvalidROSArgsError as exc:   # e.g. a params file rcl cannot parse
+        print(f'{NODE_NAME}: {" ".join(str(exc).split())}', file=sys.stderr)
         return 1
     finally:
         # the executor first: the EventsExecutor holds callbacks into the node's handles

@@ -42,6 +42,7 @@ Answered outputs carry the newer of the two stamps and the contacts' frame.
 
 from dataclasses import dataclass, field, fields, replace
 import math
+import reprlib
 import time
 
 import numpy as np
@@ -158,9 +159,13 @@ PARAMETER_SPECS = {spec.name: spec for spec in PARAMETERS}
 
 def _check_number(spec, value):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return f'{spec.name} must be a number, got {value!r}'
-    if not math.isfinite(value):
-        return f'{spec.name} must be finite, got {value!r}'
+        return f'{spec.name} must be a number, got {reprlib.repr(value)}'
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:                   # an int beyond float64
+        finite = False
+    if not finite:
+        return f'{spec.name} must be finite, got {reprlib.repr(value)}'
     if spec.low is not None:
         if spec.low_open and not value > spec.low:
             return f'{spec.name} must be > {spec.low:g}, got {value!r}'
@@ -186,7 +191,9 @@ def check_parameter(name, value):
             return f'{name} must be an integer, got {value!r}'
         return _check_number(spec, value)
     if spec.kind == 'double_array':
-        values = [value] if isinstance(value, (int, float)) else list(value)
+        if not isinstance(value, (int, float, list, tuple)) or isinstance(value, bool):
+            return f'{name} must be a number or a list of 1 or 3 numbers, got {value!r}'
+        values = list(value) if isinstance(value, (list, tuple)) else [value]
         if len(values) not in (1, 3):
             return f'{name} must have 1 or 3 values, got {len(values)}'
         for v in values:
@@ -197,10 +204,14 @@ def check_parameter(name, value):
     if spec.kind == 'bool':
         return '' if isinstance(value, bool) else f'{name} must be true or false'
     if spec.kind == 'string':
+        if not isinstance(value, str):
+            return f'{name} must be a string, got {value!r}'
         if spec.choices and value not in spec.choices:
             return f'{name} must be one of {list(spec.choices)}, got {value!r}'
         return ''
-    values = list(value)  # string_array: joint_names
+    if not isinstance(value, (list, tuple)):    # string_array: joint_names
+        return f'{name} must be a list of 3 names, got {value!r}'
+    values = list(value)
     if len(values) != 3:
         return f'{name} must have 3 names, got {len(values)}'
     if any(not isinstance(v, str) or not v.strip() or ',' in v for v in values):
@@ -269,10 +280,12 @@ class Settings:
             if name not in PARAMETER_SPECS:
                 raise ValueError(f'unknown parameter {name!r}')
             kind = PARAMETER_SPECS[name].kind
-            if kind == 'double_array':
-                value = (value,) if isinstance(value, (int, float)) else tuple(value)
-            elif kind == 'string_array':
-                value = tuple(value)
+            # (lists as tuples; anything else as it is, for validate() to name)
+            if kind == 'double_array' and isinstance(value, (int, float)):
+                value = (value,)
+            elif (kind in ('double_array', 'string_array') and hasattr(value, '__iter__')
+                  and not isinstance(value, (str, bytes, dict))):
+                value = tuple(value)        # (rclpy gives array.array for double arrays)
             changes[name] = value
         return replace(self, **changes)
 

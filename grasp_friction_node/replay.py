@@ -68,6 +68,7 @@ from itertools import islice
 import math
 import os
 from pathlib import Path
+import reprlib
 import shutil
 import struct
 import sys
@@ -82,7 +83,7 @@ from .messages import build_header, build_normal_forces, build_wrench_stamped
 from .messages import contacts_from_point_cloud2, contacts_from_pose_array
 from .messages import MessageTypes, normal_forces_layout
 from .pipeline import ANSWERED, CONTACTS, EXTERNAL_WRENCH, INFEASIBLE, OUTCOMES, STALE
-from .pipeline import Pipeline, Settings
+from .pipeline import PARAMETER_SPECS, Pipeline, Settings
 
 #: ROS message type of the contacts topic for each ``contacts_type``.
 CONTACTS_MSGTYPES = {'pose_array': 'geometry_msgs/msg/PoseArray',
@@ -231,6 +232,38 @@ def load_params_file(path):
     return values
 
 
+_ROS_TYPE_OF = {bool: 'BOOL', int: 'INTEGER', float: 'DOUBLE', str: 'STRING'}
+_ROS_KIND = {'double': 'DOUBLE', 'integer': 'INTEGER', 'bool': 'BOOL', 'string': 'STRING'}
+
+
+def _ros_type_reason(name, value):
+    """
+    Why the node refuses ``value`` for parameter ``name`` from a params file ('' if not).
+
+    rcl types each YAML value (a list must hold one type) and rclpy refuses a value whose
+    type is not the parameter's (``friction_coefficient`` alone is dynamically typed): the
+    node then exits with this reason, so the replay does too. Ranges and lengths are
+    :meth:`Settings.validate`'s.
+    """
+    spec = PARAMETER_SPECS.get(name)
+    if spec is None:
+        return ''
+    if isinstance(value, list) and len({type(v) for v in value}) > 1:
+        return (f'{name}: {value!r} mixes types, which the parameter file parser refuses '
+                '(write 1.0, not 1, beside other doubles)')
+    want = _ROS_KIND.get(spec.kind)
+    got = _ROS_TYPE_OF.get(type(value), type(value).__name__)
+    shown = reprlib.repr(value)
+    if want is not None and got != want:
+        small = got == 'INTEGER' and abs(value) < 1e15
+        hint = f' (write {value}.0)' if want == 'DOUBLE' and small else ''
+        return f'{name} is {shown} of type {got}, the node expects type {want}{hint}'
+    names = isinstance(value, list) and all(type(v) is str for v in value)
+    if spec.kind == 'string_array' and not names:
+        return f'{name} is {shown}, the node expects type STRING_ARRAY'
+    return ''
+
+
 def make_settings(params_file=None, overrides=None):
     """
     Return node :class:`~grasp_friction_node.pipeline.Settings`.
@@ -247,6 +280,10 @@ def make_settings(params_file=None, overrides=None):
     values = {}
     if params_file is not None:
         values.update(load_params_file(params_file))
+        for name, value in values.items():
+            reason = _ros_type_reason(name, value)
+            if reason:
+                raise ReplayError(f'bad parameters (from {params_file}): {reason}')
     values.update(overrides or {})
     try:
         return Settings.from_mapping(values)

@@ -151,6 +151,8 @@ def test_solve_errors_are_one_line(tmp_path, capsys):
     del d['load']
     bad.write_text(yaml.safe_dump(d))
     assert "missing 'load'" in run_error(['solve', str(bad)], capsys)
+    bad.write_bytes(b'\xffpoints: 1\n')
+    assert 'is not UTF-8 text' in run_error(['solve', str(bad)], capsys)
     # integers beyond float64 (YAML reads them exactly): one line each, not an OverflowError
     for key, value in (('mu', 10 ** 400), ('points', [[10 ** 400, 0, 0], [1, 0, 0], [0, 1, 0]]),
                        ('max_force', 10 ** 400)):

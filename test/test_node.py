@@ -792,6 +792,22 @@ def test_installed_executable_rejects_bad_params_file(tmp_path):
     assert 'max_normal_force (10 N) must exceed min_normal_force (50 N)' in proc.stderr
 
 
+@pytest.mark.parametrize('body, reason', [
+    # rcl passes an empty list on as no value: it had ended in a TypeError traceback
+    ('friction_coefficient: []', 'friction_coefficient must be a number or a list of 1 or 3'),
+    ('joint_names: []', 'joint_names must be a list of 3 names, got None'),
+    # rcl cannot parse a list of mixed types: an RCLInvalidROSArgsError traceback before
+    ('friction_coefficient: [1, 0.5, 0.5]', 'Sequence should be of same type'),
+])
+def test_installed_executable_malformed_params_file_is_one_line(tmp_path, body, reason):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(f'grasp_friction_node:\n  ros__parameters:\n    {body}\n')
+    proc = subprocess.run([venv_executable(), '--ros-args', '--params-file', str(bad)],
+                          env=ros_env(), capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1, proc.stderr
+    assert reason in proc.stderr and 'Traceback' not in proc.stderr, proc.stderr
+
+
 def test_messages_dropped_in_the_queue_are_counted(context, namespace, executor):
     """A burst into a depth-1 queue: every message is either processed or counted dropped."""
     node, client = start(context, namespace, executor=executor, qos_depth=1,

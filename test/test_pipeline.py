@@ -129,6 +129,16 @@ def test_node_doc_lists_every_parameter():
 
 @pytest.mark.parametrize('changes, match', [
     ({'friction_coefficient': [0.5, 0.5]}, 'friction_coefficient must have 1 or 3 values'),
+    # values of the wrong type: a reason, not a TypeError (rcl gives None for an empty list)
+    ({'friction_coefficient': None}, 'must be a number or a list of 1 or 3 numbers, got None'),
+    ({'friction_coefficient': 'abc'}, 'must be a number or a list of 1 or 3 numbers'),
+    ({'friction_coefficient': True}, 'friction_coefficient must be a number, got True'),
+    ({'friction_coefficient': [0.5, 'x', 0.5]}, "must be a number, got 'x'"),
+    ({'joint_names': None}, 'joint_names must be a list of 3 names, got None'),
+    ({'joint_names': 'abc'}, "joint_names must be a list of 3 names, got 'abc'"),
+    ({'joint_names': 5}, 'joint_names must be a list of 3 names'),
+    ({'safety_factor': 10 ** 400}, r'safety_factor must be finite, got 1000.*\.\.\.'),
+    ({'objective': 3}, 'objective must be a string, got 3'),
     ({'friction_coefficient': [0.0]}, r'friction_coefficient must be > 0'),
     ({'friction_coefficient': [0.5, math.nan, 0.5]}, 'must be finite'),
     ({'friction_coefficient': [11.0]}, 'must be <= 10'),

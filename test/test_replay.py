@@ -519,6 +519,29 @@ def test_bad_parameters_and_nothing_to_write(scenario_bags, tmp_path, capsys):
     assert "unknown parameter 'frictoin'" in msg
     msg = run_bad(['replay', str(scenario_bags / 'mcap')], capsys)
     assert 'nothing to write' in msg
+    # values the node refuses for their type, and what it cannot parse (each had been
+    # accepted, or ended in a traceback)
+    for body, reason in (('safety_factor: 2', 'safety_factor is 2 of type INTEGER, the node '
+                                              'expects type DOUBLE (write 2.0)'),
+                         ('joint_names: abc', "joint_names is 'abc', the node expects type "
+                                              'STRING_ARRAY'),
+                         ('joint_names: 5', 'joint_names is 5'),
+                         ('qos_depth: 10.0', 'the node expects type INTEGER'),
+                         ('friction_coefficient: [1, 0.5, 0.5]', 'mixes types'),
+                         ('friction_coefficient: null', 'must be a number or a list'),
+                         (f'safety_factor: {10 ** 400}', 'of type INTEGER')):
+        path.write_text(f'grasp_friction_node:\n  ros__parameters:\n    {body}\n')
+        msg = run_bad(['replay', str(scenario_bags / 'mcap'), '-o', str(tmp_path / 'out'),
+                       '--params-file', str(path)], capsys)
+        assert reason in msg and len(msg) < 300, msg
+    path.write_bytes(b'\xff\xfe\x00grasp_friction_node:\n')
+    msg = run_bad(['replay', str(scenario_bags / 'mcap'), '-o', str(tmp_path / 'out'),
+                   '--params-file', str(path)], capsys)
+    assert 'is not UTF-8 text' in msg
+    # what the node accepts, the replay does too: a dynamically typed friction_coefficient
+    for body in ('friction_coefficient: 0.5', 'friction_coefficient: [1, 1, 1]'):
+        path.write_text(f'grasp_friction_node:\n  ros__parameters:\n    {body}\n')
+        assert replay_module.make_settings(path).friction_coefficient in ((0.5,), (1, 1, 1))
     assert_nothing_left(tmp_path, 'out')
 
 
