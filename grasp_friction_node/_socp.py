@@ -999,10 +999,12 @@ def certify(cones, kind, pattern, x, lam, ops, *, tol=1e-9):
     for j in range(1, 3):
         scale = ops.maximum(scale, ops.abs(x[j]))
     ptol = tol * scale
-    err = 0.0 * x[0]
+    # (every test written so that NaN fails it: dependent rows give inf multipliers, and
+    # their stationarity residual inf - inf had passed a 'max' second stage 10 % above
+    # its least total)
+    ok = True
     for r in res:
-        err = ops.maximum(err, ops.abs(r))
-    ok = ~(err > ptol) if ops.batch else not err > ptol
+        ok = (ok & (ops.abs(r) <= ptol)) if ops.batch else (ok and abs(r) <= ptol)
     for j in range(n):
         v = c[j]
         for k, rw in enumerate(rows):
@@ -1011,7 +1013,7 @@ def certify(cones, kind, pattern, x, lam, ops, *, tol=1e-9):
             # the ratio's multipliers scale like 1 / N (sum lam_i w_i N_i = 1): its force
             # components are checked relative to that, else large forces pass too easily
             v = v * scale
-        ok = (ok & ~(ops.abs(v) > tol)) if ops.batch else (ok and not abs(v) > tol)
+        ok = (ok & (ops.abs(v) <= tol)) if ops.batch else (ok and abs(v) <= tol)
     # surfaces need a defined gradient: |f_i| well away from zero
     for (k, i, qG, r) in surf:
         good = r > 1e-7 * scale
@@ -1053,8 +1055,8 @@ def certify(cones, kind, pattern, x, lam, ops, *, tol=1e-9):
             # towards an infimum at infinity passed a -6e-10 multiplier at N ~ 2.5e4)
             v = v * scale
         if ops.batch:
-            ok = ok & ~(v < -tol)
-        elif v < worst_n:
+            ok = ok & (v >= -tol) & (v < math.inf)
+        elif not (v >= worst_n and v < math.inf):      # (NaN or inf: dependent rows)
             worst_n, negative = v, idx
     if ops.batch:
         for v in x:

@@ -1322,10 +1322,19 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
     # the batch did not find, and members whose limit beyond CAP was treated as none and
     # is in the way after all (with the true limits, as _single's caller does)
     redo = {}
-    if work.size and settle:
+    if work.size:
         clamped = (hi[work] > _socp.CAP * F0w[:, None]) & np.isfinite(hi[work])
         over = np.zeros(B, bool)
         over[work[clamped.any(axis=1) & ~_within(N[work], hi[work])]] = True
+    if work.size and not settle:
+        # (optimal_batch) what one grasp's path would settle is not settled here either:
+        # a 'max' member whose second stage the batch did not settle had kept its first
+        # stage's point as 'optimal', 4.6 % above the least total (the replay then
+        # differed from the node)
+        un = one_by_one | over
+        status[un] = UNSOLVED
+        N[un] = np.nan
+    if work.size and settle:
         for j in np.nonzero(one_by_one | over)[0].tolist():
             member = type(grasp)(grasp.points.reshape(B, 3, 3)[j],
                                  grasp.normals.reshape(B, 3, 3)[j])

@@ -344,6 +344,46 @@ def test_batch_members_at_an_unbounded_squeeze_report_the_infimum():
         assert use.max() * 1.2 >= r.required_mu[0] * (1 - 1e-7)
 
 
+def test_warm_max_keeps_to_the_least_total():
+    # (a review's find: on the demo's motion a warm 'max' second stage was certified with
+    # dependent rows, inf multipliers whose stationarity residual inf - inf is NaN, which
+    # the certificate let pass: 10 % above the least total; its tests now fail on NaN)
+    from grasp_friction_node.scenario import generate
+    sc = generate(duration=1.0, rate=200.0, contacts_rate=25.0, seed=3, tilt_deg=20.0,
+                  shake_accel=3.0)
+    g = Grasp(sc.points, sc.normals)
+    prev, worst = None, 0.0
+    for w in sc.wrenches:
+        cold = min_normal_forces(g, w, 0.5, max_force=100.0, objective='max')
+        warm = min_normal_forces(g, w, 0.5, max_force=100.0, objective='max', warm_start=prev)
+        prev = warm.warm_start
+        assert cold.status == warm.status == 'optimal'
+        np.testing.assert_allclose(warm.normal_forces.max(), cold.normal_forces.max(),
+                                   rtol=1e-8)
+        worst = max(worst, abs(warm.normal_forces.sum() / cold.normal_forces.sum() - 1))
+    assert worst < 1e-3         # (the second stage's known tie-break family: ~1e-4)
+
+
+def test_optimal_batch_leaves_unsettled_max_members_unsolved():
+    # a 'max' member whose second stage the batch does not settle goes one by one in
+    # min_normal_forces; optimal_batch had returned its first stage's point as 'optimal',
+    # 4.6 % above the least total
+    from grasp_friction_node.grip import optimal_batch
+    from grasp_friction_node.scenario import generate
+    sc = generate(duration=1.0, rate=200.0, contacts_rate=25.0, seed=3, tilt_deg=20.0,
+                  shake_accel=3.0)
+    B = len(sc.wrenches)
+    gb = Grasp(np.broadcast_to(sc.points, (B, 3, 3)), np.broadcast_to(sc.normals, (B, 3, 3)))
+    full = min_normal_forces(gb, sc.wrenches, 0.5, max_force=100.0, objective='max')
+    part = optimal_batch(gb, sc.wrenches, 0.5, max_force=100.0, objective='max')
+    assert set(part.status.tolist()) <= {'optimal', 'unsolved'}
+    solved = part.status == 'optimal'
+    assert 0 < solved.sum() and 0 < (~solved).sum()       # (here 26 and 174 of 200)
+    np.testing.assert_allclose(part.normal_forces[solved], full.normal_forces[solved],
+                               rtol=0, atol=1e-9)
+    assert np.isnan(part.normal_forces[~solved]).all()
+
+
 @pytest.mark.parametrize('objective', ['sum', 'max'])
 def test_batch_best_efforts_stay_within_a_tight_limit(objective):
     # (a limit far below the load's scale: the batch's best efforts had passed it by up to

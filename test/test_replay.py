@@ -811,3 +811,24 @@ def test_best_effort_answers_equal_the_pipeline_alone(tmp_path):
     np.testing.assert_allclose(b['normal_forces'], a['normal_forces'], rtol=0, atol=1e-9)
     np.testing.assert_allclose(b['friction_wrenches'], a['friction_wrenches'], rtol=0,
                                atol=1e-9)
+
+
+def test_max_objective_answers_equal_the_pipeline_alone(tmp_path):
+    """
+    ``objective: max`` replays as the node answers (a review's find).
+
+    The batch's ``'max'`` members whose second stage (least total among the least largest)
+    it does not settle are solved one by one; the replay had taken their first-stage
+    points, up to 0.33 N from the node's answer with the same largest force.
+    """
+    sc = generate(duration=1.0, rate=200.0, contacts_rate=25.0, seed=3, tilt_deg=20.0,
+                  shake_accel=3.0)
+    write_bag(sc, tmp_path / 'in')
+    settings = pipeline.Settings.from_mapping({'objective': 'max'})
+    ref = replay(tmp_path / 'in', tmp_path / 'ref', settings=settings, batch=False)
+    s = replay(tmp_path / 'in', tmp_path / 'out', settings=settings)
+    assert s.counters == ref.counters and ref.counters['answered'] > 200
+    a, b = read_outputs(tmp_path / 'ref'), read_outputs(tmp_path / 'out')
+    np.testing.assert_allclose(b['normal_forces'], a['normal_forces'], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b['friction_wrenches'], a['friction_wrenches'], rtol=0,
+                               atol=1e-9)
