@@ -1030,8 +1030,8 @@ def certify(cones, kind, pattern, x, lam, ops, *, tol=1e-9):
             continue
         v = ops.sqrt(f[i][0] * f[i][0] + f[i][1] * f[i][1]) - rho * cones.w[i] * x[i]
         if ops.batch:
-            ok = ok & ~(v > ptol)
-        elif v > worst_v:
+            ok = ok & (v <= ptol)
+        elif not v <= worst_v:
             worst_v, violated = v, (SURFACE, i)
     for i in range(3):
         checks = [((LOWER, i), cones.lo[i] - x[i]), ((UPPER, i), x[i] - cones.hi[i])]
@@ -1041,8 +1041,8 @@ def certify(cones, kind, pattern, x, lam, ops, *, tol=1e-9):
             if el in active:
                 continue
             if ops.batch:
-                ok = ok & ~(v > ptol)
-            elif v > worst_v:
+                ok = ok & (v <= ptol)
+            elif not v <= worst_v:
                 worst_v, violated = v, el
     for el, (idx, k) in active.items():
         if el[0] == APEX:
@@ -3037,8 +3037,9 @@ def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9):
         rows, res, hs = _fast_rows(g, G, k, lo, hi, pattern, n0, n1, n2)
         scale = max(1.0, abs(n0), abs(n1), abs(n2))
         ptol = tol * scale
+        # (every test written so that NaN fails it, as in certify)
         for v in res:
-            if abs(v) > ptol:
+            if not abs(v) <= ptol:
                 return None, None, it
         for (row_k, q0, q1, q2, r) in hs:
             if not r > 1e-7 * scale:
@@ -3057,22 +3058,23 @@ def fast_sum(g, G, k, lo, hi, pattern, N, max_iter=8, tol=1e-9):
             la = -(gbb * ca - gab * cb) * idet
             lb = -(gaa * cb - gab * ca) * idet
             lam = (la, lb)
-            if max(abs(1.0 + a0 * la + b0 * lb), abs(1.0 + a1 * la + b1 * lb),
-                   abs(1.0 + a2 * la + b2 * lb)) > tol:
+            if not (abs(1.0 + a0 * la + b0 * lb) <= tol and abs(1.0 + a1 * la + b1 * lb) <= tol
+                    and abs(1.0 + a2 * la + b2 * lb) <= tol):
                 return None, None, it
         for v in lam:
-            if v < -tol:
+            if not -tol <= v < math.inf:
                 return None, None, it
         f = _walk.friction6(g, G, n0, n1, n2)
         Nl = (n0, n1, n2)
         act = set(pattern)
         for i in range(3):
             if ('s', i) not in act:
-                if sqrt(f[2 * i] * f[2 * i] + f[2 * i + 1] * f[2 * i + 1]) - k[i] * Nl[i] > ptol:
+                if not sqrt(f[2 * i] * f[2 * i] + f[2 * i + 1] * f[2 * i + 1]) - k[i] * Nl[i] \
+                        <= ptol:
                     return None, None, it
-            if ('l', i) not in act and lo[i] - Nl[i] > ptol:
+            if ('l', i) not in act and not lo[i] - Nl[i] <= ptol:
                 return None, None, it
-            if ('u', i) not in act and Nl[i] - hi[i] > ptol:
+            if ('u', i) not in act and not Nl[i] - hi[i] <= ptol:
                 return None, None, it
     except (ZeroDivisionError, OverflowError, ValueError):
         return None, None, it
