@@ -775,6 +775,8 @@ def _scaled_answer(grasp, prep, gf, Gf, data, mu, F0, objective, pattern, N, f, 
 #: The least-total stage of a best effort allows the worst friction ratio to exceed its
 #: minimum by this much (relative): the set where it is met exactly may have no interior.
 BEST_EFFORT_SLACK = 1e-11
+#: The slacks tried in turn where the interior point fails on the widened set.
+BEST_EFFORT_LADDER = (BEST_EFFORT_SLACK, 1e-10, 1e-9)
 
 
 #: Relaxations of ``N_i <= t`` tried in turn when the second stage of ``max`` fails.
@@ -825,12 +827,19 @@ def _least_total(cones, w, rho, N, pattern=None):
     out = _socp._walk_sum(c0, start=N)
     if out is not None:
         return list(out[0]), out[2]
-    r = rho * (1.0 + BEST_EFFORT_SLACK)
-    c2 = _socp.Cones(cones.g, cones.G, [r * v for v in w], cones.lo, cones.hi)
-    x, pat, its = _socp.solve_scalar(c2, _socp.SUM)
-    if x is None or (pat is None and not _cones_hold(c2, x)):
-        return N, its
-    return list(x[:3]), its
+    its = 0
+    top = (N[0] + N[1] + N[2]) * (1.0 + 1e-12)
+    for slack in BEST_EFFORT_LADDER:
+        # (the widened set can still be too thin for the interior point: a review found it
+        # failing at 1e-11 and the iteration's point kept, 16 % above the least total,
+        # where 1e-10 succeeds)
+        r = rho * (1.0 + slack)
+        c2 = _socp.Cones(cones.g, cones.G, [r * v for v in w], cones.lo, cones.hi)
+        x, pat, it = _socp.solve_scalar(c2, _socp.SUM)
+        its += it
+        if x is not None and (pat is not None or _cones_hold(c2, x)) and sum(x[:3]) <= top:
+            return list(x[:3]), its
+    return N, its
 
 
 def _least_widened(cones, w, rho, N, its):
@@ -900,9 +909,13 @@ def _least_total_batch(cones, w, rho, N, codes=None):
     sub = _socp.cones_subset(cones, idx)
     r = rho[idx] * (1.0 + BEST_EFFORT_SLACK)
     c2 = _socp.Cones(sub.g, sub.G, [r * v for v in _socp._take(list(w), idx)], sub.lo, sub.hi)
-    x, solved, _, it = _socp.solve_batch(c2, _socp.SUM)
+    x, solved, codes2, it = _socp.solve_batch(c2, _socp.SUM)
     x = np.stack(x[:3], axis=-1)
-    good = solved & _cones_hold_batch(c2, [x[:, 0], x[:, 1], x[:, 2]])
+    # a certified active set, and no more than N's total (N itself is least-bad): the
+    # batched interior point had stopped on this thin set at points up to 36 % above the
+    # least total, its cones holding (a review); the others go one by one
+    good = (solved & (codes2 >= 0) & _cones_hold_batch(c2, [x[:, 0], x[:, 1], x[:, 2]])
+            & (x.sum(axis=1) <= N[idx].sum(axis=1) * (1.0 + 1e-12)))
     out[idx[good]] = x[good]
     its[idx] = it
     # where the widened problem fails too (its set can be thin: one finger at the worst

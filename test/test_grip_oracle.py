@@ -589,3 +589,54 @@ def test_thin_cones_max_second_stage_is_least():
     assert st == 'optimal'
     # (the divided problem at its own scale had stopped 0.27 % above: 15.3275 for 15.2860)
     assert r.normal_forces.sum() <= least * (1 + 1e-5)
+
+
+def _least_total_oracle(grasp, load, mu, rho, lo, hi):
+    """Clarabel: the least total with every ratio within ``rho (1 + 1e-9)`` (reduced form)."""
+    import cvxpy as cp
+    g, G = grasp.friction_affine(load)
+    mu = np.broadcast_to(mu, (3,))
+    N = cp.Variable(3)
+    cons = [cp.norm(g[i] + G[i] @ N) <= rho * (1 + 1e-9) * mu[i] * N[i] for i in range(3)]
+    cp.Problem(cp.Minimize(cp.sum(N)), cons + [N >= lo, N <= hi]).solve(solver=cp.CLARABEL)
+    return N.value
+
+
+@pytest.mark.parametrize('mu, s, lo, hi', [(0.5, 1.0, 1.0, 100.0), (0.5, 1.0, 5.0, 100.0),
+                                           ((0.3, 0.5, 0.8), 1.5, 1.0, 3.0)])
+def test_best_efforts_on_the_demo_motion_are_the_least_total(mu, s, lo, hi):
+    """
+    Best efforts on the demo's motion are the least total among the least-bad commands.
+
+    A review's find: with a `min_force` or a tight `max_force`, the least-total stage of a best effort failed (the widened set too thin for the interior
+    point at 1e-11: the iteration's point kept, up to 16 % above the least total; in a
+    batch, the batched interior point stopped at points up to 36 % above it), warm and
+    cold and batch differing. Cold, warm and batch now agree with Clarabel's least total.
+    """
+    from grasp_friction_node.scenario import generate
+    sc = generate(duration=4.0, rate=100.0, contacts_rate=25.0, seed=7, tilt_deg=50,
+                  shake_accel=8)
+    g = Grasp(sc.points, sc.normals)
+    idx = np.arange(150, 280)
+    kw = {'safety_factor': s, 'min_force': lo, 'max_force': hi}
+    T = len(idx)
+    gb = Grasp(np.broadcast_to(sc.points, (T, 3, 3)), np.broadcast_to(sc.normals, (T, 3, 3)))
+    rb = min_normal_forces(gb, sc.wrenches[idx], np.broadcast_to(mu, (3,)), **kw)
+    prev, checked = None, 0
+    for b, t in enumerate(idx):
+        cold = min_normal_forces(g, sc.wrenches[t], mu, **kw)
+        warm = min_normal_forces(g, sc.wrenches[t], mu, warm_start=prev, **kw)
+        prev = warm.warm_start
+        warm.required_mu                    # (reading it must not change later answers)
+        assert cold.status == warm.status == rb.status[b]
+        if cold.status != 'infeasible':
+            continue
+        tot = [cold.normal_forces.sum(), warm.normal_forces.sum(), rb.normal_forces[b].sum()]
+        np.testing.assert_allclose(tot[1:], tot[0], rtol=1e-4)  # (~ sqrt of the slack)
+        if checked < 8 or b % 4 == 0:
+            k = np.broadcast_to(mu, (3,)) / s
+            use = cold.friction_use * np.broadcast_to(mu, (3,)) / k      # |F| / (k N)
+            ref = _least_total_oracle(g, sc.wrenches[t], k, use.max(), lo, hi)
+            assert tot[0] <= ref.sum() * (1 + 1e-4), (t, tot[0], ref.sum())
+            checked += 1
+    assert checked >= 5
