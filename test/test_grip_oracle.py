@@ -608,10 +608,11 @@ def test_best_efforts_on_the_demo_motion_are_the_least_total(mu, s, lo, hi):
     """
     Best efforts on the demo's motion are the least total among the least-bad commands.
 
-    A review's find: with a `min_force` or a tight `max_force`, the least-total stage of a best effort failed (the widened set too thin for the interior
-    point at 1e-11: the iteration's point kept, up to 16 % above the least total; in a
-    batch, the batched interior point stopped at points up to 36 % above it), warm and
-    cold and batch differing. Cold, warm and batch now agree with Clarabel's least total.
+    A review's find: with a `min_force` or a tight `max_force`, the least-total stage of a
+    best effort failed (the widened set too thin for the interior point at 1e-11: the
+    iteration's point kept, up to 16 % above the least total; in a batch, the batched
+    interior point stopped at points up to 36 % above it), warm and cold and batch
+    differing. Cold, warm and batch now agree with Clarabel's least total.
     """
     from grasp_friction_node.scenario import generate
     sc = generate(duration=4.0, rate=100.0, contacts_rate=25.0, seed=7, tilt_deg=50,
