@@ -127,6 +127,14 @@ def _pow2_scale(P):
     return np.where(ok, np.ldexp(1.0, k), 1.0)
 
 
+def _scaled_basis(P, N):
+    """``(b, c)``: the basis of the points ``P`` times ``c = _pow2_scale(P)`` (lists or rows)."""
+    c = _pow2_scale(P)
+    if isinstance(P, list):
+        return _kernel.basis(P if c == 1.0 else [v * c for v in P], N), c
+    return _kernel.basis(P * c, N), c
+
+
 def _unit_normals_array(n):
     """Normalise ``(9, m)`` normal components (rescaled first: no under/overflow)."""
     n = n.reshape(3, 3, -1)
@@ -270,8 +278,7 @@ class Grasp:
         _check_finite_list(P, 'points', (3, 3))
         _check_finite_list(N, 'normals', (3, 3))
         N = _unit_normals_list(N)
-        c = _pow2_scale(P)                  # (the checks are scale-free; see there)
-        b = _kernel.basis(P if c == 1.0 else [v * c for v in P], N)
+        b, c = _scaled_basis(P, N)          # (the checks are scale-free; see _pow2_scale)
         _, _, L2, sigma, nT, l, mS, x, w, u, e, den_xi, den_eta = b
         tol2 = _TOL2
         sig2 = [s[0] * s[0] + s[1] * s[1] + s[2] * s[2] for s in sigma]
@@ -353,9 +360,8 @@ class Grasp:
             for lo, p, n in self._blocks():
                 with np.errstate(all='ignore'):
                     n = _unit_normals_array(n)
-                    c = _pow2_scale(p)
-                    ps = p * c
-                    st, margin = self._chunk_status(ps, n, _kernel.basis(ps, n), _TOL2, c)
+                    b, c = _scaled_basis(p, n)
+                    st, margin = self._chunk_status(p, n, b, _TOL2, c)
                 margins[lo:lo + p.shape[1]] = margin
             self._margin = margins
         return self._margin
@@ -384,9 +390,8 @@ class Grasp:
                     idx = np.flatnonzero(~_regular(*checks))
                     if idx.size:
                         ps, nu = p[:, idx], _unit_normals_array(n[:, idx])
-                        c = _pow2_scale(ps)
-                        ps = ps * c
-                        st, _ = self._chunk_status(ps, nu, _kernel.basis(ps, nu), _TOL2, c)
+                        b, c = _scaled_basis(ps, nu)
+                        st, _ = self._chunk_status(ps, nu, b, _TOL2, c)
                         status[lo + idx] = st
                         keep = st == GraspStatus.OK
                         idx, nu = idx[keep], nu[:, keep]
@@ -409,7 +414,7 @@ class Grasp:
 
     @staticmethod
     def _chunk_status(p, n, b, tol2, scale=1.0):
-        # (p scaled by ``scale``: see _pow2_scale)
+        # (b is the basis of p times scale: see _scaled_basis)
         valid = np.isfinite(p).all(axis=0) & np.isfinite(n).all(axis=0)
         size = np.sqrt(b[2]) / scale
         sized = (size >= SIZE_RANGE[0]) & (size <= SIZE_RANGE[1])
@@ -447,9 +452,10 @@ class Grasp:
         """Dimensionless singularity margin, shape ``(...)``; 0 at a singular grasp."""
         if not self._shape:
             if self._margin is None:
-                c = _pow2_scale(self._P)
-                b = (self._full_basis() if c == 1.0 else
-                     _kernel.basis([v * c for v in self._P], self._components()[1]))
+                if _pow2_scale(self._P) == 1.0:
+                    b = self._full_basis()
+                else:
+                    b = _scaled_basis(self._P, self._components()[1])[0]
                 self._margin = _margin(_kernel.margin_terms(b))
             return self._margin
         return self._batch_margin().reshape(self._shape)

@@ -1337,18 +1337,16 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
     redo = {}
     if work.size:
         clamped = (hi[work] > _socp.CAP * F0w[:, None]) & np.isfinite(hi[work])
-        over = np.zeros(B, bool)
-        over[work[clamped.any(axis=1) & ~_within(N[work], hi[work])]] = True
+        one_by_one[work[clamped.any(axis=1) & ~_within(N[work], hi[work])]] = True
     if work.size and not settle:
         # (optimal_batch) what one grasp's path would settle is not settled here either:
         # a 'max' member whose second stage the batch did not settle had kept its first
         # stage's point as 'optimal', 4.6 % above the least total (the replay then
         # differed from the node)
-        un = one_by_one | over
-        status[un] = UNSOLVED
-        N[un] = np.nan
-    if work.size and settle:
-        for j in np.nonzero(one_by_one | over)[0].tolist():
+        status[one_by_one] = UNSOLVED
+        N[one_by_one] = np.nan
+    elif work.size:
+        for j in np.nonzero(one_by_one)[0].tolist():
             member = type(grasp)(grasp.points.reshape(B, 3, 3)[j],
                                  grasp.normals.reshape(B, 3, 3)[j])
             ld = np.broadcast_to(load, shape + (6,)).reshape(B, 6)[j]

@@ -581,6 +581,8 @@ def main(args=None):
     for signum in STOP_SIGNALS:
         signal.signal(signum, lambda signum, frame: stops.append(signum))
     try:
+        # (rcl parses the ROS arguments here first, the params files among them: what it
+        # refuses, rclpy.init below would refuse alike)
         options = parse_options(args)
     except RCLInvalidROSArgsError as exc:   # e.g. a params file rcl cannot parse
         print(f'{NODE_NAME}: {" ".join(str(exc).split())}', file=sys.stderr)
@@ -606,9 +608,6 @@ def main(args=None):
         pass
     except (ValueError, ParameterException) as exc:  # bad start-up parameters: say why, stop
         print(f'{NODE_NAME}: {exc}', file=sys.stderr)
-        return 1
-    except RCLInvalidROSArgsError as exc:   # e.g. a params file rcl cannot parse
-        print(f'{NODE_NAME}: {" ".join(str(exc).split())}', file=sys.stderr)
         return 1
     finally:
         # the executor first: the EventsExecutor holds callbacks into the node's handles

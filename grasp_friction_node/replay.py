@@ -232,6 +232,11 @@ def load_params_file(path):
     return values
 
 
+def _valid_loads(values):
+    """Say which wrench rows ``(..., 6)`` the node accepts: finite, within ``LOAD_MAX``."""
+    return (np.abs(values) <= LOAD_MAX).all(axis=-1)         # (NaN fails it)
+
+
 _ROS_TYPE_OF = {bool: 'BOOL', int: 'INTEGER', float: 'DOUBLE', str: 'STRING'}
 _ROS_KIND = {'double': 'DOUBLE', 'integer': 'INTEGER', 'bool': 'BOOL', 'string': 'STRING'}
 
@@ -399,8 +404,7 @@ class DecodedWrenches:
     @property
     def valid(self):
         """Say which messages the node accepts (decoded, finite loads, ``nanosec`` < 1e9)."""
-        return self.decoded & (np.abs(self.values) <= LOAD_MAX).all(axis=1) & (
-            self.nanosec < 1_000_000_000)
+        return self.decoded & _valid_loads(self.values) & (self.nanosec < 1_000_000_000)
 
     @property
     def stamp_ns(self):
@@ -719,9 +723,10 @@ class _BatchAnswers:
         grasp = None
         if n:
             grasp = Grasp(points, normals)
-            # The pipeline refuses non-finite wrenches and grasps that are not OK: keep
-            # them out of the batch (the batched solver also rejects a non-finite load).
-            keep = (np.abs(loads) <= LOAD_MAX).all(axis=1) & (grasp.status == GraspStatus.OK)
+            # The pipeline refuses wrenches it cannot solve (non-finite, beyond LOAD_MAX)
+            # and grasps that are not OK: keep them out of the batch (the batched solver
+            # raises for such a load).
+            keep = _valid_loads(loads) & (grasp.status == GraspStatus.OK)
             if not keep.all():
                 keep = np.flatnonzero(keep)
                 renumber = np.full(n, -1)
@@ -1313,8 +1318,7 @@ class _Replayer:
                            if geo_of[ci[-1]] >= 0 else None)
         if n and wi[-1] >= 0:
             row = table[load_of[wi[-1]]]
-            self.last_w = (int(stamps[wi[-1]]),
-                           row if (np.abs(row) <= LOAD_MAX).all() else None)
+            self.last_w = (int(stamps[wi[-1]]), row if _valid_loads(row) else None)
         return self._feed(is_c.tolist(), conns, times, raws, msgs, valid.tolist(), frames,
                           same.tolist(), answered, waiting, out_stamp)
 
