@@ -58,7 +58,7 @@ import struct
 
 import numpy as np
 
-from . import _ratio_newton, _socp, _walk
+from . import _barrier, _ratio_newton, _socp, _walk
 from .errors import GraspError
 
 #: The objectives :func:`min_normal_forces` offers.
@@ -698,6 +698,7 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True, prep=None, 
             N = N[:3]
     status, best, required = OPTIMAL, False, None
     ratio_w = warm.ratio if warm is not None else None
+    held = None
     if N is None:
         # feasibility (and best effort) from the min-max ratio with weights mu/s; with a
         # common mu it is the required-friction problem scaled, so it shares its warm start
@@ -716,18 +717,30 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True, prep=None, 
         if rho <= 1.0 + FEASIBILITY_TOLERANCE and finite:
             # feasible after all (on the boundary, or the solver needed help): solve
             # again from the feasible point; on the boundary it is the answer itself
-            N = Nr
+            N = held = Nr
             if objective != 'equal' and rho < 1.0 - FEASIBILITY_TOLERANCE:
                 x2, pat2, it2 = _solve_main(cones, objective, None, start=Nr)
                 its += it2
                 if x2 is not None:
                     N = x2[:3]
+                elif objective == 'sum' and (x2 := _barrier_answer(cones, Nr)) is not None:
+                    # the ratio's point is inside every cone, not least: the primal
+                    # barrier from there (near the threshold the primal-dual methods lose
+                    # their way, and this point had been returned, 13 % above the least)
+                    N, it2 = x2
+                    its += it2
         elif (rho < 1.0 - FEASIBILITY_TOLERANCE and objective != 'equal'
               and (x2 := _main_as_batch(cones, objective)) is not None):
             # feasible: the ratios fall below one far out along the squeeze, where the
             # least-bad point lies, but the one-grasp interior points stopped (a finger
             # near its apex, the duals grown to ~1e2: a determinant cancelled to zero).
             # The batch's interior point, a batch of one, solves those
+            N, it2 = x2
+            its += it2
+        elif (rho < 1.0 - FEASIBILITY_TOLERANCE and objective == 'sum'
+              and (x2 := _barrier_far(cones)) is not None):
+            # and where that fails too: a finite point inside every cone (the ratio with
+            # the forces capped), then the primal barrier from there
             N, it2 = x2
             its += it2
         else:
@@ -753,8 +766,11 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True, prep=None, 
         changed = old_r is not None and ratio_w is not None and old_r[0] != ratio_w[0]
         alt = old_r if changed else warm.ratio_alt
     token = _Warm((), objective, main_w, ratio_w, alt)
+    if status == OPTIMAL:
+        held = [list(N)] + ([held] if held is not None else [])
     if required is None:
-        required = _required_single((gs, Gf, k, los, his), objective, F0, token)
+        required = _required_single((gs, Gf, k, los, his), objective, F0, token,
+                                    at=held if status == OPTIMAL else None)
     N = [v * F0 for v in N]
     if best:
         # within the limits exactly (the iteration's point is inside to ~1e-11 of it)
@@ -971,6 +987,92 @@ def _main_as_batch(cones, objective):
     return [float(x[0][0]), float(x[1][0]), float(x[2][0])], int(np.sum(its))
 
 
+#: Caps on the forces (scaled) under which :func:`_barrier_far` looks for a point inside
+#: every cone: the least forces lie below the second (beyond it the load counts as held
+#: only by an unbounded squeeze).
+BARRIER_CAPS = (1e3, _socp.CAP / 10)
+
+
+#: Relative bound on the excess total at which a barrier point not polished by Newton is
+#: an answer (the barrier aims at 1e-10; rounding can end it before, at 3e-7 on the
+#: review's hardest case: a thin cone, forces 1e4 times the load's).
+BARRIER_GAP = 1e-6
+
+
+def _barrier_answer(cones, x0):
+    """
+    ``min sum N`` from ``x0`` inside every cone (scaled): the primal barrier, then Newton.
+
+    Fingers at a lower limit are moved inside it by a hair. The barrier's last point is
+    polished by the certified Newton on the active set it shows (exact where that
+    certifies; else Newton's converged point there if it is feasible, its multipliers
+    non-negative, and no worse), else returned as it is where its bound on the excess
+    total is within :data:`BARRIER_GAP` relative: strictly feasible, its total at most
+    that far above the least. Returns ``(N, iterations)`` or None.
+    """
+    g = [cones.g[i][a] for i in range(3) for a in range(2)]
+    G = [cones.G[i][a][j] for i in range(3) for a in range(2) for j in range(3)]
+    k, lo, hi = cones.w, cones.lo, cones.hi
+    for nudge in (1e-6, 1e-9, 1e-12, 0.0):
+        x = [max(v, lo[i] * (1.0 + nudge)) for i, v in enumerate(x0)]
+        if _barrier.strictly_inside(g, G, k, lo, hi, x):
+            break
+    else:
+        return None
+    out = _barrier.barrier_sum(g, G, k, lo, hi, x)
+    if out is None:
+        return None
+    x, its, bound = out
+    f = cones.friction(x)
+    scale = max(1.0, x[0], x[1], x[2])
+    total = (x[0] + x[1] + x[2]) * (1.0 + 1e-12)
+    tried = set()
+    for tol in (1e-6, 1e-4):
+        # the active set the barrier's point shows (its slacks shrink like 1 / t)
+        pat = [(_socp.SURFACE, i) for i in range(3)
+               if k[i] * x[i] - math.hypot(*f[i]) <= tol * k[i] * x[i]]
+        pat += [(_socp.LOWER, i) for i in range(3) if x[i] - lo[i] <= tol * scale]
+        pat += [(_socp.UPPER, i) for i in range(3) if hi[i] - x[i] <= tol * scale]
+        pat = tuple(pat)
+        if not 2 <= len(pat) <= 3 or pat in tried:
+            continue
+        tried.add(pat)
+        N1, _, it = _socp.fast_sum(g, G, k, lo, hi, pat, x, max_iter=20)
+        its += it
+        if N1 is not None and N1[0] + N1[1] + N1[2] <= total:
+            return list(N1), its
+        # not certified: where the active rows nearly cancel, stationarity holds only
+        # to ~1e-12 of its terms (2e-9 of terms of 2 000 on the audit's F). Newton's
+        # converged point on that set, with multipliers of the right sign, feasible and
+        # no worse than the barrier's, is kept instead (it is exact where the set is)
+        try:
+            x1, lam, it, conv = _socp.newton(cones, _socp.SUM, pat, x, _socp.SCALAR,
+                                             max_iter=40)
+            its += it
+        except (ZeroDivisionError, ValueError, OverflowError):
+            conv = False
+        if (conv and all(v >= 0.0 for v in lam) and _cones_hold(cones, x1)
+                and x1[0] + x1[1] + x1[2] <= total):
+            return list(x1[:3]), its
+    if not bound <= BARRIER_GAP * (x[0] + x[1] + x[2]):
+        return None
+    return x, its
+
+
+def _barrier_far(cones):
+    """:func:`_barrier_answer` where the ratio's infimum lies at an unbounded squeeze."""
+    its = 0
+    for cap in BARRIER_CAPS:
+        capped = _socp.Cones(cones.g, cones.G, cones.w, cones.lo,
+                             [min(h, cap) for h in cones.hi])
+        rho, N, finite, _, it = _ratio(capped, cones.w, 'sum', None)
+        its += it
+        if finite and rho < 1.0 - FEASIBILITY_TOLERANCE:
+            out = _barrier_answer(cones, N)
+            return None if out is None else (out[0], its + out[1])
+    return None
+
+
 def _cones_of(g, G, k, lo, hi):
     """:class:`_socp.Cones` from flat lists (``g`` 6, ``G`` 18)."""
     return _socp.Cones([[g[0], g[1]], [g[2], g[3]], [g[4], g[5]]],
@@ -978,18 +1080,20 @@ def _cones_of(g, G, k, lo, hi):
                         for i in range(3)], k, lo, hi)
 
 
-def _required_single(data, objective, F0, token, scaled=True):
+def _required_single(data, objective, F0, token, scaled=True, at=None):
     """
     Deferred ``required_mu`` (common mu, s = 1), warm-started from ``token.ratio``.
 
     ``data`` is ``(g, G, k, lo, hi)``, scaled by ``1 / F0`` unless ``scaled`` is false
-    (then scaled when computed: the 1 kHz path does not pay for it).
+    (then scaled when computed: the 1 kHz path does not pay for it). ``at``: forces
+    within the limits (scaled, a list of 3-lists) that hold the load; the friction they
+    need bounds the answer from above.
 
     """
-    return _Lazy((_required_compute, data, objective, F0, token, scaled))
+    return _Lazy((_required_compute, data, objective, F0, token, scaled, at))
 
 
-def _required_compute(data, objective, F0, token, scaled):
+def _required_compute(data, objective, F0, token, scaled, at=None):
     """Compute :func:`_required_single`'s value."""
     if scaled:
         cones = _cones_of(*data)
@@ -1014,6 +1118,12 @@ def _required_compute(data, objective, F0, token, scaled):
         rho1, N1, _, rpat, _ = _ratio(cones, [1.0, 1.0, 1.0], objective, None)
     # the next call on this token's successors starts from here
     token.ratio = (rpat, [N1[0] * F0, N1[1] * F0, N1[2] * F0, rho1]) if rpat else None
+    if at:
+        # the friction of forces that hold the load is enough: an uncertified ratio (near
+        # the threshold, forces far above the load) had come out 1e-4 above it, above mu
+        unit = _socp.Cones(cones.g, cones.G, [1.0, 1.0, 1.0], cones.lo, cones.hi)
+        for Na in at:
+            rho1 = min(rho1, max(_socp.ratios(unit, Na, _socp.SCALAR)))
     return rho1 if rho1 > _ZERO_MU else 0.0
 
 

@@ -641,3 +641,143 @@ def test_best_efforts_on_the_demo_motion_are_the_least_total(mu, s, lo, hi):
             assert tot[0] <= ref.sum() * (1 + 1e-4), (t, tot[0], ref.sum())
             checked += 1
     assert checked >= 5
+
+
+# Near the feasibility threshold with no upper force limit the least forces are tens to
+# thousands of times the load's friction scale, a finger near its apex or at its lower
+# limit; the primal-dual solvers lose their way there (docs/grip.md, "Known issues", E,
+# F, G) and a primal barrier from the ratio's point inside every cone takes over.
+def _friction_scale(g, load, lo):
+    """Return the largest friction at ``N = 0`` or lower limit [N] (the solvers' scale)."""
+    return max(np.linalg.norm(g.friction_wrenches(load, np.zeros(3))[:, :3], axis=1).max(),
+               np.max(lo))
+
+
+def test_near_threshold_loads_are_held_with_the_least_total():
+    """
+    Just above our own ``required_mu``, a load is held, with Clarabel's least total.
+
+    On the oracle cases without an upper limit, at ``mu = required_mu (1 + d)`` for
+    ``d`` = 1e-4, 1e-3, 1e-2: before session 12, 112 of 2 193 such solves came back
+    infeasible although the oracle (and our own ``required_mu``) holds them, and two
+    'optimal' totals were 6 % and 24 % above the least (the ratio's point inside every
+    cone, returned as it was). Now 4 of them stay infeasible, each needing a total
+    4e5-2e6 times the load's friction scale (beyond the solvers' limit of a finite
+    squeeze, 1e5), and every changed answer is within 5.2e-7 of Clarabel's; this test
+    runs the first 480 cases.
+    """
+    checked = far = 0
+    for c in CASES[:480]:
+        if np.isfinite(c['hi']).any():
+            continue
+        g = Grasp(c['P'], c['n'])
+        rm = float(min_normal_forces(g, c['load'], 1.0, min_force=c['lo']).required_mu)
+        if not 1e-3 < rm < 50:
+            continue
+        for d in (1e-4, 1e-3, 1e-2):
+            mu = rm * (1 + d)
+            r = min_normal_forces(g, c['load'], mu, min_force=c['lo'])
+            st, val, _ = oracle_solve(c, 'sum', mu=np.full(3, mu), s=1.0)
+            if st != 'optimal':
+                continue
+            checked += 1
+            if r.status == 'infeasible':
+                assert val > 1e5 * _friction_scale(g, c['load'], c['lo']), (c['kind'], d)
+                far += 1
+                continue
+            assert r.status == 'optimal'
+            check_solution(g, c['load'], r, mu, 1.0, c['lo'], math.inf, tol=1e-9)
+            assert r.normal_forces.sum() == pytest.approx(val, rel=1e-6), (c['kind'], d)
+            # held at mu: what it needs is no more than mu
+            assert r.required_mu <= mu * (1 + 1e-12)
+    assert checked >= 400 and far <= checked // 100
+
+
+def _kkt_multipliers(g, load, N, mu, lo, tol=1e-6):
+    """
+    Lagrange multipliers of ``min sum N`` at ``N`` from the public API alone.
+
+    The friction ``F_i(N)`` is affine in ``N`` (eq. 2), so its derivatives are exact
+    differences of :meth:`Grasp.friction_wrenches`. The active constraints (cones tight
+    to ``tol`` relative, lower limits) must balance the objective's gradient:
+    ``1 + sum_k lam_k grad c_k = 0``; returns the multipliers and the residual.
+    """
+    F0 = g.friction_wrenches(load, N)[:, :3]
+    D = [g.friction_wrenches(load, N + e)[:, :3] - F0 for e in np.eye(3)]   # dF_i/dN_j
+    rows = []
+    for i in range(3):
+        r = np.linalg.norm(F0[i])
+        if r >= mu * N[i] * (1 - tol):
+            grad = np.array([D[j][i] @ F0[i] / r for j in range(3)])
+            grad[i] -= mu
+            rows.append(grad)                            # |F_i| - mu N_i <= 0
+        if lo[i] > 0 and N[i] <= lo[i] * (1 + tol):
+            rows.append(-np.eye(3)[i])                   # lo_i - N_i <= 0
+    A = np.array(rows).T
+    lam, *_ = np.linalg.lstsq(A, -np.ones(3), rcond=None)
+    return lam, np.abs(np.ones(3) + A @ lam).max()
+
+
+def test_feasible_point_that_is_not_least_is_not_returned():
+    """
+    The audit's case G: held at 53 493.1256 N, returned 'optimal' at 60 592.9 N before.
+
+    ``mu`` 1e-4 above the threshold with a lower limit, forces ~24 000 times its friction
+    scale: the main solve failed, and the ratio's point (every cone slack) was returned as
+    the answer, 13 % above the least. Clarabel itself is inaccurate there (its point breaks
+    finger 3's cone by 1.7e-5 relative and its lower limit by 4.7e-6 N), so the answer is
+    checked by its KKT conditions, computed from the public API alone: fingers 2 and 3
+    on their cones, finger 3 at its lower limit, non-negative multipliers. Its
+    ``required_mu`` had come out above ``mu`` (0.845300 > 0.845209).
+    """
+    P = np.array([[-0.21789547984044774, -0.20479783320452621, 0.11791303086325243],
+                  [0.22046798665385084, 0.1675365098310243, -0.18689745035494093],
+                  [0.5573440603850308, 0.009059325150400806, 0.05686741308128584]])
+    n = np.array([[0.10913229590037922, 1.6373155649136033, -0.8803118385487672],
+                  [-0.16852539141636336, -2.5283922066575917, 1.359404161123068],
+                  [0.4578096920411938, -2.210223664215875, -1.1640382815000734]])
+    load = np.array([-0.3459509966862919, 0.8953614103364518, 1.095450284481608,
+                     -0.03417965894638325, -0.3091568705780267, 1.1001496398725055])
+    mu, lo = 0.8452093905905841, np.full(3, 2.203858152399593)
+    g = Grasp(P, n)
+    r = min_normal_forces(g, load, mu, min_force=lo)
+    assert r.status == 'optimal'
+    check_solution(g, load, r, mu, 1.0, lo, math.inf, tol=1e-9)
+    N = r.normal_forces
+    assert N.sum() == pytest.approx(53493.1256, rel=1e-8)
+    lam, resid = _kkt_multipliers(g, load, N, mu, lo)
+    assert len(lam) == 3 and (lam >= 0).all() and resid < 1e-9
+    assert r.required_mu <= mu
+
+
+def test_feasible_only_far_out_without_a_finite_ratio_minimiser():
+    """
+    The audit's case F: Clarabel holds it with 1 925.127 N; it was reported infeasible.
+
+    The ratio's infimum (0.952) lies at an unbounded squeeze, and both interior points and
+    the batch of one stop (a finger near its apex, 22.5 N beside 1 015 and 888 N). With the
+    forces capped at 1e3 times the friction scale the ratio has a point inside every cone,
+    and the barrier goes from there, polished by Newton on its active set (its
+    stationarity holds to 2e-9 from terms of 2 000). One grasp and a batch agree.
+    """
+    P = np.array([[0.11662768814729271, 0.14367620176145984, 0.021758337342090376],
+                  [0.4112824718663588, -0.1382549290840321, -0.07305754807465906],
+                  [0.22631465639844026, -0.0022281578115965774, -0.01451760936541665]])
+    n = np.array([[0.24616370165593954, -0.4054703862406674, 0.19280384165040296],
+                  [-0.36131853589682345, -0.1620447755275515, 0.03390895031143568],
+                  [-2.3121641431032547, 0.4342198229880058, 0.8907020871628952]])
+    load = np.array([-9.982447752131906, 2.2055724984024407, -6.439297800783493,
+                     0.8932906406032762, 0.29457042366174413, 0.5021701845420917])
+    mu = 0.9371174207118046
+    g = Grasp(P, n)
+    r = min_normal_forces(g, load, mu)
+    rb = min_normal_forces(Grasp(P[None], n[None]), load[None], mu)
+    case = {'P': g.points, 'n': g.normals, 'load': load, 'mu': np.full(3, mu), 's': 1.0,
+            'lo': np.zeros(3), 'hi': np.full(3, np.inf)}
+    st, val, _ = oracle_solve(case, 'sum')
+    assert st == 'optimal' and val == pytest.approx(1925.127, rel=1e-6)
+    assert r.status == rb.status[0] == 'optimal'
+    check_solution(g, load, r, mu, tol=1e-9)
+    assert r.normal_forces.sum() == pytest.approx(val, rel=1e-8)
+    np.testing.assert_allclose(rb.normal_forces[0], r.normal_forces, rtol=1e-6)
+    assert r.required_mu < mu
