@@ -496,9 +496,62 @@ def _limits_in_the_way(grasp, ld, mu3, s, lo3, hi3, objective, warm, res, prep=N
     if not (n0 <= hi3[0] * h and n1 <= hi3[1] * h and n2 <= hi3[2] * h
             and -math.inf < n0 + n1 + n2 < math.inf):
         # a limit treated as none (beyond CAP) is in the way after all: the true limits
-        res = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm, clamp=False, prep=prep,
-                      rows=rows)
+        res2 = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm, clamp=False,
+                       prep=prep, rows=rows)
+        if res.best_effort and objective != 'equal' and rows is None:
+            # an infimum at an unbounded squeeze, and the solvers at the limit's own scale
+            # lose their way (the audit's L: a worst friction use of 2.96 where 1.944 is
+            # the least). Two commands within the limits, the least bad kept: that squeeze
+            # as far as the limits allow (least bad to the load's share, ~1e-8 out there,
+            # where every finger's force grows), and the answer with the limits lowered to
+            # the largest the solvers take (where one finger's force stays finite)
+            for cand in (_squeeze_to_the_limits(grasp, ld, mu3, lo3, hi3, objective, res,
+                                                prep),
+                         _at_the_solvers_scale(grasp, ld, mu3, s, lo3, hi3, objective,
+                                               warm, prep)):
+                if cand is not None and not (max(res2.friction_use)
+                                             <= max(cand.friction_use)):
+                    res2 = cand
+        res = res2
     return res
+
+
+def _at_the_solvers_scale(grasp, ld, mu3, s, lo3, hi3, objective, warm, prep=None):
+    """:func:`_single` with the upper limits lowered to ``CAP`` times the load's scale."""
+    if prep is None:
+        prep = grasp._tangent_affine()
+    gf = _load_friction(prep[0], ld)
+    F0 = max(math.hypot(gf[0], gf[1]), math.hypot(gf[2], gf[3]), math.hypot(gf[4], gf[5]),
+             lo3[0], lo3[1], lo3[2])
+    cap = _socp.CAP * F0 * (1.0 - 1e-9)
+    hic = [min(h, max(cap, a)) for h, a in zip(hi3, lo3)]
+    if hic == list(hi3) or not F0 > 0.0:
+        return None
+    return _single(grasp, ld, mu3, s, lo3, hic, objective, warm, prep=prep)
+
+
+def _squeeze_to_the_limits(grasp, ld, mu3, lo3, hi3, objective, res, prep=None):
+    """
+    Scale the best effort ``res`` (at an unbounded squeeze) to finite limits, or None.
+
+    Its direction ``y`` is the token's (:func:`_socp.min_max_ratio`'s ``(ZERO, faces,
+    y)``, kept where ``mu`` is common); the forces are ``t y`` with the largest ``t``
+    the upper limits allow, clipped to the lower ones.
+    """
+    ratio = getattr(res.warm_start, 'ratio', None)
+    if not (ratio and ratio[0] and ratio[0][0] == _socp.ZERO):
+        return None
+    y = ratio[0][2]
+    ts = [h / v for h, v in zip(hi3, y) if v > 0.0]
+    t = min(ts) if ts else math.inf
+    if not 0.0 < t < math.inf:
+        return None
+    N = [min(max(v * t, a), b) for v, a, b in zip(y, lo3, hi3)]
+    if prep is None:
+        prep = grasp._tangent_affine()
+    gf = _load_friction(prep[0], ld)
+    return _finish_single(grasp, prep, gf, prep[1], N, mu3, INFEASIBLE, True,
+                          res.required_mu, 0, objective, res.warm_start)
 
 
 def _thin_cones(grasp, load, mu, s, lo, hi, objective, warm):
@@ -723,7 +776,8 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True, prep=None, 
                 its += it2
                 if x2 is not None:
                     N = x2[:3]
-                elif objective == 'sum' and (x2 := _barrier_answer(cones, Nr)) is not None:
+                elif (x2 := (_barrier_answer if objective == 'sum'
+                             else _barrier_max_answer)(cones, Nr)) is not None:
                     # the ratio's point is inside every cone, not least: the primal
                     # barrier from there (near the threshold the primal-dual methods lose
                     # their way, and this point had been returned, 13 % above the least)
@@ -737,8 +791,8 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True, prep=None, 
             # The batch's interior point, a batch of one, solves those
             N, it2 = x2
             its += it2
-        elif (rho < 1.0 - FEASIBILITY_TOLERANCE and objective == 'sum'
-              and (x2 := _barrier_far(cones)) is not None):
+        elif (rho < 1.0 - FEASIBILITY_TOLERANCE and objective != 'equal'
+              and (x2 := _barrier_far(cones, objective)) is not None):
             # and where that fails too: a finite point inside every cone (the ratio with
             # the forces capped), then the primal barrier from there
             N, it2 = x2
@@ -1010,15 +1064,10 @@ def _barrier_answer(cones, x0):
     total is within :data:`BARRIER_GAP` relative: strictly feasible, its total at most
     that far above the least. Returns ``(N, iterations)`` or None.
     """
-    g = [cones.g[i][a] for i in range(3) for a in range(2)]
-    G = [cones.G[i][a][j] for i in range(3) for a in range(2) for j in range(3)]
-    k, lo, hi = cones.w, cones.lo, cones.hi
-    for nudge in (1e-6, 1e-9, 1e-12, 0.0):
-        x = [max(v, lo[i] * (1.0 + nudge)) for i, v in enumerate(x0)]
-        if _barrier.strictly_inside(g, G, k, lo, hi, x):
-            break
-    else:
+    g, G, x = _inside(cones, x0)
+    if x is None:
         return None
+    k, lo, hi = cones.w, cones.lo, cones.hi
     out = _barrier.barrier_sum(g, G, k, lo, hi, x)
     if out is None:
         return None
@@ -1059,8 +1108,45 @@ def _barrier_answer(cones, x0):
     return x, its
 
 
-def _barrier_far(cones):
-    """:func:`_barrier_answer` where the ratio's infimum lies at an unbounded squeeze."""
+def _inside(cones, x0):
+    """Flat ``g``, ``G`` and ``x0`` moved inside its lower limits by a hair (None: cannot)."""
+    g = [cones.g[i][a] for i in range(3) for a in range(2)]
+    G = [cones.G[i][a][j] for i in range(3) for a in range(2) for j in range(3)]
+    k, lo, hi = cones.w, cones.lo, cones.hi
+    for nudge in (1e-6, 1e-9, 1e-12, 0.0):
+        x = [max(v, lo[i] * (1.0 + nudge)) for i, v in enumerate(x0)]
+        if _barrier.strictly_inside(g, G, k, lo, hi, x):
+            return g, G, x
+    return g, G, None
+
+
+def _barrier_max_answer(cones, x0):
+    """
+    Lexicographic ``'max'`` from ``x0`` inside every cone (scaled), by the barrier.
+
+    The least largest force ``t`` (its bound within :data:`BARRIER_GAP`), then the least
+    total with every force below the barrier's ``t`` (:func:`_barrier_answer`). Returns
+    ``(N, iterations)`` or None.
+    """
+    g, G, x = _inside(cones, x0)
+    if x is None:
+        return None
+    out = _barrier.barrier_max(g, G, cones.w, cones.lo, cones.hi, x)
+    if out is None:
+        return None
+    z, its, bound = out
+    t = z[3]
+    if not bound <= BARRIER_GAP * t:
+        return None
+    stage2 = _socp.Cones(cones.g, cones.G, cones.w, cones.lo, [min(h, t) for h in cones.hi])
+    out2 = _barrier_answer(stage2, z[:3])
+    if out2 is None:
+        return z[:3], its
+    return out2[0], its + out2[1]
+
+
+def _barrier_far(cones, objective='sum'):
+    """:func:`_barrier_answer` (or ``'max'``'s) where the ratio's infimum is at infinity."""
     its = 0
     for cap in BARRIER_CAPS:
         capped = _socp.Cones(cones.g, cones.G, cones.w, cones.lo,
@@ -1068,7 +1154,7 @@ def _barrier_far(cones):
         rho, N, finite, _, it = _ratio(capped, cones.w, 'sum', None)
         its += it
         if finite and rho < 1.0 - FEASIBILITY_TOLERANCE:
-            out = _barrier_answer(cones, N)
+            out = (_barrier_answer if objective == 'sum' else _barrier_max_answer)(cones, N)
             return None if out is None else (out[0], its + out[1])
     return None
 

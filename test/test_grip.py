@@ -1951,3 +1951,57 @@ def test_cold_ratio_with_the_walk_equals_the_iteration():
     assert _socp._walk_cold(c, None)[0] is None
     rho, _, finite, pat = _socp.min_max_ratio(c, _socp.SCALAR)[:4]
     assert not finite and pat[0] == _socp.ZERO
+
+
+def _worst_use(r, mu):
+    """Worst friction use of a best effort; at an unbounded squeeze, its infimum."""
+    if np.isfinite(r.normal_forces).all():
+        return float(np.max(r.friction_use))
+    return float(r.required_mu) / mu
+
+
+def test_best_effort_with_a_huge_force_limit_is_least_bad():
+    """
+    A larger ``max_force`` can only help: the least worst friction use falls with it.
+
+    A box contains every smaller one, so the best effort's worst use is non-increasing in
+    the limit, down to the infimum without one. A limit beyond ``CAP`` times the load's
+    scale counts as none for the solvers; where the least-bad command then lies at an
+    unbounded squeeze, they were run at the limit's own scale and lost their way: the
+    audit's L (``min_force`` 50 N on a load of 0.03 N, ``mu = 0.158``) got 2.96 with
+    ``max_force = 1e9`` against 1.944 with 1e7 or 1e12, and 87 of 146 such loads here
+    broke the order, by up to 90 times. Now that squeeze scaled to the limits and the
+    answer at the solvers' largest scale are candidates too, the least bad kept.
+    """
+    P = np.array([[0.04973590943383618, 0.00513218401747688, 0.00580000443961018],
+                  [-0.03979885717456264, 0.03026633389756288, 0.00080189112058767],
+                  [-0.02779695988487865, -0.04156114797690804, 0.00077685139540093]])
+    n = np.array([[-0.9428588986948243, -0.330592089040281, 0.04154476881589093],
+                  [0.8910926189373997, -0.4430710542279734, 0.09819361170971524],
+                  [0.11288436363348818, 0.9926840567631767, -0.04284254772144871]])
+    load = np.array([-0.025071220624436005, 0.017983438283276938, 0.006302486781470034,
+                     0.0002055866865248824, -6.292350324137448e-05, -0.00018011531455021552])
+    mu = 0.1579013015892971
+    g = Grasp(P, n)
+    r = min_normal_forces(g, load, mu, min_force=50.0, max_force=1e9)
+    assert r.status == 'infeasible' and r.best_effort
+    check_solution(g, load, r, np.inf, 1.0, 50.0, 1e9)        # (equilibrium and limits)
+    inf = min_normal_forces(g, load, mu, min_force=50.0)
+    assert _worst_use(r, mu) == pytest.approx(_worst_use(inf, mu), rel=1e-8)
+    assert r.required_mu == pytest.approx(inf.required_mu, rel=1e-8)
+    rng = np.random.default_rng(5)
+    checked = 0
+    for b in range(60):
+        P, n = random_grasp(rng, ('generic', 'parallel', 'infinity')[b % 3], scale=0.05)
+        g = Grasp(P, n)
+        load = rng.normal(size=6) * np.r_[0.03, 0.03, 0.03, 3e-4, 3e-4, 3e-4]
+        mu = rng.uniform(0.1, 0.4)
+        res = [min_normal_forces(g, load, mu, min_force=50.0, max_force=hi)
+               for hi in (1e7, 1e9, 1e12, math.inf)]
+        if res[1].status != 'infeasible':
+            continue            # (held with the limit: the order holds trivially)
+        w = [_worst_use(r, mu) for r in res]
+        assert w[1] <= w[0] * (1 + 1e-6) and w[2] <= w[1] * (1 + 1e-6), (b, w)
+        assert w[3] <= w[2] * (1 + 1e-6), (b, w)
+        checked += 1
+    assert checked >= 50

@@ -693,6 +693,42 @@ def test_near_threshold_loads_are_held_with_the_least_total():
     assert checked >= 400 and far <= checked // 100
 
 
+def test_near_threshold_max_is_held_with_the_least_largest_force():
+    """
+    ``'max'`` just above its ``required_mu``: held, its largest force Clarabel's or less.
+
+    As for ``'sum'`` (the barrier of ``min t`` with ``N_i <= t``, then the least total
+    below it): on the first 600 oracle cases without an upper limit (1 050 solves), 25
+    had been reported infeasible that Clarabel holds and one largest force was 14 times
+    Clarabel's; now 2 are infeasible (one needs 4e5 times the load's scale). Clarabel is
+    inaccurate here at times (on one case its two runs differ by 2.7e-6, both above our
+    answer, whose cones hold): so ours may be below it, never above by more than 1e-6.
+    This test runs the first 240 cases.
+    """
+    checked = off = 0
+    for c in CASES[:240]:
+        if np.isfinite(c['hi']).any():
+            continue
+        g = Grasp(c['P'], c['n'])
+        rm = float(min_normal_forces(g, c['load'], 1.0, min_force=c['lo'],
+                                     objective='max').required_mu)
+        if not 1e-3 < rm < 50:
+            continue
+        for d in (1e-4, 1e-3, 1e-2):
+            mu = rm * (1 + d)
+            r = min_normal_forces(g, c['load'], mu, min_force=c['lo'], objective='max')
+            st, val, _ = oracle_solve(c, 'max', mu=np.full(3, mu), s=1.0)
+            if st != 'optimal':
+                continue
+            checked += 1
+            if r.status != 'optimal':
+                off += 1
+                continue
+            check_solution(g, c['load'], r, mu, 1.0, c['lo'], math.inf, tol=1e-9)
+            assert r.normal_forces.max() <= val * (1 + 1e-6), (c['kind'], d)
+    assert checked >= 200 and off <= checked // 100
+
+
 def _kkt_multipliers(g, load, N, mu, lo, tol=1e-6):
     """
     Lagrange multipliers of ``min sum N`` at ``N`` from the public API alone.
