@@ -55,7 +55,7 @@ def _rows(lo, hi, n):
     return rows
 
 
-def _value(g, G, k, lin, z):
+def _value(g, G, k, lin, z, kappa=0.0):
     """Barrier at ``z`` without the objective, or inf outside (NaN fails too)."""
     log, sqrt = math.log, math.sqrt
     x0, x1, x2 = z[0], z[1], z[2]
@@ -65,7 +65,7 @@ def _value(g, G, k, lin, z):
         f0 = g[2 * i] + G[o] * x0 + G[o + 1] * x1 + G[o + 2] * x2
         f1 = g[2 * i + 1] + G[o + 3] * x0 + G[o + 4] * x1 + G[o + 5] * x2
         r = sqrt(f0 * f0 + f1 * f1)
-        kn = k[i] * z[i]
+        kn = k[i] * z[i] + kappa * z[-1]
         a = kn - r
         if not a > 0.0:
             return math.inf
@@ -78,7 +78,7 @@ def _value(g, G, k, lin, z):
     return v
 
 
-def _newton_step(g, G, k, lin, z, c, t):
+def _newton_step(g, G, k, lin, z, c, t, kappa=0.0):
     """
     Newton direction of ``t c.z + barrier`` and the decrement squared, or None.
 
@@ -99,7 +99,7 @@ def _newton_step(g, G, k, lin, z, c, t):
         f1 = g[2 * i + 1] + Gi[3] * z[0] + Gi[4] * z[1] + Gi[5] * z[2]
         r = sqrt(f0 * f0 + f1 * f1)
         u0, u1 = (f0 / r, f1 / r) if r > 0.0 else (1.0, 0.0)
-        kn = k[i] * z[i]
+        kn = k[i] * z[i] + kappa * z[-1]
         a, b = kn - r, kn + r
         ia, ib, w = 1.0 / a, 1.0 / b, sqrt(2.0 / (a * b))
         Gu = [Gi[j] * u0 + Gi[3 + j] * u1 for j in range(3)] + [0.0] * (n - 3)
@@ -107,6 +107,9 @@ def _newton_step(g, G, k, lin, z, c, t):
         q = [v * ib for v in Gu]
         p[i] += k[i] * ia
         q[i] += k[i] * ib
+        if kappa:
+            p[3] += kappa * ia
+            q[3] += kappa * ib
         for j in range(n):
             gr[j] -= p[j] + q[j]
         rows += [p, q, [(Gi[3 + j] * u0 - Gi[j] * u1) * w for j in range(3)] + [0.0] * (n - 3)]
@@ -149,17 +152,23 @@ def strictly_inside(g, G, k, lo, hi, x):
     return _value(g, G, k, _rows(lo, hi, 3), x) < math.inf
 
 
-def _barrier(g, G, k, lin, z, c, gap):
-    """Run the barrier method on ``min c.z`` from ``z`` strictly inside (:func:`barrier_sum`)."""
-    if not _value(g, G, k, lin, z) < math.inf:
+def _barrier(g, G, k, lin, z, c, gap, kappa=0.0, below=None):
+    """
+    Run the barrier method on ``min c.z`` from ``z`` strictly inside (:func:`barrier_sum`).
+
+    ``kappa``: the cones are ``|f_i| <= k_i N_i + kappa z_3`` (a phase one); ``below``:
+    stop as soon as ``c.z`` is below it (returning that point, its bound None).
+    """
+    if not _value(g, G, k, lin, z, kappa) < math.inf:
         return None
     nu = 3 * CONE_NU + len(lin)
     scale = max(abs(v) for v in z)
     obj = sum(a * b for a, b in zip(c, z))
     # the t whose centring residual at z is least (z may be far off the central path
     # of nu / c.z: near a boundary the first centring then took over 60 steps)
-    t = nu / obj
-    s0, s1 = _newton_step(g, G, k, lin, z, c, 0.0), _newton_step(g, G, k, lin, z, c, 1.0)
+    t = nu / obj if obj > 0.0 else nu / max(scale, 1.0)
+    s0 = _newton_step(g, G, k, lin, z, c, 0.0, kappa)
+    s1 = _newton_step(g, G, k, lin, z, c, 1.0, kappa)
     if s0 is not None and s1 is not None:
         num = sum(a * b for a, b in zip(c, s0[0]))
         den = num - sum(a * b for a, b in zip(c, s1[0]))
@@ -169,10 +178,10 @@ def _barrier(g, G, k, lin, z, c, gap):
     centred = None
     while its < MAX_NEWTON:
         obj = sum(a * b for a, b in zip(c, z))
-        final = nu / t <= gap * max(obj, 1e-300)
+        final = nu / t <= gap * max(abs(obj), 1e-300)
         ok = False
         for _ in range(MAX_CENTER):
-            step = _newton_step(g, G, k, lin, z, c, t)
+            step = _newton_step(g, G, k, lin, z, c, t, kappa)
             if step is None:
                 break
             dz, dec = step
@@ -187,12 +196,14 @@ def _barrier(g, G, k, lin, z, c, gap):
             st = 1.0 if lam < 0.25 else 1.0 / (1.0 + lam)
             while st > 1e-12:
                 zn = [a + st * b for a, b in zip(z, dz)]
-                if _value(g, G, k, lin, zn) < math.inf:
+                if _value(g, G, k, lin, zn, kappa) < math.inf:
                     break
                 st *= 0.5
             else:
                 break
             z = zn
+            if below is not None and sum(a * b for a, b in zip(c, z)) < below:
+                return z, its, None
         if not ok:
             break
         centred = (list(z), nu / t)
@@ -248,3 +259,44 @@ def barrier_max(g, G, k, lo, hi, x, gap=1e-10):
     top = max(z)
     z.append(top * (1.0 + 1e-6) + 1e-300)
     return _barrier(g, G, k, _rows(lo, hi, 4), z, (0.0, 0.0, 0.0, 1.0), gap)
+
+
+def phase_one(g, G, k, lo, hi, x, cap):
+    """
+    Find a point strictly inside every cone and limit, by the barrier on ``min tau``.
+
+    The cones widened to ``|f_i| <= k_i N_i + tau`` hold at ``x`` for a large enough
+    ``tau``; the forces are kept above their lower limits (or zero) and their total
+    below ``cap`` (a compact set). The iteration stops as soon as ``tau`` is negative
+    (by a hair of the forces' scale): the forces there hold the load with every cone
+    slack. Arguments as for :func:`barrier_sum`; returns the forces (3 floats) or None
+    (``tau`` stays above zero: no such point below ``cap``, to the barrier's accuracy).
+    """
+    n = [min(max(float(v), lo[i] * (1.0 + 1e-9), 1e-12 * cap), hi[i] * (1.0 - 1e-9))
+         for i, v in enumerate(x)]
+    if not n[0] + n[1] + n[2] < cap:
+        return None
+    lin = []
+    for i in range(3):
+        e = [0.0] * 4
+        e[i] = 1.0
+        lin.append((list(e), lo[i]))
+        if hi[i] < math.inf:
+            e[i] = -1.0
+            lin.append((list(e), -hi[i]))
+    lin.append(([-1.0, -1.0, -1.0, 0.0], -cap))
+    sqrt = math.sqrt
+    worst, scale = -math.inf, 0.0
+    for i in range(3):
+        o = 6 * i
+        f0 = g[2 * i] + G[o] * n[0] + G[o + 1] * n[1] + G[o + 2] * n[2]
+        f1 = g[2 * i + 1] + G[o + 3] * n[0] + G[o + 4] * n[1] + G[o + 5] * n[2]
+        worst = max(worst, sqrt(f0 * f0 + f1 * f1) - k[i] * n[i])
+        scale = max(scale, k[i] * n[i])
+    z = n + [max(worst, 0.0) + 1e-3 * max(scale, 1.0)]
+    out = _barrier(g, G, k, lin, z, (0.0, 0.0, 0.0, 1.0), 1e-12, kappa=1.0,
+                   below=-1e-9 * max(scale, 1.0))
+    if out is None or out[2] is not None:
+        return None
+    N = out[0][:3]
+    return N if strictly_inside(g, G, k, lo, hi, N) else None

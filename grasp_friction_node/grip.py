@@ -781,8 +781,10 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True, prep=None, 
                     # the ratio's point is inside every cone, not least: the primal
                     # barrier from there (near the threshold the primal-dual methods lose
                     # their way, and this point had been returned, 13 % above the least)
-                    N, it2 = x2
+                    N, it2, bpat = x2
                     its += it2
+                    if bpat is not None:    # (certified: the next load starts there)
+                        main_w = (bpat, [v * F0 for v in N])
         elif (rho < 1.0 - FEASIBILITY_TOLERANCE and objective != 'equal'
               and (x2 := _main_as_batch(cones, objective)) is not None):
             # feasible: the ratios fall below one far out along the squeeze, where the
@@ -795,8 +797,19 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True, prep=None, 
               and (x2 := _barrier_far(cones, objective)) is not None):
             # and where that fails too: a finite point inside every cone (the ratio with
             # the forces capped), then the primal barrier from there
-            N, it2 = x2
+            N, it2, bpat = x2
             its += it2
+            if bpat is not None:
+                main_w = (bpat, [v * F0 for v in N])
+        elif (objective != 'equal' and finite and rpat is None and rho < 1.0 + NEAR_ONE
+              and (x2 := _phase_one_answer(cones, objective, Nr)) is not None):
+            # the ratio, uncertified just above one, stopped short of its minimum (near
+            # the threshold its interior point loses its way as the main one does): a
+            # phase one by the barrier found forces with every cone slack after all
+            N, it2, bpat = x2
+            its += it2
+            if bpat is not None:
+                main_w = (bpat, [v * F0 for v in N])
         else:
             status, best = INFEASIBLE, True
             # best effort: weights mu_i (physical friction); the same minimiser, and
@@ -1062,7 +1075,8 @@ def _barrier_answer(cones, x0):
     certifies; else Newton's converged point there if it is feasible, its multipliers
     non-negative, and no worse), else returned as it is where its bound on the excess
     total is within :data:`BARRIER_GAP` relative: strictly feasible, its total at most
-    that far above the least. Returns ``(N, iterations)`` or None.
+    that far above the least. Returns ``(N, iterations, pattern)`` (the certified active
+    set, or None) or None.
     """
     g, G, x = _inside(cones, x0)
     if x is None:
@@ -1089,7 +1103,7 @@ def _barrier_answer(cones, x0):
         N1, _, it = _socp.fast_sum(g, G, k, lo, hi, pat, x, max_iter=20)
         its += it
         if N1 is not None and N1[0] + N1[1] + N1[2] <= total:
-            return list(N1), its
+            return list(N1), its, pat
         # not certified: where the active rows nearly cancel, stationarity holds only
         # to ~1e-12 of its terms (2e-9 of terms of 2 000 on the audit's F). Newton's
         # converged point on that set, with multipliers of the right sign, feasible and
@@ -1102,16 +1116,21 @@ def _barrier_answer(cones, x0):
             conv = False
         if (conv and all(v >= 0.0 for v in lam) and _cones_hold(cones, x1)
                 and x1[0] + x1[1] + x1[2] <= total):
-            return list(x1[:3]), its
+            return list(x1[:3]), its, None
     if not bound <= BARRIER_GAP * (x[0] + x[1] + x[2]):
         return None
-    return x, its
+    return x, its, None
+
+
+def _flat(cones):
+    """``g`` (6 floats) and ``G`` (18 floats) of ``cones``, finger-major."""
+    return ([cones.g[i][a] for i in range(3) for a in range(2)],
+            [cones.G[i][a][j] for i in range(3) for a in range(2) for j in range(3)])
 
 
 def _inside(cones, x0):
     """Flat ``g``, ``G`` and ``x0`` moved inside its lower limits by a hair (None: cannot)."""
-    g = [cones.g[i][a] for i in range(3) for a in range(2)]
-    G = [cones.G[i][a][j] for i in range(3) for a in range(2) for j in range(3)]
+    g, G = _flat(cones)
     k, lo, hi = cones.w, cones.lo, cones.hi
     for nudge in (1e-6, 1e-9, 1e-12, 0.0):
         x = [max(v, lo[i] * (1.0 + nudge)) for i, v in enumerate(x0)]
@@ -1126,7 +1145,7 @@ def _barrier_max_answer(cones, x0):
 
     The least largest force ``t`` (its bound within :data:`BARRIER_GAP`), then the least
     total with every force below the barrier's ``t`` (:func:`_barrier_answer`). Returns
-    ``(N, iterations)`` or None.
+    ``(N, iterations, None)`` or None.
     """
     g, G, x = _inside(cones, x0)
     if x is None:
@@ -1141,8 +1160,26 @@ def _barrier_max_answer(cones, x0):
     stage2 = _socp.Cones(cones.g, cones.G, cones.w, cones.lo, [min(h, t) for h in cones.hi])
     out2 = _barrier_answer(stage2, z[:3])
     if out2 is None:
-        return z[:3], its
-    return out2[0], its + out2[1]
+        return z[:3], its, None
+    return out2[0], its + out2[1], None
+
+
+#: An uncertified worst ratio below ``1 + NEAR_ONE`` is checked by a phase one.
+NEAR_ONE = 1e-2
+
+
+def _phase_one_answer(cones, objective, N0):
+    """
+    :func:`_barrier_answer` (or ``'max'``'s) from a phase one's point, or None.
+
+    :func:`_barrier.phase_one` from ``N0`` (scaled), the total kept below three times
+    the largest finite squeeze (``CAP / 10`` each).
+    """
+    g, G = _flat(cones)
+    N = _barrier.phase_one(g, G, cones.w, cones.lo, cones.hi, N0, 0.3 * _socp.CAP)
+    if N is None:
+        return None
+    return (_barrier_answer if objective == 'sum' else _barrier_max_answer)(cones, N)
 
 
 def _barrier_far(cones, objective='sum'):
@@ -1155,7 +1192,7 @@ def _barrier_far(cones, objective='sum'):
         its += it
         if finite and rho < 1.0 - FEASIBILITY_TOLERANCE:
             out = (_barrier_answer if objective == 'sum' else _barrier_max_answer)(cones, N)
-            return None if out is None else (out[0], its + out[1])
+            return None if out is None else (out[0], its + out[1], out[2])
     return None
 
 
@@ -1478,6 +1515,10 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                                                         objective)
                 its[work[rest]] += it
                 feas = (rho <= 1.0 + FEASIBILITY_TOLERANCE) & fin
+                if objective != 'equal':
+                    # uncertified just above one: one grasp's phase one decides (_single)
+                    one_by_one[work[rest[~feas & fin & (rcodes < 0)
+                                         & (rho < 1.0 + NEAR_ONE)]]] = True
                 Nw[rest[feas]] = Nr[feas]
                 st[rest[feas]] = OPTIMAL
                 # feasible after all: solve again from the feasible point (on the boundary

@@ -786,6 +786,40 @@ def test_feasible_point_that_is_not_least_is_not_returned():
     assert r.required_mu <= mu
 
 
+def test_holdable_load_whose_ratio_stops_short_is_held():
+    """
+    Case G's load drifted by 1e-5 of its force: the ratio stopped short of its minimum.
+
+    The min-max ratio, uncertified, stopped at a worst ratio of 1.00014 (its interior
+    point loses its way there as the main one does): reported infeasible, with a
+    ``required_mu`` of 0.845328 above ``mu``, while a warm start from G's answer found
+    and certified forces that hold it. A phase one by the barrier (``min tau`` with the
+    cones widened by ``tau``) now finds forces with every cone slack, and the barrier goes
+    on from there; the answer is checked by its KKT conditions as G's.
+    """
+    P = np.array([[-0.21789547984044774, -0.20479783320452621, 0.11791303086325243],
+                  [0.22046798665385084, 0.1675365098310243, -0.18689745035494093],
+                  [0.5573440603850308, 0.009059325150400806, 0.05686741308128584]])
+    n = np.array([[0.10913229590037922, 1.6373155649136033, -0.8803118385487672],
+                  [-0.16852539141636336, -2.5283922066575917, 1.359404161123068],
+                  [0.4578096920411938, -2.210223664215875, -1.1640382815000734]])
+    load = np.array([-0.3459491654371792, 0.8953594862412614, 1.0954596121786424,
+                     -0.03417813108581962, -0.3091646725532066, 1.1001549064712415])
+    mu, lo = 0.8452093905905841, np.full(3, 2.203858152399593)
+    g = Grasp(P, n)
+    r = min_normal_forces(g, load, mu, min_force=lo)
+    assert r.status == 'optimal'
+    check_solution(g, load, r, mu, 1.0, lo, math.inf, tol=1e-9)
+    lam, resid = _kkt_multipliers(g, load, r.normal_forces, mu, lo)
+    assert (lam >= 0).all() and resid < 1e-9
+    assert r.required_mu <= mu
+    # a batch sends such a member one by one (it had come back infeasible, its own
+    # required_mu below mu)
+    rb = min_normal_forces(Grasp(P[None], n[None]), load[None], mu, min_force=lo)
+    assert rb.status[0] == 'optimal'
+    np.testing.assert_allclose(rb.normal_forces[0], r.normal_forces, rtol=1e-9)
+
+
 def test_feasible_only_far_out_without_a_finite_ratio_minimiser():
     """
     The audit's case F: Clarabel holds it with 1 925.127 N; it was reported infeasible.
