@@ -498,7 +498,7 @@ def _limits_in_the_way(grasp, ld, mu3, s, lo3, hi3, objective, warm, res, prep=N
         # a limit treated as none (beyond CAP) is in the way after all: the true limits
         res2 = _single(grasp, ld, mu3, s, lo3, hi3, objective, warm, clamp=False,
                        prep=prep, rows=rows)
-        if res.best_effort and objective != 'equal' and rows is None:
+        if res.best_effort and objective != 'equal':
             # an infimum at an unbounded squeeze, and the solvers at the limit's own scale
             # lose their way (the audit's L: a worst friction use of 2.96 where 1.944 is
             # the least). Two commands within the limits, the least bad kept: that squeeze
@@ -508,7 +508,7 @@ def _limits_in_the_way(grasp, ld, mu3, s, lo3, hi3, objective, warm, res, prep=N
             for cand in (_squeeze_to_the_limits(grasp, ld, mu3, lo3, hi3, objective, res,
                                                 prep),
                          _at_the_solvers_scale(grasp, ld, mu3, s, lo3, hi3, objective,
-                                               warm, prep)):
+                                               warm, prep, rows)):
                 if cand is not None and not (max(res2.friction_use)
                                              <= max(cand.friction_use)):
                     res2 = cand
@@ -516,18 +516,20 @@ def _limits_in_the_way(grasp, ld, mu3, s, lo3, hi3, objective, warm, res, prep=N
     return res
 
 
-def _at_the_solvers_scale(grasp, ld, mu3, s, lo3, hi3, objective, warm, prep=None):
+def _at_the_solvers_scale(grasp, ld, mu3, s, lo3, hi3, objective, warm, prep=None,
+                          rows=None):
     """:func:`_single` with the upper limits lowered to ``CAP`` times the load's scale."""
     if prep is None:
         prep = grasp._tangent_affine()
     gf = _load_friction(prep[0], ld)
-    F0 = max(math.hypot(gf[0], gf[1]), math.hypot(gf[2], gf[3]), math.hypot(gf[4], gf[5]),
-             lo3[0], lo3[1], lo3[2])
+    r0, r1, r2 = (1.0, 1.0, 1.0) if rows is None else rows
+    F0 = max(r0 * math.hypot(gf[0], gf[1]), r1 * math.hypot(gf[2], gf[3]),
+             r2 * math.hypot(gf[4], gf[5]), lo3[0], lo3[1], lo3[2])
     cap = _socp.CAP * F0 * (1.0 - 1e-9)
     hic = [min(h, max(cap, a)) for h, a in zip(hi3, lo3)]
     if hic == list(hi3) or not F0 > 0.0:
         return None
-    return _single(grasp, ld, mu3, s, lo3, hic, objective, warm, prep=prep)
+    return _single(grasp, ld, mu3, s, lo3, hic, objective, warm, prep=prep, rows=rows)
 
 
 def _squeeze_to_the_limits(grasp, ld, mu3, lo3, hi3, objective, res, prep=None):
@@ -1225,6 +1227,12 @@ def _required_compute(data, objective, F0, token, scaled, at=None):
         sc = 1.0 / F0
         cones = _cones_of([v * sc for v in g], G, k, [v * sc for v in lo],
                           [v * sc for v in hi])
+    if any(_socp.CAP < h < math.inf for h in cones.hi):
+        # a finite limit beyond the solvers' scale: the box with it lowered to CAP (the
+        # least mu there bounds the answer from above, and is within ~1/CAP of it; at
+        # the limit's own scale the ratio had lost its way: 6.33 where 0.874 holds)
+        cones = _socp.Cones(cones.g, cones.G, cones.w, cones.lo,
+                            [min(h, _socp.CAP) for h in cones.hi])
     rw = guess = None
     sc = 1.0 / F0
     if token.ratio is not None:

@@ -2005,3 +2005,52 @@ def test_best_effort_with_a_huge_force_limit_is_least_bad():
         assert w[3] <= w[2] * (1 + 1e-6), (b, w)
         checked += 1
     assert checked >= 50
+
+
+def test_huge_force_limit_on_a_thin_cone_and_per_finger_mu():
+    """
+    The same order with a thin cone (``'max'``) and ``required_mu`` with per-finger mu.
+
+    A review's cases (session 12): a thin cone (``mu / s`` = 0.077) with ``'max'`` got
+    (50, 50, 50) N at a worst use of 78.85 with ``max_force`` 1e8 to 1e10, against 2.356
+    with 3e7 or 1e11 (the thin path skipped the candidates); and with per-finger mu the
+    infeasible load's ``required_mu`` was 6.33 at 1e10 and 1e11 (the ratio solved at the
+    limit's own scale), while a common mu of 0.88 holds it within the same limit and
+    with no limit it is 0.874. ``required_mu`` is now solved with such a limit lowered to
+    the solvers' scale: it cannot rise with the limit.
+    """
+    P = np.array([[-0.020912247088876894, 0.004117193176674921, -0.017473928835277135],
+                  [0.025449044713559257, 0.0027378683418417963, 0.009481883069330788],
+                  [-0.011240365369091829, 0.0013206561826596276, 0.048702259224973586]])
+    n = np.array([[0.9180293652951673, -0.2784047919110238, 0.28233465302143074],
+                  [-0.9180293652951673, 0.2784047919110238, -0.28233465302143074],
+                  [0.9031068236443899, -0.16166986713171294, 0.39782020957783826]])
+    load = np.array([0.1355623586696745, 0.024294764455606004, 0.11977484799977729,
+                     -0.0005168633057697335, 0.0016626435400463292, 0.00132204485892257])
+    g = Grasp(P, n)
+    mu, s = 0.11488859897746945, 1.5
+    w = []
+    for hi in (3e7, 1e8, 1e9, 1e10, 1e11):
+        r = min_normal_forces(g, load, mu, safety_factor=s, min_force=50.0, max_force=hi,
+                              objective='max')
+        assert r.status == 'infeasible'
+        check_solution(g, load, r, np.inf, 1.0, 50.0, hi)
+        w.append(_worst_use(r, mu))
+    np.testing.assert_allclose(w, w[0], rtol=1e-6)
+    P = np.array([[-0.0008813965397140843, 0.037516074401286695, -0.016169651442904463],
+                  [0.0025662067705005593, 0.042840643276316454, -0.011258419855826164],
+                  [-0.027485935487907565, -0.0010683198333331003, -0.0013551687611561688]])
+    n = np.array([[0.11041127338342024, 0.4947188684586733, 0.8620107840977522],
+                  [-0.8467284709823616, -0.515130131377133, -0.13301069195839005],
+                  [0.7496947253321767, -0.035624410341436465, 0.660824273310944]])
+    load = np.array([0.20256238702557564, 0.0424440212278386, -0.009167522831104518,
+                     0.0007738930207278796, 0.0029466993945976836, 0.0012157110933063704])
+    mu = [0.2753844733410937, 0.30533851205072327, 0.4043968450414003]
+    g = Grasp(P, n)
+    free = min_normal_forces(g, load, mu, min_force=50.0).required_mu
+    for hi in (1e9, 1e10, 1e11, 1e12):
+        r = min_normal_forces(g, load, mu, min_force=50.0, max_force=hi)
+        held = min_normal_forces(g, load, 0.88, min_force=50.0, max_force=hi)
+        assert r.status == 'infeasible' and held.status == 'optimal'
+        assert free <= r.required_mu * (1 + 1e-9) and r.required_mu <= 0.88
+        assert r.required_mu == pytest.approx(free, rel=1e-5)
