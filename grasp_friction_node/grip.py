@@ -778,15 +778,12 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True, prep=None, 
                 its += it2
                 if x2 is not None:
                     N = x2[:3]
-                elif (x2 := (_barrier_answer if objective == 'sum'
-                             else _barrier_max_answer)(cones, Nr)) is not None:
+                elif (x2 := _BARRIER[objective](cones, Nr)) is not None:
                     # the ratio's point is inside every cone, not least: the primal
                     # barrier from there (near the threshold the primal-dual methods lose
                     # their way, and this point had been returned, 13 % above the least)
-                    N, it2, bpat = x2
+                    N, it2, main_w = _barrier_taken(x2, F0)
                     its += it2
-                    if bpat is not None:    # (certified: the next load starts there)
-                        main_w = (bpat, [v * F0 for v in N])
         elif (rho < 1.0 - FEASIBILITY_TOLERANCE and objective != 'equal'
               and (x2 := _main_as_batch(cones, objective)) is not None):
             # feasible: the ratios fall below one far out along the squeeze, where the
@@ -799,19 +796,15 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True, prep=None, 
               and (x2 := _barrier_far(cones, objective)) is not None):
             # and where that fails too: a finite point inside every cone (the ratio with
             # the forces capped), then the primal barrier from there
-            N, it2, bpat = x2
+            N, it2, main_w = _barrier_taken(x2, F0)
             its += it2
-            if bpat is not None:
-                main_w = (bpat, [v * F0 for v in N])
         elif (objective != 'equal' and finite and rpat is None and rho < 1.0 + NEAR_ONE
               and (x2 := _phase_one_answer(cones, objective, Nr)) is not None):
             # the ratio, uncertified just above one, stopped short of its minimum (near
             # the threshold its interior point loses its way as the main one does): a
             # phase one by the barrier found forces with every cone slack after all
-            N, it2, bpat = x2
+            N, it2, main_w = _barrier_taken(x2, F0)
             its += it2
-            if bpat is not None:
-                main_w = (bpat, [v * F0 for v in N])
         else:
             status, best = INFEASIBLE, True
             # best effort: weights mu_i (physical friction); the same minimiser, and
@@ -838,8 +831,7 @@ def _single(grasp, load, mu, s, lo, hi, objective, warm, clamp=True, prep=None, 
     if status == OPTIMAL:
         held = [list(N)] + ([held] if held is not None else [])
     if required is None:
-        required = _required_single((gs, Gf, k, los, his), objective, F0, token,
-                                    at=held if status == OPTIMAL else None)
+        required = _required_single((gs, Gf, k, los, his), objective, F0, token, at=held)
     N = [v * F0 for v in N]
     if best:
         # within the limits exactly (the iteration's point is inside to ~1e-11 of it)
@@ -1181,7 +1173,7 @@ def _phase_one_answer(cones, objective, N0):
     N = _barrier.phase_one(g, G, cones.w, cones.lo, cones.hi, N0, 0.3 * _socp.CAP)
     if N is None:
         return None
-    return (_barrier_answer if objective == 'sum' else _barrier_max_answer)(cones, N)
+    return _BARRIER[objective](cones, N)
 
 
 def _barrier_far(cones, objective='sum'):
@@ -1193,9 +1185,19 @@ def _barrier_far(cones, objective='sum'):
         rho, N, finite, _, it = _ratio(capped, cones.w, 'sum', None)
         its += it
         if finite and rho < 1.0 - FEASIBILITY_TOLERANCE:
-            out = (_barrier_answer if objective == 'sum' else _barrier_max_answer)(cones, N)
+            out = _BARRIER[objective](cones, N)
             return None if out is None else (out[0], its + out[1], out[2])
     return None
+
+
+#: The barrier's answer per objective (``'equal'`` has its closed form).
+_BARRIER = {'sum': _barrier_answer, 'max': _barrier_max_answer}
+
+
+def _barrier_taken(out, F0):
+    """``(N, iterations, main token)`` of a barrier answer (a token where it certified)."""
+    N, its, pat = out
+    return N, its, (None if pat is None else (pat, [v * F0 for v in N]))
 
 
 def _cones_of(g, G, k, lo, hi):
@@ -1298,8 +1300,7 @@ def _solve_main(cones, objective, warm, start=None, walk=True):
         return None, None, its
     if pat is None:
         # uncertified: the lowest point of an edge for the largest finger? (exact)
-        gf = [cones.g[i][a] for i in range(3) for a in range(2)]
-        Gf = [cones.G[i][a][j] for i in range(3) for a in range(2) for j in range(3)]
+        gf, Gf = _flat(cones)
         xe = _walk.least_largest_edge(gf, Gf, cones.w, cones.lo, cones.hi, x[:3])
         if xe is not None:
             return xe + [max(xe)], None, its
