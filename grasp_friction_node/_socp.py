@@ -1579,6 +1579,9 @@ def ratios(cones, N, ops):
 #: The first Dinkelbach sub-problems (one grasp) are solved only this accurately: they
 #: serve to find the active set, which the Newton polish then makes exact.
 ROUGH_TOL, ROUGH_STEPS = 1e-6, 3
+#: The same for a batch: four sub-problems to 1e-3 (a batched step waits for its slowest
+#: member, and a rough step takes about half the iterations of an accurate one).
+BATCH_ROUGH_TOL, BATCH_ROUGH_STEPS = 1e-3, 4
 
 
 #: A batch member's ratio iterate is polished once a step gains less than this (relative):
@@ -1591,7 +1594,7 @@ MIN_SHARE = 1e-7
 SURFACE_PATTERNS = tuple(tuple((SURFACE, i) for i in S)
                          for S in ((0, 1, 2), (0, 1), (0, 2), (1, 2)))
 #: Interior-point iterations of a batched ratio step.
-BATCH_RATIO_ITER = 25
+BATCH_RATIO_ITER = 15
 #: The ratio iteration stops after a step that gains less than this (relative). It
 #: converges superlinearly (each gain about 100 times the square of the last), so what
 #: is left after such a step is far below it.
@@ -2089,7 +2092,7 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
                 _finish_members(cones, act, y, s, rho, its)
                 break
             sub = cones_subset(cones, act)
-            tol = ROUGH_TOL if outer < ROUGH_STEPS else 1e-11
+            tol = BATCH_ROUGH_TOL if outer < BATCH_ROUGH_STEPS else 1e-11
             yn, sn, rnew, it = _dinkelbach_step(sub, [v[act] for v in y], s[act], rho[act],
                                                 ops, tol, plain[act])[:4]
             its[act] += it
@@ -2105,7 +2108,7 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
             # near its apex there lets the iteration creep, ~1e-8 per step, uncertified
             rel = np.where(_unbounded(sub, [v[act] for v in y], s[act], ops)
                            & (np.abs(rho[act] - 1.0) > 1e-3), UNBOUNDED_GAIN, RATIO_GAIN)
-            weak = ~(gain > rel * np.maximum(rho[act], 1e-12)) & (outer >= ROUGH_STEPS)
+            weak = ~(gain > rel * np.maximum(rho[act], 1e-12)) & (outer >= BATCH_ROUGH_STEPS)
             finished[act] = weak & plain[act]
             plain[act] = weak & ~plain[act]
             if polish:
