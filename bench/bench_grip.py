@@ -11,6 +11,7 @@ Rows (all in the same run, so the ratios are comparable):
   so along a scaling of the load the forces are linear and the warm start's first-order
   prediction exact.)
 - both again with ``required_mu`` read (it is solved on first access);
+- both again with ``objective='max'`` (the least largest force, then the least total);
 - best efforts, cold and warm: loads that the grasp cannot hold within a 20 N limit;
 - Clarabel called directly on the reduced problem (3 variables, 3 cones; set-up + solve;
   its matrix, which depends on the grasp only, built once per grasp in CSC form);
@@ -71,23 +72,23 @@ def drift(rng, load, rate=1e-3):
     return rate * np.linalg.norm(load[:3]) * v / np.linalg.norm(v[:3])
 
 
-def bench_single(grasps, loads, drifts, mu, repeat, read_required=False):
+def bench_single(grasps, loads, drifts, mu, repeat, read_required=False, objective='sum'):
     """Median [µs] of cold calls and of warm calls on a drifting load."""
     cold, warm = [], []
     for g, ld, d in zip(grasps, loads, drifts):
         for r in range(repeat // 10):
             load = ld * (1.0 + 0.01 * r)
             t = time.perf_counter()
-            res = g.min_normal_forces(load, mu)
+            res = g.min_normal_forces(load, mu, objective=objective)
             if read_required:
                 res.required_mu
             cold.append(time.perf_counter() - t)
-        res = g.min_normal_forces(ld, mu)
+        res = g.min_normal_forces(ld, mu, objective=objective)
         prev = res.warm_start
         for r in range(repeat):
             load = ld + r * d
             t = time.perf_counter()
-            res = g.min_normal_forces(load, mu, warm_start=prev)
+            res = g.min_normal_forces(load, mu, warm_start=prev, objective=objective)
             if read_required:
                 res.required_mu
             dt = time.perf_counter() - t
@@ -277,7 +278,8 @@ def main(argv=None):
     bad_drifts = [None if ld is None else drift(drng, ld) for ld in bad]
     n_bad = sum(ld is not None for ld in bad)
     names = ['one grasp, cold', 'one grasp, warm', 'one grasp, cold + required_mu',
-             'one grasp, warm + required_mu', 'best effort (infeasible), cold',
+             'one grasp, warm + required_mu', "one grasp, cold, objective='max'",
+             "one grasp, warm, objective='max'", 'best effort (infeasible), cold',
              'best effort (infeasible), warm', 'Clarabel direct, reduced problem',
              'Clarabel, solver per grasp, update(b)', 'CVXPY + Clarabel, full problem']
     rounds = {name: [] for name in names}
@@ -285,6 +287,7 @@ def main(argv=None):
     for _ in range(args.rounds):
         out = list(bench_single(grasps, loads, drifts, args.mu, args.repeat))
         out += bench_single(grasps, loads, drifts, args.mu, args.repeat, read_required=True)
+        out += bench_single(grasps, loads, drifts, args.mu, args.repeat, objective='max')
         out += bench_best_effort(grasps, bad, bad_drifts, args.mu, 20.0, args.repeat // 4)
         try:
             *clar, diff = bench_clarabel(grasps, loads, args.mu)

@@ -1106,6 +1106,226 @@ def strict_minimum(cones, kind, pattern, x, *, tol=1e-7):
     return bool(np.linalg.eigvalsh(red)[0] > tol * max(1.0, float(np.abs(H).max())))
 
 
+def max_newton(cones, pattern, x, max_iter=10):
+    """
+    Newton's method on a vertex or edge of ``'max'`` in ``(N, t)``, certified (floats).
+
+    ``pattern`` holds four rows (a vertex: Newton on the four equations) or three (an
+    edge: the curve step of :func:`newton`, back onto the rows plus the stationary step
+    along the curve's tangent ``z`` with the Hessian of the Lagrangian), of surfaces, top
+    rows and force limits (no apex); ``x`` is the start ``(N, t)``. Steps are capped at
+    :data:`._walk.STEP_CAP` of ``|x|`` (a full step can jump to another intersection of
+    the quadrics, where the certificate fails: forces far below the load's scale had).
+    Returns ``(x, strict, iterations)`` where the point is converged (last step below
+    ``1e-13`` relative) and passes :func:`certify`, else ``None``. ``strict`` is the
+    test of :func:`strict_minimum` (every multiplier above ``1e-7``, the rows
+    independent, on an edge ``z^T H z`` above ``1e-7`` times the Hessian's largest
+    entry): then the point is stage 1's only minimiser.
+    """
+    m = len(pattern)
+    if m not in (3, 4) or any(el[0] == APEX for el in pattern):
+        return None
+    g, G, w, lo, hi = cones.g, cones.G, cones.w, cones.lo, cones.hi
+    x = list(x)
+    conv = False
+    its = 0
+    try:
+        for its in range(1, max_iter + 1):
+            rows, res, surf = _max_rows(g, G, w, lo, hi, pattern, x)
+            if m == 4:
+                dx = _solve4(rows, [-r for r in res])
+            else:
+                dx = _max_curve_step(rows, res, surf)[0]
+                if dx is None:
+                    return None
+            top = max(abs(x[0]), abs(x[1]), abs(x[2]), abs(x[3]))
+            dm = max(abs(dx[0]), abs(dx[1]), abs(dx[2]), abs(dx[3]))
+            sc = 1.0 if dm <= _walk.STEP_CAP * top else _walk.STEP_CAP * top / dm
+            x = [x[j] + sc * dx[j] for j in range(4)]
+            if sc == 1.0 and dm <= 1e-13 * max(1.0, top):
+                conv = True
+                break
+        if not conv:
+            return None
+        rows, res, surf = _max_rows(g, G, w, lo, hi, pattern, x)
+        if m == 4:
+            lam = _solve4([[rows[k][j] for k in range(4)] for j in range(4)],
+                          [0.0, 0.0, 0.0, -1.0])
+            curv = math.inf
+        else:
+            _, lam, curv = _max_curve_step(rows, res, surf)
+            if lam is None:
+                return None
+    except (ZeroDivisionError, ValueError, OverflowError):
+        return None
+    if not certify(cones, MAX, pattern, x, lam, SCALAR)[0]:
+        return None
+    # (the rows' independence as strict_minimum's singular values: the volume they span,
+    # the determinant of a vertex or the square root of the Gram determinant of an edge)
+    norms = 1.0
+    for rw in rows:
+        norms *= math.sqrt(rw[0] * rw[0] + rw[1] * rw[1] + rw[2] * rw[2] + rw[3] * rw[3])
+    vol = abs(_det4(rows)) if m == 4 else math.sqrt(max(_det3(_gram(rows)), 0.0))
+    strict = min(lam) > 1e-7 and vol > 1e-9 * norms and curv > 0.0
+    return x, strict, its
+
+
+def _max_rows(g, G, w, lo, hi, pattern, x):
+    """
+    Rows, residuals and surface data of a ``'max'`` pattern at ``x = (N, t)`` (floats).
+
+    ``surf`` holds ``(row, qG, |f_i|)`` per surface: the Hessian of ``|f_i|`` in ``N`` is
+    ``qG qG^T / |f_i|`` (``qG = G_i^T q``, ``q`` the unit normal to ``f_i``).
+    """
+    rows, res, surf = [], [], []
+    for typ, i in pattern:
+        if typ == SURFACE:
+            Gi0, Gi1 = G[i][0], G[i][1]
+            f0 = g[i][0] + Gi0[0] * x[0] + Gi0[1] * x[1] + Gi0[2] * x[2]
+            f1 = g[i][1] + Gi1[0] * x[0] + Gi1[1] * x[1] + Gi1[2] * x[2]
+            r = math.sqrt(f0 * f0 + f1 * f1)
+            u0, u1 = f0 / r, f1 / r
+            row = [Gi0[0] * u0 + Gi1[0] * u1, Gi0[1] * u0 + Gi1[1] * u1,
+                   Gi0[2] * u0 + Gi1[2] * u1, 0.0]
+            row[i] -= w[i]
+            res.append(r - w[i] * x[i])
+            surf.append((len(rows), (Gi1[0] * u0 - Gi0[0] * u1, Gi1[1] * u0 - Gi0[1] * u1,
+                                     Gi1[2] * u0 - Gi0[2] * u1), r))
+        elif typ == TOP:
+            row = [0.0, 0.0, 0.0, -1.0]
+            row[i] = 1.0
+            res.append(x[i] - x[3])
+        elif typ == LOWER:
+            row = [0.0, 0.0, 0.0, 0.0]
+            row[i] = -1.0
+            res.append(lo[i] - x[i])
+        else:
+            row = [0.0, 0.0, 0.0, 0.0]
+            row[i] = 1.0
+            res.append(x[i] - hi[i])
+        rows.append(row)
+    return rows, res, surf
+
+
+def _gram(rows):
+    """Gram matrix of three 4-vectors (lists)."""
+    return [[sum(a * b for a, b in zip(rows[p], rows[q])) for q in range(3)]
+            for p in range(3)]
+
+
+def _det3(M):
+    """Return the determinant of a 3x3 matrix (lists)."""
+    a, b, c = M
+    return (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+            + a[2] * (b[0] * c[1] - b[1] * c[0]))
+
+
+def _solve3(M, b):
+    """Solve the 3x3 system ``M y = b`` by Cramer's rule (lists)."""
+    d = _det3(M)
+    if d == 0.0:
+        raise ZeroDivisionError('singular edge')
+    out = []
+    for k in range(3):
+        Mk = [[b[r] if c == k else M[r][c] for c in range(3)] for r in range(3)]
+        out.append(_det3(Mk) / d)
+    return out
+
+
+def _max_curve_step(rows, res, surf):
+    """
+    Return the curve step on three rows of ``'max'``: ``(dx, lam, z^T H z)`` (floats).
+
+    ``lam`` are the least-squares multipliers (``c + R^T lam = 0`` as nearly as may be,
+    ``c = e_t``) and ``H`` the Hessian of the Lagrangian (``N`` block only); ``dx`` is the
+    least-norm step back onto the rows plus the step along the unit tangent ``z`` that is
+    stationary on the model. ``dx`` is None where that model is not convex along ``z``.
+    """
+    gram = _gram(rows)
+    y = _solve3(gram, [-r for r in res])
+    lam = _solve3(gram, [-rows[k][3] for k in range(3)])
+    dp = [sum(rows[k][j] * y[k] for k in range(3)) for j in range(4)]
+    z = _null(rows, 4)
+    zn = math.sqrt(sum(v * v for v in z))
+    z = [v / zn for v in z]
+    # H v = sum over surfaces lam_k qG (qG . v) / r, in N only
+    Hz, Hp = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+    big = 0.0
+    for k, qG, r in surf:
+        a = lam[k] / r
+        tz = a * (qG[0] * z[0] + qG[1] * z[1] + qG[2] * z[2])
+        tp = a * (qG[0] * dp[0] + qG[1] * dp[1] + qG[2] * dp[2])
+        for j in range(3):
+            Hz[j] += tz * qG[j]
+            Hp[j] += tp * qG[j]
+        big += abs(a) * max(abs(qG[0]), abs(qG[1]), abs(qG[2])) ** 2
+    curv = z[0] * Hz[0] + z[1] * Hz[1] + z[2] * Hz[2]
+    if not curv > 1e-7 * max(1.0, big):
+        return None, lam, -1.0
+    alpha = -(z[3] + z[0] * Hp[0] + z[1] * Hp[1] + z[2] * Hp[2]) / curv
+    return [dp[j] + alpha * z[j] for j in range(4)], lam, curv
+
+
+def _det4(M):
+    """Return the determinant of a 4x4 matrix (lists), by cofactors of the first row."""
+    def det3(a, b, c):
+        return (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+                + a[2] * (b[0] * c[1] - b[1] * c[0]))
+    out = 0.0
+    for j in range(4):
+        minor = [[M[r][c] for c in range(4) if c != j] for r in (1, 2, 3)]
+        out += (-1.0) ** j * M[0][j] * det3(*minor)
+    return out
+
+
+def strict_batch(cones, kind, code, x, *, tol=1e-7):
+    """
+    :func:`strict_minimum` for batch members that share the active set ``code`` (arrays).
+
+    ``cones`` and ``x`` (a list of ``n`` arrays) hold those members only; returns a bool
+    array, False where the tests cannot be made (non-finite rows, more rows than variables).
+    """
+    pattern = decode(int(code))
+    c = _C[kind]
+    n = len(c)
+    B = np.shape(x[0])
+    with np.errstate(all='ignore'):
+        f = cones.friction(x)
+        rows, res, surf = _evaluate(cones, kind, pattern, x, f, BATCH)
+        m = len(rows)
+        if not m or m > n:
+            return np.zeros(B, bool)
+        lam = _multipliers(rows, c, BATCH)
+        ok = np.ones(B, bool)
+        k = 0
+        for el in pattern:
+            if el[0] == APEX:
+                ok &= -lam[k] - np.hypot(lam[k + 1], lam[k + 2]) > tol
+                k += 3
+            else:
+                ok &= lam[k] > tol
+                k += 1
+        R = np.stack([np.stack(np.broadcast_arrays(*(v + 0.0 * x[0] for v in rw)), -1)
+                      for rw in rows], -2)
+        fin = np.isfinite(R).all(axis=(-2, -1))
+        R = np.where(fin[..., None, None], R, 0.0)
+        sv, vt = np.linalg.svd(R)[1:]
+        ok &= fin & (sv[..., -1] > 1e-9 * sv[..., 0])
+        if m == n:
+            return ok
+        Z = np.swapaxes(vt[..., m:, :], -1, -2)
+        cols = [_hess_vec(cones, kind, surf, lam, [float(q == j) for j in range(n)])
+                for q in range(n)]
+        H = np.stack([np.stack(np.broadcast_arrays(*(v + 0.0 * x[0] for v in col)), -1)
+                      for col in cols], -1)
+        fin = np.isfinite(H).all(axis=(-2, -1))
+        H = np.where(fin[..., None, None], H, 0.0)
+        red = np.swapaxes(Z, -1, -2) @ (0.5 * (H + np.swapaxes(H, -1, -2))) @ Z
+        big = np.maximum(1.0, np.abs(H).max(axis=(-2, -1)))
+        ok &= fin & (np.linalg.eigvalsh(red)[..., 0] > tol * big)
+    return ok
+
+
 # ------------------------------------------------------------------------------------
 # The grip problem: set-up, active-set guess, drivers
 # ------------------------------------------------------------------------------------

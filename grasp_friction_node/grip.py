@@ -1291,11 +1291,20 @@ def _solve_main(cones, objective, warm, start=None, walk=True):
             x = None
         return x, pat, its
     # stage 1: least largest force
-    w1 = None
+    w1, first, out = None, None, None
     if warm is not None and len(warm[1]) == 4:
         w1 = warm
-    x, pat, its = _socp.solve_scalar(cones, _socp.MAX, warm=w1,
-                                     start=None if start is None else start + [max(start)])
+        # the 1 kHz path: Newton on the previous vertex or edge, unrolled; a strict minimum
+        # needs no second stage (below)
+        out = _socp.max_newton(cones, warm[0], warm[1])
+        if out is not None:
+            if out[1]:
+                return out[0], warm[0], out[2]
+            first = out[0], warm[0], out[2]
+    if first is None:
+        first = _socp.solve_scalar(cones, _socp.MAX, warm=w1,
+                                   start=None if start is None else start + [max(start)])
+    x, pat, its = first
     if x is None:
         return None, None, its
     if pat is None:
@@ -1304,6 +1313,11 @@ def _solve_main(cones, objective, warm, start=None, walk=True):
         xe = _walk.least_largest_edge(gf, Gf, cones.w, cones.lo, cones.hi, x[:3])
         if xe is not None:
             return xe + [max(xe)], None, its
+    if pat is not None and out is None and _socp.strict_minimum(cones, _socp.MAX, pat, x):
+        # a strict minimum of the convex stage 1 is its only minimiser: the least total
+        # among the least-largest commands is this point (stage 2's set is this point too,
+        # with no interior, where the interior point and its polish fail)
+        return x, pat, its
     t = max(x[:3])
     # stage 2: least total among the least-largest: 'sum' with N <= t
     hi2 = [min(h, t) for h in cones.hi]
@@ -1661,14 +1675,18 @@ def _batch_main(cones, objective, warm, start=None):
     t = np.maximum(np.maximum(x[0], x[1]), x[2])
     hi2 = [np.minimum(h, np.where(solved, t, np.inf)) for h in cones.hi]
     c2 = _socp.Cones(cones.g, cones.G, cones.w, cones.lo, hi2)
-    # stage 2 from the stage-1 active sets (top rows become upper limits)
+    done2 = np.zeros(solved.shape, bool)
+    # a strict minimum of stage 1 is its only minimiser, so stage 2's answer (as _solve_main)
     c2codes = np.full(codes.shape, -1, np.int64)
-    for code in np.unique(codes[codes >= 0]):
+    for code in np.unique(codes[solved & (codes >= 0)]):
+        idx = np.nonzero(solved & (codes == code))[0]
+        done2[idx] = _socp.strict_batch(_socp.cones_subset(cones, idx), _socp.MAX, code,
+                                        [v[idx] for v in x[:4]])
+        # stage 2 from the stage-1 active sets (top rows become upper limits)
         p2 = _second_stage_pattern(_socp.decode(int(code)))
         if p2 is not None:
-            c2codes[codes == code] = _socp.encode(p2)
-    have = solved & (c2codes >= 0)
-    done2 = np.zeros(solved.shape, bool)
+            c2codes[idx] = _socp.encode(p2)
+    have = solved & ~done2 & (c2codes >= 0)
     if np.any(have):
         idx = np.nonzero(have)[0]
         sub = _socp.cones_subset(c2, idx)

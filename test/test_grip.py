@@ -1299,10 +1299,13 @@ def test_max_second_stage_converges_to_rounding():
     slack = 0.5 * N - np.linalg.norm(r.friction_wrenches[:, :3], axis=1)
     assert slack.min() >= -1e-13 * N.max()
     # the least largest force is finger 2's, and the least total below it agrees with
-    # the first stage's point (the set is nearly that point)
+    # the first stage's point (the set is that point: the first stage's strict minimum).
+    # The set is thin: relaxing the limit by 1e-12 lowers its least total by 3e-8 relative
+    # (about 0.03 sqrt(relaxation)), so rounding in the limit and the cones moves the
+    # 'sum' solve's total by ~1e-9
     assert N.argmax() == 1
     first = min_normal_forces(Grasp(P, n), load, 0.5, objective='sum', max_force=N.max())
-    assert first.normal_forces.sum() == pytest.approx(N.sum(), rel=1e-9)
+    assert first.normal_forces.sum() == pytest.approx(N.sum(), rel=1e-8)
 
 
 def test_face_of_least_bad_forces_least_total():
@@ -2054,3 +2057,132 @@ def test_huge_force_limit_on_a_thin_cone_and_per_finger_mu():
         assert r.status == 'infeasible' and held.status == 'optimal'
         assert free <= r.required_mu * (1 + 1e-9) and r.required_mu <= 0.88
         assert r.required_mu == pytest.approx(free, rel=1e-5)
+
+
+def _max_cases(seed, count):
+    """Grasps of the three kinds with loads they hold, and their scaled cones (floats)."""
+    from grasp_friction_node import _socp, grip
+    rng = np.random.default_rng(seed)
+    out = []
+    for b in range(count):
+        P, n, load = random_case(rng, ('generic', 'parallel', 'infinity')[b % 3])
+        g = Grasp(P, n)
+        A, Gf = g._tangent_affine()[:2]
+        gf = grip._load_friction(A, load.tolist())
+        F0 = max(math.hypot(gf[2 * i], gf[2 * i + 1]) for i in range(3))
+        mu = rng.uniform(0.4, 1.4, size=3).tolist()
+        cones = grip._cones_of([v / F0 for v in gf], Gf, mu, [0.0] * 3, [math.inf] * 3)
+        out.append((g, load, mu, cones, _socp.solve_scalar(cones, _socp.MAX)))
+    return out
+
+
+def test_max_newton_is_the_generic_first_stage():
+    """
+    The unrolled ``'max'`` Newton (the warm path) finds what the generic solver does.
+
+    Two-way, on the first stage's certified vertices (four rows) and edges (three): from a
+    start 0.5 % off, ``max_newton`` converges to the same point (1e-12) and calls it
+    strict exactly where ``strict_minimum`` does, or (rarely) certifies nothing: one cone
+    here meets the line ``N = t 1`` twice, 1 % apart, and from 2 % off Newton went to the
+    other point, whose multiplier is negative. On the same pattern with one cone swapped
+    for another (a wrong active set) it certifies nothing but the same optimum.
+    """
+    from grasp_friction_node import _socp
+    rng = np.random.default_rng(7)
+    checked = {3: 0, 4: 0}
+    wrong = settled = 0
+    for g, load, mu, cones, (x, pat, _) in _max_cases(41, 150):
+        if pat is None or len(pat) not in (3, 4) or any(el[0] == _socp.APEX for el in pat):
+            continue
+        checked[len(pat)] += 1
+        start = [v * (1 + 0.005 * rng.uniform(-1, 1)) for v in x]
+        out = _socp.max_newton(cones, pat, start)
+        if out is not None:
+            settled += 1
+            np.testing.assert_allclose(out[0], x, rtol=1e-12, atol=1e-12)
+            assert out[1] == _socp.strict_minimum(cones, _socp.MAX, pat, x)
+        surf = [el[1] for el in pat if el[0] == _socp.SURFACE]
+        for other in set(range(3)) - set(surf):
+            bad = tuple((_socp.SURFACE, other) if el == (_socp.SURFACE, surf[0]) else el
+                        for el in pat)
+            got = _socp.max_newton(cones, bad, start)
+            wrong += got is None
+            assert got is None or np.allclose(got[0], x, rtol=1e-9, atol=1e-9)
+    assert checked[3] >= 20 and checked[4] >= 20 and wrong >= 40, (checked, wrong)
+    assert settled >= 0.95 * (checked[3] + checked[4])
+
+
+def test_strict_batch_agrees_with_strict_minimum():
+    """
+    ``strict_batch`` (skipping ``'max'``'s second stage) is ``strict_minimum``, member-wise.
+
+    On the certified first stages of ``'max'`` (vertices: the multipliers and rank decide)
+    and on the least totals of ``'sum'`` (edges too: the Hessian on the null space
+    decides), at the default tolerance and at one between the members' least multipliers,
+    so that both answers occur.
+    """
+    from grasp_friction_node import _socp
+
+    def stack(cs, get):
+        return np.array([get(c) for c in cs], dtype=float)
+    cases = _max_cases(43, 120)
+    seen = {True: 0, False: 0}
+    for kind in (_socp.MAX, _socp.SUM):
+        groups = {}
+        for g, load, mu, cones, first in cases:
+            x, pat, _ = first if kind == _socp.MAX else _socp.solve_scalar(cones, kind)
+            if pat is not None:
+                groups.setdefault(_socp.encode(pat), []).append((cones, list(x), pat))
+        for code, members in groups.items():
+            cs = [m[0] for m in members]
+            batch = _socp.Cones(
+                [[stack(cs, lambda c, i=i, a=a: c.g[i][a]) for a in range(2)]
+                 for i in range(3)],
+                [[[stack(cs, lambda c, i=i, a=a, j=j: c.G[i][a][j]) for j in range(3)]
+                  for a in range(2)] for i in range(3)],
+                [stack(cs, lambda c, i=i: c.w[i]) for i in range(3)],
+                [stack(cs, lambda c, i=i: c.lo[i]) for i in range(3)],
+                [stack(cs, lambda c, i=i: c.hi[i]) for i in range(3)])
+            X = [np.array([m[1][j] for m in members]) for j in range(len(members[0][1]))]
+            lam = [min(_socp._multipliers(*_socp._evaluate(c, kind, p, x, c.friction(x),
+                                                           _socp.SCALAR)[:1],
+                                          _socp._C[kind], _socp.SCALAR))
+                   for c, x, p in members]
+            for tol in (1e-7, float(np.median(lam))):
+                got = _socp.strict_batch(batch, kind, code, X, tol=tol)
+                for k, (cones, x, pat) in enumerate(members):
+                    want = _socp.strict_minimum(cones, kind, pat, x, tol=tol)
+                    assert bool(got[k]) == want, (kind, pat, k, tol)
+                    seen[want] += 1
+    assert seen[True] >= 100 and seen[False] >= 30, seen
+
+
+def test_warm_max_on_a_strict_vertex_is_the_cold_answer():
+    """
+    ``'max'`` warm-started on a drifting load: the unrolled Newton, the cold answer.
+
+    Where the first stage's optimum is a strict minimum it is the answer (no second stage:
+    the least-largest commands are that point alone), so warm and cold agree in all three
+    forces to 1e-10, and the warm call is a few Newton steps (since session 13; before,
+    ~180 interior-point and Newton iterations, the second stage's included, ~9 ms).
+    """
+    rng = np.random.default_rng(8)
+    steps = []
+    for _ in range(6):
+        P, n, load = random_case(rng, 'generic')
+        g = Grasp(P, n)
+        drift = rng.normal(size=6) * np.r_[1.0, 1.0, 1.0, 0.05, 0.05, 0.05] * 2e-3
+        warm = min_normal_forces(g, load, 1.2, objective='max').warm_start
+        for k in range(1, 30):
+            ld = load + k * drift
+            cold = min_normal_forces(g, ld, 1.2, objective='max')
+            hot = min_normal_forces(g, ld, 1.2, objective='max', warm_start=warm)
+            warm = hot.warm_start
+            assert hot.status == cold.status
+            pat = warm.main[0] if warm.main is not None else None
+            if cold.status != 'optimal' or pat is None or len(pat) not in (3, 4):
+                continue
+            np.testing.assert_allclose(hot.normal_forces, cold.normal_forces, rtol=1e-10)
+            steps.append(hot.iterations)
+    assert len(steps) >= 60
+    assert np.median(steps) <= 4 and max(steps) <= 10

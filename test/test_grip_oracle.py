@@ -38,6 +38,7 @@ N_CASES = 1200
 N_OTHER = 300          # cases also solved with 'max' and 'equal'
 BAND = 1e-6            # boundary band for feasibility disagreements (oracle's resolution)
 MARGIN = 1e-4          # relative step in mu for the threshold checks (Clarabel stays robust)
+LEX_WEIGHT = 1e-6      # weight of the total beside the largest force ('lex' oracle)
 CLARABEL = {'solver': 'CLARABEL', 'tol_gap_abs': 1e-10, 'tol_gap_rel': 1e-10,
             'tol_feas': 1e-10, 'max_iter': 200}
 
@@ -69,6 +70,9 @@ class Oracle:
             obj = N[0] + N[1] + N[2]
         elif objective == 'max':
             obj = cp.max(cp.hstack(N))
+        elif objective == 'lex':
+            # (max, sum) lexicographically, approximately: the least total's weight
+            obj = cp.max(cp.hstack(N)) + LEX_WEIGHT * (N[0] + N[1] + N[2])
         else:
             cons += [N[0] == N[1], N[1] == N[2]]
             obj = N[0]
@@ -589,6 +593,41 @@ def test_thin_cones_max_second_stage_is_least():
     assert st == 'optimal'
     # (the divided problem at its own scale had stopped 0.27 % above: 15.3275 for 15.2860)
     assert r.normal_forces.sum() <= least * (1 + 1e-5)
+
+
+def test_max_is_the_lexicographic_least_total():
+    """
+    ``'max'``: the least total among the least-largest commands, against a weighted oracle.
+
+    Clarabel minimises ``max N + 1e-6 sum N`` on the full formulation: where the least
+    largest force is reached at one point (a strict minimum of the first stage, most
+    cases), its answer is that point to ``O(1e-6)``. Since session 13 ours is that point
+    itself; before, a second stage on a set without interior (``sum`` with ``N <= t``)
+    relaxed ``t`` by up to 1e-8, which moves the other forces like its square root: on
+    these 300 cases 92 of 144 held answers were within 1e-6 of the oracle's (the worst
+    9.5e-5 off), now 123 (the worst 3.9e-5). Where one finger alone sets the largest
+    force, the least-largest commands form a set and the second stage still runs: there
+    the batch's answer is 2.1e-4 off on one case, before as now (docs/grip.md, "Known
+    issues"). Single grasps and the batch alike.
+    """
+    cases = CASES[:N_OTHER]
+    mine = ours(cases, 'max')
+    errs = {'single': [], 'batch': []}
+    for c, m in zip(cases, mine):
+        st, _, ref = oracle_solve(c, 'lex')
+        one = min_normal_forces(Grasp(c['P'], c['n']), c['load'], c['mu'],
+                                safety_factor=c['s'], min_force=c['lo'], max_force=c['hi'],
+                                objective='max')
+        if st != 'optimal' or one.status != 'optimal':
+            continue
+        assert m['status'] == 'optimal'
+        for key, N in (('single', one.normal_forces), ('batch', m['N'])):
+            errs[key].append(np.abs(N - ref).max() / ref.max())
+    for key, e in errs.items():
+        e = np.array(e)
+        assert len(e) >= 100
+        assert (e <= 1e-6).mean() >= 0.8, (key, (e <= 1e-6).mean())
+        assert e.max() <= 5e-4, (key, e.max())
 
 
 def _least_total_oracle(grasp, load, mu, rho, lo, hi):
