@@ -24,7 +24,8 @@ Every process spins the same kind of executor (``--executor``: ``events``,
 by round), built by the node's own ``make_executor``.
 
 Run: ``.venv/bin/python bench/bench_node.py [--seconds 10] [--rounds 1]
-[--executor both]``.
+[--executor both] [--objective max]`` (``--objective`` overrides the params file's with
+``-p objective:=...``).
 """
 
 import argparse
@@ -49,6 +50,8 @@ N2 = -P2
 RATE = 1000.0
 WARMUP = 1.0
 BASE, STEP = 5.0, 0.0004
+#: The node's objective, if not the params file's (``--objective``).
+OBJECTIVE = None
 #: The node's own diagnostics counters printed after each run.
 COUNTERS = ('received_wrench', 'answered', 'dropped_wrench', 'stale', 'invalid', 'error')
 #: The issue's targets: answered [%], median and p99 latency [ms], median above echo [ms].
@@ -159,7 +162,8 @@ def node_command(executor):
         if found is None:
             raise SystemExit('grasp_friction_node is not installed (scripts/setup_venv.sh)')
         exe = Path(found)
-    return [str(exe), '--executor', executor, '--ros-args', '--params-file', str(PARAMS)]
+    cmd = [str(exe), '--executor', executor, '--ros-args', '--params-file', str(PARAMS)]
+    return cmd + (['-p', f'objective:={OBJECTIVE}'] if OBJECTIVE else [])
 
 
 def measure(sut, seconds, env, executor):
@@ -267,7 +271,8 @@ def match(sut, sent, got):
         for i, k in enumerate(ks):   # warm-started along the sequence, as in the node
             r = grasp.min_normal_forces(
                 load(k), s.mu, safety_factor=s.safety_factor, min_force=s.min_normal_force,
-                max_force=s.max_normal_force, objective=s.objective, warm_start=warm)
+                max_force=s.max_normal_force, objective=OBJECTIVE or s.objective,
+                warm_start=warm)
             expect[i], warm = r.normal_forces.sum(), r.warm_start
         value = data.sum(axis=1)
     order = np.argsort(expect)
@@ -295,7 +300,11 @@ def main(argv=None):
     ap.add_argument('--out', help=argparse.SUPPRESS)
     ap.add_argument('--contacts', action='store_true', help=argparse.SUPPRESS)
     ap.add_argument('--json', help='also write the rows to this JSON file')
+    ap.add_argument('--objective', choices=['sum', 'max', 'equal'],
+                    help="the node's objective (default: the params file's)")
     args = ap.parse_args(argv)
+    global OBJECTIVE
+    OBJECTIVE = args.objective
     if args.role == 'publisher':
         return run_publisher(args.seconds, args.out, args.contacts)
     if args.role == 'echo':

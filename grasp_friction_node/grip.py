@@ -1319,6 +1319,13 @@ def _solve_main(cones, objective, warm, start=None, walk=True):
         # with no interior, where the interior point and its polish fail)
         return x, pat, its
     t = max(x[:3])
+    if pat is not None and _socp.WALK:
+        # the least total of all, where its largest force is the least largest (a
+        # symmetric grasp's, say: every constraint active, the multipliers not unique), is
+        # in stage 2's set and least on a larger one: the answer
+        xs = _socp._walk_sum(cones)
+        if xs is not None and max(xs[0]) <= t * (1.0 + 1e-12):
+            return list(xs[0]) + [max(xs[0])], pat, its + xs[2]
     # stage 2: least total among the least-largest: 'sum' with N <= t
     hi2 = [min(h, t) for h in cones.hi]
     c2 = _socp.Cones(cones.g, cones.G, cones.w, cones.lo, hi2)

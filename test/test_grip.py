@@ -2186,3 +2186,32 @@ def test_warm_max_on_a_strict_vertex_is_the_cold_answer():
             steps.append(hot.iterations)
     assert len(steps) >= 60
     assert np.median(steps) <= 4 and max(steps) <= 10
+
+
+def test_max_of_a_symmetric_grasp_needs_no_second_stage(monkeypatch):
+    """
+    The paper's cylinder under its weight: ``'max'`` is the least total, without stage 2.
+
+    Every cone and every top row is active at ``N = (10/3)/mu 1`` (six rows for four
+    unknowns: the multipliers are not unique, so no strict minimum). The least total of
+    all has its largest force at the least largest, so it lies in stage 2's set and is
+    least on a larger one: the answer (since session 13; stage 2 on that set without
+    interior had run the interior point, cold and warm).
+    """
+    from grasp_friction_node import _socp
+    g = cylinder()
+    seen = []
+    real = _socp.solve_scalar
+
+    def spy(cones, kind, **kw):
+        seen.append((kind, max(cones.hi)))
+        return real(cones, kind, **kw)
+    monkeypatch.setattr(_socp, 'solve_scalar', spy)
+    warm = None
+    for k in range(5):
+        load = [0.0, 0.0, -10.0 * (1 + 0.01 * k), 0.0, 0.0, 0.0]
+        r = min_normal_forces(g, load, 0.5, objective='max', warm_start=warm)
+        warm = r.warm_start
+        np.testing.assert_allclose(r.normal_forces, 10.0 * (1 + 0.01 * k) / 3 / 0.5,
+                                   rtol=1e-12)
+    assert seen and all(hi == math.inf for _, hi in seen), seen
