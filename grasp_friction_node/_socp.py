@@ -1122,6 +1122,23 @@ def max_newton(cones, pattern, x, max_iter=10):
     independent, on an edge ``z^T H z`` above ``1e-7`` times the Hessian's largest
     entry): then the point is stage 1's only minimiser.
     """
+    out = _max_point(cones, pattern, x, max_iter)
+    if out is None:
+        return None
+    x, lam, strict, its = out
+    if not certify(cones, MAX, pattern, x, lam, SCALAR)[0]:
+        return None
+    return x, strict, its
+
+
+def _max_point(cones, pattern, x, max_iter):
+    """
+    Newton on a ``'max'`` vertex or edge (:func:`max_newton`), not certified.
+
+    Returns ``(x, lam, strict, iterations)`` where converged, else ``None``: ``lam`` the
+    multipliers at ``x`` (solved, or least squares on an edge), ``strict`` the tests of
+    :func:`strict_minimum` (to be taken only with a passed certificate).
+    """
     m = len(pattern)
     if m not in (3, 4) or any(el[0] == APEX for el in pattern):
         return None
@@ -1158,8 +1175,6 @@ def max_newton(cones, pattern, x, max_iter=10):
                 return None
     except (ZeroDivisionError, ValueError, OverflowError):
         return None
-    if not certify(cones, MAX, pattern, x, lam, SCALAR)[0]:
-        return None
     # (the rows' independence as strict_minimum's singular values: the volume they span,
     # the determinant of a vertex or the square root of the Gram determinant of an edge)
     norms = 1.0
@@ -1167,7 +1182,7 @@ def max_newton(cones, pattern, x, max_iter=10):
         norms *= math.sqrt(rw[0] * rw[0] + rw[1] * rw[1] + rw[2] * rw[2] + rw[3] * rw[3])
     vol = abs(_det4(rows)) if m == 4 else math.sqrt(max(_det3(_gram(rows)), 0.0))
     strict = min(lam) > 1e-7 and vol > 1e-9 * norms and curv > 0.0
-    return x, strict, its
+    return x, lam, strict, its
 
 
 def _max_rows(g, G, w, lo, hi, pattern, x):
