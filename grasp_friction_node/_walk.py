@@ -723,6 +723,128 @@ def least_largest_edge(g, G, k, lo, hi, n, tol=1e-9):
     return None
 
 
+def least_largest_alone(g, G, k, lo, hi, j):
+    """
+    ``'max'`` where finger ``j``'s cone alone sets the largest force: both stages, exactly.
+
+    The friction that the other fingers' normal forces make at finger ``j`` lies along one
+    direction ``m`` (the columns ``G_j[:, a]``, ``a != j``, are parallel: a property of the
+    decomposition, to rounding), so ``f_j = g_j + c N_j + m (b_a N_a + b_b N_b)`` and the
+    others can cancel only its part along ``m``. With ``p(N_j)`` its part across ``m``
+    (affine), finger ``j`` needs ``|p(N_j)| <= k_j N_j``: ``N_j >= t`` in closed form, a lower
+    bound on the largest force. At ``N_j = t`` the cone holds only where
+    ``b_a N_a + b_b N_b = s`` (the value that cancels the part along ``m``): a segment of
+    forces, on which the other cones (each an interval: a quadratic), the limits and
+    ``N_a, N_b <= t`` leave an interval. If it is not empty, ``t`` is reached, so it is
+    the least largest force, and the least total among those commands is an end of that
+    interval (the total is linear along it). Returns the forces (3 floats), or ``None``
+    where the premises fail (``t`` not set by the cone, a limit on ``N_j`` in the way, the
+    columns not parallel, the interval empty). The interior point leaves this first
+    stage uncertified (two active rows: its polish tries three or four), and the second
+    stage, on a set without interior, moved like the square root of ``t``'s error.
+    """
+    a, b = [i for i in range(3) if i != j]
+    r = 6 * j
+    ga = (G[r + a], G[r + 3 + a])
+    gb = (G[r + b], G[r + 3 + b])
+    c = (G[r + j], G[r + 3 + j])
+    na, nb = math.hypot(*ga), math.hypot(*gb)
+    if not (na > 0.0 or nb > 0.0):
+        return None
+    if abs(ga[0] * gb[1] - ga[1] * gb[0]) > 1e-12 * na * nb:
+        return None
+    # m: the common direction; e across it
+    m = (ga[0] / na, ga[1] / na) if na >= nb else (gb[0] / nb, gb[1] / nb)
+    e = (-m[1], m[0])
+    ba, bb = ga[0] * m[0] + ga[1] * m[1], gb[0] * m[0] + gb[1] * m[1]
+    gj = (g[2 * j], g[2 * j + 1])
+    p0, p1 = gj[0] * e[0] + gj[1] * e[1], c[0] * e[0] + c[1] * e[1]
+    kj = k[j]
+    if not kj > abs(p1):
+        return None
+    t = max(p0 / (kj - p1), -p0 / (kj + p1))
+    if not (t > lo[j] and t > 0.0 and t <= hi[j]):
+        return None
+    # at N_j = t: b_a N_a + b_b N_b = s cancels the part along m
+    s = -((gj[0] + c[0] * t) * m[0] + (gj[1] + c[1] * t) * m[1])
+    # the segment: (N_a, N_b) = q + tau d
+    bn = math.hypot(ba, bb)
+    if not bn > 0.0:
+        return None
+    q = (s * ba / (bn * bn), s * bb / (bn * bn))
+    d = (-bb / bn, ba / bn)
+    lo_tau, hi_tau = -math.inf, math.inf
+    for i, qi, di in ((a, q[0], d[0]), (b, q[1], d[1])):
+        top = min(hi[i], t)
+        for bound, sign in ((lo[i], 1.0), (top, -1.0)):
+            # sign (q + tau d - bound) >= 0
+            coef, const = sign * di, sign * (qi - bound)
+            if coef > 0.0:
+                lo_tau = max(lo_tau, -const / coef)
+            elif coef < 0.0:
+                hi_tau = min(hi_tau, -const / coef)
+            elif const < 0.0:
+                return None
+    for i in (a, b):
+        # cone i along the segment: |A + B tau| <= C + D tau
+        ri = 6 * i
+        Ni0 = [0.0, 0.0, 0.0]
+        Ni0[j], Ni0[a], Ni0[b] = t, q[0], q[1]
+        dN = [0.0, 0.0, 0.0]
+        dN[a], dN[b] = d[0], d[1]
+        A = [g[2 * i + h] + sum(G[ri + 3 * h + v] * Ni0[v] for v in range(3)) for h in (0, 1)]
+        B = [sum(G[ri + 3 * h + v] * dN[v] for v in range(3)) for h in (0, 1)]
+        C, D = k[i] * Ni0[i], k[i] * dN[i]
+        iv = _cone_on_line(A, B, C, D)
+        if iv is None:
+            return None
+        lo_tau, hi_tau = max(lo_tau, iv[0]), min(hi_tau, iv[1])
+    if not lo_tau <= hi_tau:
+        return None
+    # the least total: N_a + N_b = q_a + q_b + tau (d_a + d_b), at an end
+    tau = lo_tau if d[0] + d[1] >= 0.0 else hi_tau
+    if not math.isfinite(tau):
+        return None
+    N = [0.0, 0.0, 0.0]
+    N[j], N[a], N[b] = t, q[0] + tau * d[0], q[1] + tau * d[1]
+    return N
+
+
+def _cone_on_line(A, B, C, D):
+    """
+    Return the interval of ``tau`` with ``|A + B tau| <= C + D tau`` (2-vectors, floats).
+
+    The cone pulled back to a line is convex: an interval, maybe unbounded, or ``None``
+    where empty. From ``(B.B - D^2) tau^2 + 2 (A.B - C D) tau + (A.A - C^2) <= 0``
+    (the squares) with ``C + D tau >= 0`` (the right nappe).
+    """
+    qa = B[0] * B[0] + B[1] * B[1] - D * D
+    qb = 2.0 * (A[0] * B[0] + A[1] * B[1] - C * D)
+    qc = A[0] * A[0] + A[1] * A[1] - C * C
+    half = (-C / D, math.inf) if D > 0.0 else (-math.inf, -C / D) if D < 0.0 else (
+        (-math.inf, math.inf) if C >= 0.0 else None)
+    if half is None:
+        return None
+    disc = qb * qb - 4.0 * qa * qc
+    if qa == 0.0:
+        pieces = ([(-math.inf, -qc / qb)] if qb > 0.0 else [(-qc / qb, math.inf)] if qb < 0.0
+                  else [(-math.inf, math.inf)] if qc <= 0.0 else [])
+    elif disc < 0.0:
+        pieces = [] if qa > 0.0 else [(-math.inf, math.inf)]
+    else:
+        root = math.sqrt(disc)
+        # (the two roots without cancellation)
+        w = -0.5 * (qb + math.copysign(root, qb))
+        r1, r2 = (w / qa, qc / w) if w != 0.0 else (0.0, 0.0)
+        r1, r2 = min(r1, r2), max(r1, r2)
+        pieces = [(r1, r2)] if qa > 0.0 else [(-math.inf, r1), (r2, math.inf)]
+    out = [(max(p0, half[0]), min(p1, half[1])) for p0, p1 in pieces]
+    out = [iv for iv in out if iv[0] <= iv[1]]
+    if len(out) != 1:
+        return None         # (empty, or two pieces from rounding: not taken)
+    return out[0]
+
+
 def _least_total_at(g, G, k, S, j, N, tol):
     """Whether ``N`` (faces ``S`` active, ``N_j = t``) is a KKT point of ``min sum N``."""
     rows = []

@@ -1292,6 +1292,11 @@ def _solve_main(cones, objective, warm, start=None, walk=True):
         return x, pat, its
     # stage 1: least largest force
     w1, first, out = None, None, None
+    if warm is None and start is None:
+        # one finger's cone alone sets it (about one cold case in ten): both stages exact
+        xa = _max_alone(cones)
+        if xa is not None:
+            return xa, None, 0
     if warm is not None and len(warm[1]) == 4:
         w1 = warm
         # the 1 kHz path: Newton on the previous vertex or edge, unrolled; a strict minimum
@@ -1308,7 +1313,8 @@ def _solve_main(cones, objective, warm, start=None, walk=True):
     if x is None:
         return None, None, its
     if pat is None:
-        # uncertified: the lowest point of an edge for the largest finger? (exact)
+        # uncertified: the lowest point of an edge for the largest finger, or its cone
+        # alone? (exact)
         gf, Gf = _flat(cones)
         xe = _walk.least_largest_edge(gf, Gf, cones.w, cones.lo, cones.hi, x[:3])
         if xe is not None:
@@ -1318,6 +1324,11 @@ def _solve_main(cones, objective, warm, start=None, walk=True):
         # among the least-largest commands is this point (stage 2's set is this point too,
         # with no interior, where the interior point and its polish fail)
         return x, pat, its
+    if warm is not None or start is not None:
+        # (a cold call tried it first) one finger's cone alone sets the largest force?
+        xa = _max_alone(cones)
+        if xa is not None:
+            return xa, None, its
     t = max(x[:3])
     if pat is not None and _socp.WALK:
         # the least total of all, where its largest force is the least largest (a
@@ -1354,6 +1365,16 @@ def _solve_main(cones, objective, warm, start=None, walk=True):
     if pat is None and not _cones_hold(cones, x[:3]):
         return None, None, its
     return x, pat, its
+
+
+def _max_alone(cones):
+    """``'max'`` by :func:`._walk.least_largest_alone` for each finger: ``(N, t)`` or None."""
+    gf, Gf = _flat(cones)
+    for j in range(3):
+        N = _walk.least_largest_alone(gf, Gf, cones.w, cones.lo, cones.hi, j)
+        if N is not None:
+            return N + [N[j]]
+    return None
 
 
 _PACK27 = struct.Struct('27d').pack_into
@@ -1703,7 +1724,10 @@ def _batch_main(cones, objective, warm, start=None):
         for j in range(3):
             x[j][sel] = xs[j][ok]
         done2[sel] = True
-    again = np.nonzero(solved & ~done2)[0]
+    # (a member whose first stage is uncertified goes one by one: one grasp has more ways
+    # to settle it exactly, and batch and one grasp then agree; a review found totals 1e-6
+    # apart on a near-symmetric grasp, where the batch had run stage 2 relaxed)
+    again = np.nonzero(solved & ~done2 & (codes >= 0))[0]
     if again.size:
         # as for one grasp: stage 2 from scratch, the limit relaxed by a few ulps of t
         sub = _socp.cones_subset(cones, again)

@@ -2196,9 +2196,11 @@ def test_max_of_a_symmetric_grasp_needs_no_second_stage(monkeypatch):
     unknowns: the multipliers are not unique, so no strict minimum). The least total of
     all has its largest force at the least largest, so it lies in stage 2's set and is
     least on a larger one: the answer (since session 13; stage 2 on that set without
-    interior had run the interior point, cold and warm).
+    interior had run the interior point, cold and warm). Each finger's cone alone also
+    needs ``(10/3)/mu`` (``_walk.least_largest_alone``), which settles it first; with that
+    path off, the least total settles it.
     """
-    from grasp_friction_node import _socp
+    from grasp_friction_node import _socp, grip
     g = cylinder()
     seen = []
     real = _socp.solve_scalar
@@ -2207,11 +2209,76 @@ def test_max_of_a_symmetric_grasp_needs_no_second_stage(monkeypatch):
         seen.append((kind, max(cones.hi)))
         return real(cones, kind, **kw)
     monkeypatch.setattr(_socp, 'solve_scalar', spy)
-    warm = None
-    for k in range(5):
-        load = [0.0, 0.0, -10.0 * (1 + 0.01 * k), 0.0, 0.0, 0.0]
-        r = min_normal_forces(g, load, 0.5, objective='max', warm_start=warm)
-        warm = r.warm_start
-        np.testing.assert_allclose(r.normal_forces, 10.0 * (1 + 0.01 * k) / 3 / 0.5,
-                                   rtol=1e-12)
-    assert seen and all(hi == math.inf for _, hi in seen), seen
+    for alone in (True, False):
+        if not alone:
+            monkeypatch.setattr(grip, '_max_alone', lambda cones: None)
+        warm = None
+        for k in range(5):
+            load = [0.0, 0.0, -10.0 * (1 + 0.01 * k), 0.0, 0.0, 0.0]
+            r = min_normal_forces(g, load, 0.5, objective='max', warm_start=warm)
+            warm = r.warm_start
+            np.testing.assert_allclose(r.normal_forces, 10.0 * (1 + 0.01 * k) / 3 / 0.5,
+                                       rtol=1e-12)
+        # no stage 2 (a 'sum' with the upper limits at the least largest force)
+        assert all(hi == math.inf for _, hi in seen), seen
+        assert (len(seen) > 0) == (not alone), seen
+
+
+def test_cone_on_a_line_is_the_sampled_interval():
+    """
+    ``_walk._cone_on_line``: the ``tau`` with ``|A + B tau| <= C + D tau``, two-way.
+
+    Random 2-vectors ``A``, ``B`` and scalars ``C``, ``D`` (bounded intervals, rays, the
+    whole line, empty): every sampled ``tau`` inside the returned interval satisfies the
+    cone to rounding, every one outside by more than 1e-9 violates it, and a finite end
+    is on the cone's surface.
+    """
+    from grasp_friction_node._walk import _cone_on_line
+    rng = np.random.default_rng(23)
+    kinds = set()
+    for _ in range(400):
+        A, B = rng.normal(size=2), rng.normal(size=2) * rng.choice([0.0, 0.3, 1.0, 3.0])
+        C, D = rng.normal(), rng.normal() * rng.choice([0.0, 0.5, 1.0, 3.0])
+        iv = _cone_on_line(list(A), list(B), C, D)
+        taus = np.concatenate([rng.normal(size=200) * 5, np.linspace(-20, 20, 401)])
+        slack = C + D * taus - np.hypot(A[0] + B[0] * taus, A[1] + B[1] * taus)
+        if iv is None:
+            kinds.add('empty')
+            assert (slack < 1e-9).all()
+            continue
+        lo, hi = iv
+        kinds.add((math.isfinite(lo), math.isfinite(hi)))
+        inside = (taus >= lo) & (taus <= hi)
+        assert (slack[inside] >= -1e-9 * (1 + np.abs(taus[inside]))).all()
+        far = (taus < lo - 1e-6) | (taus > hi + 1e-6)
+        assert (slack[far] < 0).all()
+        for end in (lo, hi):
+            if math.isfinite(end):
+                v = C + D * end - math.hypot(A[0] + B[0] * end, A[1] + B[1] * end)
+                assert abs(v) <= 1e-9 * (1 + abs(end) * (np.abs(B).max() + abs(D)) + abs(C))
+    assert {'empty', (True, True), (True, False), (False, True)} <= kinds, kinds
+
+
+def test_max_batch_member_with_an_uncertified_first_stage_equals_one_grasp():
+    """
+    A near-symmetric cylinder (a review's case 1267): batch and one grasp, the same forces.
+
+    One grasp certifies a strict first-stage vertex (multipliers 1.5e-7 and 1.8e-7, just
+    above the test's 1e-7); the batch's first stage is uncertified there, and its stage 2,
+    relaxed, had given a total 1.1e-6 lower at a largest force 1.8e-12 higher (after
+    session 13's first change: before it, both ran stage 2 relaxed). Such members now go
+    one by one.
+    """
+    P = np.array([[0.99999999999978928, 6.4925534516723817e-07, -4.2074340183376295e-07],
+                  [-0.50000051235830478, 0.86602510797403132, 1.9505728492583453e-08],
+                  [-0.49999876328680487, -0.86602611779995742, -5.5748853937224906e-07]])
+    n = np.array([[-0.99999999999384459, -8.6265286857716660e-07, 3.4009804895094505e-06],
+                  [0.49999984264555641, -0.86602549463304990, -3.1256338859545834e-10],
+                  [0.49999882912726623, 0.86602607978645940, 1.0294535192478663e-06]])
+    load = np.array([1.2059496718711561e-06, 1.3085175411570067e-06, -9.9999979268174979,
+                     4.2633984582496532e-07, 1.8079555743660801e-07, 5.8620857825347300e-07])
+    one = min_normal_forces(Grasp(P, n), load, 1.2, objective='max')
+    batch = min_normal_forces(Grasp(np.stack([P, P]), np.stack([n, n])),
+                              np.stack([load, load]), 1.2, objective='max')
+    assert one.status == 'optimal' and (batch.status == 'optimal').all()
+    np.testing.assert_allclose(batch.normal_forces, [one.normal_forces] * 2, rtol=1e-12)

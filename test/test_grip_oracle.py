@@ -50,7 +50,7 @@ def cross_matrix(p):
 class Oracle:
     """The full formulation as a parametrised (DPP) CVXPY problem, canonicalised once."""
 
-    def __init__(self, objective, upper):
+    def __init__(self, objective, upper, weight=None):
         self.load = cp.Parameter(6)
         self.px = [cp.Parameter((3, 3)) for _ in range(3)]
         self.n = [cp.Parameter(3) for _ in range(3)]
@@ -72,7 +72,8 @@ class Oracle:
             obj = cp.max(cp.hstack(N))
         elif objective == 'lex':
             # (max, sum) lexicographically, approximately: the least total's weight
-            obj = cp.max(cp.hstack(N)) + LEX_WEIGHT * (N[0] + N[1] + N[2])
+            obj = cp.max(cp.hstack(N)) + (LEX_WEIGHT if weight is None else weight) * (
+                N[0] + N[1] + N[2])
         else:
             cons += [N[0] == N[1], N[1] == N[2]]
             obj = N[0]
@@ -628,6 +629,59 @@ def test_max_is_the_lexicographic_least_total():
         assert len(e) >= 100
         assert (e <= 1e-6).mean() >= 0.8, (key, (e <= 1e-6).mean())
         assert e.max() <= 5e-4, (key, e.max())
+
+
+def test_max_where_one_cone_alone_sets_the_largest_force():
+    """
+    ``'max'`` where finger ``j``'s cone alone sets the largest force: exact, both stages.
+
+    The other fingers' normal forces make friction at ``j`` along one direction only, so
+    its cone alone needs ``N_j >= t`` (closed form); where a command reaches ``t``, the
+    least-largest commands are a segment, and the least total is an end of it
+    (``_walk.least_largest_alone``, since session 13). The interior point had left that
+    first stage uncertified (two active rows), and the second stage on a set without
+    interior relaxed ``t`` by up to 1e-8 (largest forces up to 1e-8 above Clarabel's, the
+    others up to 5.6e-4 from the lexicographic point on the bench generator's 28 cases).
+    Checked: the largest force is Clarabel's to 1e-9, and Clarabel on
+    ``max N + w sum N`` converges to our forces as ``w`` falls (error about ``w``: a
+    tenth of it at ``w / 10``, until Clarabel's own 1e-10 on ``max N`` swamps ``w sum N``,
+    below ``w = 1e-6``).
+    """
+    from grasp_friction_node import _walk, grip
+    rng = np.random.default_rng(17)
+    lex = {w: Oracle('lex', False, weight=w) for w in (1e-4, 1e-5, 1e-6)}
+    cases = 0
+    for _ in range(600):
+        P, n = random_grasp(rng, 'generic', scale=rng.uniform(0.02, 0.2))
+        g = Grasp(P, n)
+        load = -(rng.uniform(0.5, 2.0, size=3) @ g.nu) + 0.3 * rng.normal(size=6) * np.r_[
+            1, 1, 1, 0.05, 0.05, 0.05]
+        A, Gf = g._tangent_affine()[:2]
+        gf = grip._load_friction(A, load.tolist())
+        F0 = max(math.hypot(gf[2 * i], gf[2 * i + 1]) for i in range(3))
+        gs = [v / F0 for v in gf]
+        if all(_walk.least_largest_alone(gs, Gf, [1.2] * 3, [0.0] * 3, [math.inf] * 3, j)
+               is None for j in range(3)):
+            continue
+        cases += 1
+        c = {'P': g.points, 'n': g.normals, 'load': load, 'mu': np.full(3, 1.2), 's': 1.0,
+             'lo': np.zeros(3), 'hi': np.full(3, np.inf)}
+        r = min_normal_forces(g, load, 1.2, objective='max')
+        assert r.status == 'optimal'
+        check_solution(g, load, r, 1.2, tol=1e-12)
+        st, t, _ = oracle_solve(c, 'max')
+        assert st == 'optimal'
+        assert r.normal_forces.max() == pytest.approx(t, rel=1e-9)
+        err = {}
+        for w, o in lex.items():
+            st, _, ref = o.solve(c['P'], c['n'], load, c['mu'], c['lo'], c['hi'])
+            err[w] = np.abs(r.normal_forces - ref).max() / ref.max()
+        assert min(err.values()) <= 1e-4, err
+        if err[1e-4] > 1e-5:
+            assert err[1e-5] <= 0.3 * err[1e-4], err
+        if cases == 12:
+            break
+    assert cases >= 8
 
 
 def _least_total_oracle(grasp, load, mu, rho, lo, hi):
