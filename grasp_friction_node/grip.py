@@ -1292,12 +1292,13 @@ def _solve_main(cones, objective, warm, start=None, walk=True):
         return x, pat, its
     # stage 1: least largest force
     w1, first, out = None, None, None
-    if warm is None and start is None:
-        # one finger's cone alone sets it (about one cold case in ten): both stages exact
-        xa = _max_alone(cones)
+    if warm is None and start is None or warm is not None and len(warm[0]) == 2:
+        # one finger's cone alone sets it (about one cold case in ten; the pattern of its
+        # cone and top row in the token): both stages exact
+        xa = _max_alone(cones, warm[0][1][1] if warm is not None else 0)
         if xa is not None:
-            return xa, None, 0
-    if warm is not None and len(warm[1]) == 4:
+            return xa
+    if warm is not None and len(warm[1]) == 4 and len(warm[0]) > 2:
         w1 = warm
         # the 1 kHz path: Newton on the previous vertex or edge, unrolled; a strict minimum
         # needs no second stage (below)
@@ -1328,7 +1329,7 @@ def _solve_main(cones, objective, warm, start=None, walk=True):
         # (a cold call tried it first) one finger's cone alone sets the largest force?
         xa = _max_alone(cones)
         if xa is not None:
-            return xa, None, its
+            return xa[0], xa[1], its
     t = max(x[:3])
     if pat is not None and _socp.WALK:
         # the least total of all, where its largest force is the least largest (a
@@ -1367,13 +1368,19 @@ def _solve_main(cones, objective, warm, start=None, walk=True):
     return x, pat, its
 
 
-def _max_alone(cones):
-    """``'max'`` by :func:`._walk.least_largest_alone` for each finger: ``(N, t)`` or None."""
+def _max_alone(cones, first=0):
+    """
+    ``'max'`` by :func:`._walk.least_largest_alone`, finger ``first`` first, then the others.
+
+    Returns ``(x, pattern, 0)`` as :func:`_solve_main` does (``x = (N, t)``, the pattern
+    of that finger's cone and top row, for the token: a token without one reads as an
+    infeasible load's, whose ratio is solved first), or None.
+    """
     gf, Gf = _flat(cones)
-    for j in range(3):
+    for j in (first, (first + 1) % 3, (first + 2) % 3):
         N = _walk.least_largest_alone(gf, Gf, cones.w, cones.lo, cones.hi, j)
         if N is not None:
-            return N + [N[j]]
+            return N + [N[j]], ((_socp.SURFACE, j), (_socp.TOP, j)), 0
     return None
 
 

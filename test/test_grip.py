@@ -2211,7 +2211,7 @@ def test_max_of_a_symmetric_grasp_needs_no_second_stage(monkeypatch):
     monkeypatch.setattr(_socp, 'solve_scalar', spy)
     for alone in (True, False):
         if not alone:
-            monkeypatch.setattr(grip, '_max_alone', lambda cones: None)
+            monkeypatch.setattr(grip, '_max_alone', lambda cones, first=0: None)
         warm = None
         for k in range(5):
             load = [0.0, 0.0, -10.0 * (1 + 0.01 * k), 0.0, 0.0, 0.0]
@@ -2282,3 +2282,26 @@ def test_max_batch_member_with_an_uncertified_first_stage_equals_one_grasp():
                               np.stack([load, load]), 1.2, objective='max')
     assert one.status == 'optimal' and (batch.status == 'optimal').all()
     np.testing.assert_allclose(batch.normal_forces, [one.normal_forces] * 2, rtol=1e-12)
+
+
+def test_max_token_of_the_closed_form_is_not_an_infeasible_ones():
+    """
+    A warm ``'max'`` after a closed-form answer (one cone alone) stays on that path.
+
+    The closed form's token carries its pattern (that finger's cone and top row); without
+    one it read as an infeasible load's token once ``required_mu`` had been read (the
+    node's diagnostics do, once a second), and every later call solved the min-max ratio
+    first: the node's CPU per message rose by half with ``objective: max``.
+    """
+    g = cylinder()
+    load = np.array([0.0, 0.0, -10.0, 0.0, 0.0, 0.0])
+    r = min_normal_forces(g, load, 0.5, objective='max')
+    assert r.iterations == 0 and r.warm_start.main is not None
+    assert r.required_mu == 0.0
+    for k in range(1, 4):
+        r = min_normal_forces(g, load * (1 + 0.01 * k), 0.5, objective='max',
+                              warm_start=r.warm_start)
+        assert r.status == 'optimal' and r.iterations == 0
+        np.testing.assert_allclose(r.normal_forces, 10 * (1 + 0.01 * k) / 3 / 0.5,
+                                   rtol=1e-12)
+        r.required_mu
