@@ -1168,19 +1168,16 @@ def _max_point(cones, pattern, x, max_iter):
         if m == 4:
             lam = _solve4([[rows[k][j] for k in range(4)] for j in range(4)],
                           [0.0, 0.0, 0.0, -1.0])
-            curv = math.inf
+            curv, vol = math.inf, abs(_det4(rows))
         else:
-            _, lam, curv = _max_curve_step(rows, res, surf)
-            if lam is None:
-                return None
+            _, lam, curv, vol = _max_curve_step(rows, res, surf)
     except (ZeroDivisionError, ValueError, OverflowError):
         return None
     # (the rows' independence as strict_minimum's singular values: the volume they span,
-    # the determinant of a vertex or the square root of the Gram determinant of an edge)
+    # the determinant of a vertex, the length of an edge's generalised cross product)
     norms = 1.0
     for rw in rows:
         norms *= math.sqrt(rw[0] * rw[0] + rw[1] * rw[1] + rw[2] * rw[2] + rw[3] * rw[3])
-    vol = abs(_det4(rows)) if m == 4 else math.sqrt(max(_det3(_gram(rows)), 0.0))
     strict = min(lam) > 1e-7 and vol > 1e-9 * norms and curv > 0.0
     return x, lam, strict, its
 
@@ -1222,43 +1219,19 @@ def _max_rows(g, G, w, lo, hi, pattern, x):
     return rows, res, surf
 
 
-def _gram(rows):
-    """Gram matrix of three 4-vectors (lists)."""
-    return [[sum(a * b for a, b in zip(rows[p], rows[q])) for q in range(3)]
-            for p in range(3)]
-
-
-def _det3(M):
-    """Return the determinant of a 3x3 matrix (lists)."""
-    a, b, c = M
-    return (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
-            + a[2] * (b[0] * c[1] - b[1] * c[0]))
-
-
-def _solve3(M, b):
-    """Solve the 3x3 system ``M y = b`` by Cramer's rule (lists)."""
-    d = _det3(M)
-    if d == 0.0:
-        raise ZeroDivisionError('singular edge')
-    out = []
-    for k in range(3):
-        Mk = [[b[r] if c == k else M[r][c] for c in range(3)] for r in range(3)]
-        out.append(_det3(Mk) / d)
-    return out
-
-
 def _max_curve_step(rows, res, surf):
     """
-    Return the curve step on three rows of ``'max'``: ``(dx, lam, z^T H z)`` (floats).
+    Return the curve step on three rows of ``'max'``: ``(dx, lam, z^T H z, vol)`` (floats).
 
     ``lam`` are the least-squares multipliers (``c + R^T lam = 0`` as nearly as may be,
     ``c = e_t``) and ``H`` the Hessian of the Lagrangian (``N`` block only); ``dx`` is the
     least-norm step back onto the rows plus the step along the unit tangent ``z`` that is
-    stationary on the model. ``dx`` is None where that model is not convex along ``z``.
+    stationary on the model, None where that model is not convex along ``z``. ``vol`` is
+    the rows' 3-volume, the length of their generalised cross product (:func:`_null`).
     """
-    gram = _gram(rows)
-    y = _solve3(gram, [-r for r in res])
-    lam = _solve3(gram, [-rows[k][3] for k in range(3)])
+    L = _chol([[_dot(a, b) for b in rows] for a in rows], 3, SCALAR)
+    y = _chol_solve(L, [-r for r in res], 3)
+    lam = _chol_solve(L, [-rw[3] for rw in rows], 3)
     dp = [sum(rows[k][j] * y[k] for k in range(3)) for j in range(4)]
     z = _null(rows, 4)
     zn = math.sqrt(sum(v * v for v in z))
@@ -1276,9 +1249,9 @@ def _max_curve_step(rows, res, surf):
         big += abs(a) * max(abs(qG[0]), abs(qG[1]), abs(qG[2])) ** 2
     curv = z[0] * Hz[0] + z[1] * Hz[1] + z[2] * Hz[2]
     if not curv > 1e-7 * max(1.0, big):
-        return None, lam, -1.0
+        return None, lam, -1.0, zn
     alpha = -(z[3] + z[0] * Hp[0] + z[1] * Hp[1] + z[2] * Hp[2]) / curv
-    return [dp[j] + alpha * z[j] for j in range(4)], lam, curv
+    return [dp[j] + alpha * z[j] for j in range(4)], lam, curv, zn
 
 
 def _det4(M):

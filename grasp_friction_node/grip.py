@@ -1292,13 +1292,15 @@ def _solve_main(cones, objective, warm, start=None, walk=True):
         return x, pat, its
     # stage 1: least largest force
     w1, first, out = None, None, None
-    if warm is None and start is None or warm is not None and len(warm[0]) == 2:
+    alone = warm is not None and len(warm[0]) == 2
+    if alone or warm is None and start is None:
         # one finger's cone alone sets it (about one cold case in ten; the pattern of its
         # cone and top row in the token): both stages exact
+        alone = True
         xa = _max_alone(cones, warm[0][1][1] if warm is not None else 0)
         if xa is not None:
             return xa
-    if warm is not None and len(warm[1]) == 4 and len(warm[0]) > 2:
+    if warm is not None and len(warm[1]) == 4 and not alone:
         w1 = warm
         # the 1 kHz path: Newton on the previous vertex or edge, unrolled; a strict minimum
         # needs no second stage (below)
@@ -1325,8 +1327,8 @@ def _solve_main(cones, objective, warm, start=None, walk=True):
         # among the least-largest commands is this point (stage 2's set is this point too,
         # with no interior, where the interior point and its polish fail)
         return x, pat, its
-    if warm is not None or start is not None:
-        # (a cold call tried it first) one finger's cone alone sets the largest force?
+    if not alone:
+        # one finger's cone alone sets the largest force? (not tried yet)
         xa = _max_alone(cones)
         if xa is not None:
             return xa[0], xa[1], its

@@ -854,6 +854,7 @@ CASE_G_P = np.array([[-0.21789547984044774, -0.20479783320452621, 0.117913030863
 CASE_G_N = np.array([[0.10913229590037922, 1.6373155649136033, -0.8803118385487672],
                      [-0.16852539141636336, -2.5283922066575917, 1.359404161123068],
                      [0.4578096920411938, -2.210223664215875, -1.1640382815000734]])
+CASE_G_MU, CASE_G_LO = 0.8452093905905841, np.full(3, 2.203858152399593)
 
 
 def test_feasible_point_that_is_not_least_is_not_returned():
@@ -871,7 +872,7 @@ def test_feasible_point_that_is_not_least_is_not_returned():
     P, n = CASE_G_P, CASE_G_N
     load = np.array([-0.3459509966862919, 0.8953614103364518, 1.095450284481608,
                      -0.03417965894638325, -0.3091568705780267, 1.1001496398725055])
-    mu, lo = 0.8452093905905841, np.full(3, 2.203858152399593)
+    mu, lo = CASE_G_MU, CASE_G_LO
     g = Grasp(P, n)
     r = min_normal_forces(g, load, mu, min_force=lo)
     assert r.status == 'optimal'
@@ -897,7 +898,7 @@ def test_holdable_load_whose_ratio_stops_short_is_held():
     P, n = CASE_G_P, CASE_G_N
     load = np.array([-0.3459491654371792, 0.8953594862412614, 1.0954596121786424,
                      -0.03417813108581962, -0.3091646725532066, 1.1001549064712415])
-    mu, lo = 0.8452093905905841, np.full(3, 2.203858152399593)
+    mu, lo = CASE_G_MU, CASE_G_LO
     g = Grasp(P, n)
     r = min_normal_forces(g, load, mu, min_force=lo)
     assert r.status == 'optimal'
