@@ -50,7 +50,7 @@ for a batch). Stationarity is
 import contextlib
 import math
 
-from grasp_friction_node import _batch_sum, _ipm3, _ratio_newton, _walk
+from grasp_friction_node import _batch_sum, _ipm3, _plane, _ratio_newton, _walk
 import numpy as np
 
 #: Element kinds of an active-set pattern (see the module docstring).
@@ -2215,7 +2215,9 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
     if warm is not None and not batch and warm[0] and warm[0][0] == ZERO:
         # the previous load's infimum at an unbounded squeeze: that problem does not
         # depend on the load, only its certificate's sign does
-        out = None
+        out = _unbounded_closed(cones, its, ys)
+        if out is not None:
+            return out
         if warm[0][1] is not None:
             out = zero_certificate(cones, warm[0][2], math.inf, warm[0][1])
         if out is None:         # (a multiplier near zero: another set from there)
@@ -2254,6 +2256,10 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
         its += it
         if pat is not None:
             return _ratio_out(x1[3], x1[:3], True, pat, its, ys)
+    if not batch and warm is None:
+        out = _unbounded_closed(cones, its, ys)
+        if out is not None:
+            return out
     zero = 0.0 * (cones.g[0][0] + cones.w[0])
     if start is not None and not batch:
         y, s = list(start[0]), start[1]
@@ -2289,6 +2295,14 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
         Xc = [np.full(np.shape(zero), np.nan) for _ in range(4)]
         codes = np.full(np.shape(zero), -1, np.int64)
         tried = np.zeros(np.shape(zero), bool)
+        # an infimum at an unbounded squeeze in closed form: no iteration at all
+        closed, rz, yz = _plane.unbounded_infimum(cones, ops)
+        if closed.any():
+            for i in range(3):
+                y[i] = np.where(closed, yz[i], y[i])
+            s = np.where(closed, 0.0, s)
+            rho = np.where(closed, rz, rho)
+            finished |= closed
     rough_steps = ROUGH_STEPS
     for outer in range(max_outer):
         if batch:
@@ -2382,10 +2396,11 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
     rho = ops.where(finite, ops.maximum(ops.maximum(qN[0], qN[1]), qN[2]),
                     ops.maximum(ops.maximum(q[0], q[1]), q[2]))
     if batch:
-        # the polished members: their exact point (no round trip through y / s)
+        # the polished members: their exact point (no round trip through y / s); the
+        # closed forms' ratio (at an apex, y_i = 0, a finger's ratio is 0 / 0 there)
         done = codes >= 0
         N = [np.where(done, Xc[j], N[j]) for j in range(3)]
-        rho = np.where(done, Xc[3], rho)
+        rho = np.where(done, Xc[3], np.where(closed, rz, rho))
         return (rho, N, finite, codes, its) + (((y, s),) if ys else ())
     # every improving step was polished already: nothing certified. At an unbounded
     # squeeze the direction is kept (no faces: a hint, not a certificate) for a warm start
@@ -2394,6 +2409,12 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
         tot = y[0] + y[1] + y[2]
         hint = (ZERO, None, tuple(v / tot for v in y)) if tot > 0.0 else None
     return (rho, N, finite, hint, its) + (((y, s),) if ys else ())
+
+
+def _unbounded_closed(cones, its, ys):
+    """One grasp: :func:`._plane.unbounded_infimum` as :func:`min_max_ratio` returns, or None."""
+    closed, rho, y = _plane.unbounded_infimum(cones, SCALAR)
+    return _zero_out((rho, y, None), its, ys) if closed else None
 
 
 def _zero_start(G, w, Y):

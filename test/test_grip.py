@@ -1512,25 +1512,39 @@ def test_batched_ratio_polish_equals_one_grasp(hi):
 
 
 def test_batched_ratio_at_an_unbounded_squeeze():
-    """The batch's least worst ratio where it is approached as the squeeze grows (s = 0)."""
-    from grasp_friction_node import _socp
+    """
+    The batch's least worst ratio where it is approached as the squeeze grows (s = 0).
+
+    Members are settled there by the closed form (:mod:`._plane`, before any iteration)
+    or by the polish's ``s = 0`` certificate (``_settle``); both are checked against one
+    grasp, whose iteration stops at a gain of 1e-9.
+    """
+    from grasp_friction_node import _plane, _socp
     P, n, L = _infeasible_batch(np.random.default_rng(12), 60)
     g = Grasp(P, n)
     r = min_normal_forces(g, L, 0.5)
     cones = _socp.cones_subset(_batch_cones(g, L, 0.5), np.arange(len(P)))
-    settled = []
-    real = _socp._settle
+    settled, closed = [], []
+    real, real_closed = _socp._settle, _plane.unbounded_infimum
 
     def spy(first, kinds, owner, xt, St, Lt, idx, *args):
         settled.extend(idx[owner[first[kinds[first] == 1]]].tolist())
         return real(first, kinds, owner, xt, St, Lt, idx, *args)
-    _socp._settle = spy
+
+    def spy_closed(c, ops):
+        out = real_closed(c, ops)
+        if ops is _socp.BATCH and not closed:
+            closed.extend(np.flatnonzero(out[0]).tolist())
+        return out
+    _socp._settle, _plane.unbounded_infimum = spy, spy_closed
     try:
         rho, N, fin, codes, _ = _socp.min_max_ratio(cones, _socp.BATCH)
     finally:
-        _socp._settle = real
+        _socp._settle, _plane.unbounded_infimum = real, real_closed
     assert (~fin).sum() >= 5 and (np.isnan(r.normal_forces).all(axis=1) == ~fin).all()
-    assert len(settled) >= 5 and not fin[settled].any()
+    assert len(closed) >= 5 and not fin[closed].any()
+    settled += closed
+    assert not fin[settled].any()
     # one grasp's iteration stops at a gain of 1e-9 (its infimum at s = 0 is not
     # certified): they agree to that, and the certified batch members are as low (to the
     # certificate's 1e-9 tolerance, in practice 1e-11)
@@ -1658,17 +1672,31 @@ def test_unbounded_best_effort_warm_start():
     settles in one Newton step (it used to run the cold ratio iteration on every call,
     ~30 ms). Its least worst ratio equals the cold solve's, and ``required_mu`` too. (A
     degenerate optimum, a multiplier within the certificate's tolerance of zero, can miss
-    the warm certificate and iterate: one of 13 grasps here. Where the infimum is not
-    certified at all, the token keeps the direction and the iteration starts there.)
+    the warm certificate and iterate. Where the infimum is not certified at all, the token
+    keeps the direction and the iteration starts there.) Most of these infima are now
+    found in closed form (:mod:`._plane`), cold and warm alike, to rounding.
     """
-    from grasp_friction_node import _socp
+    from grasp_friction_node import _plane, _socp
     P, n, L = _infeasible_batch(np.random.default_rng(12), 60)
-    warmed = fast = hints = 0
+    cones = _batch_cones(Grasp(P, n), L, 0.5)
+    warmed = fast = hints = closed = 0
     for j in range(len(P)):
         g = Grasp(P[j], n[j])
         r0 = min_normal_forces(g, L[j], 0.5)
         pat = r0.warm_start.ratio and r0.warm_start.ratio[0]
         if not pat or pat[0] != _socp.ZERO:
+            continue
+        if _plane.unbounded_infimum(_socp.cones_member(cones, j), _socp.SCALAR)[0]:
+            # the closed form (no faces in the token): warm calls take it again, exact
+            assert pat[1] is None
+            closed += 1
+            for q in range(1, 4):
+                load = L[j] * (1 + 1e-3 * q)
+                r1 = min_normal_forces(g, load, 0.5, warm_start=r0.warm_start)
+                cold = min_normal_forces(g, load, 0.5)
+                assert r1.status == cold.status == 'infeasible'
+                assert np.isnan(r1.normal_forces).all()
+                assert r1.required_mu == pytest.approx(cold.required_mu, rel=1e-12)
             continue
         if pat[1] is None:
             # not certified (a finger's force stays finite): the token keeps the direction,
@@ -1693,7 +1721,9 @@ def test_unbounded_best_effort_warm_start():
             assert r1.required_mu == pytest.approx(cold.required_mu, rel=1e-10)
             ws = r1.warm_start
             warmed += 1
-    assert warmed >= 40 and fast >= 0.9 * warmed and hints >= 2
+    # (13 closed forms, 2 certified directions warmed 5 times each, 3 hints; before the
+    # closed form, 10 certified directions)
+    assert closed >= 10 and warmed >= 10 and fast >= 0.9 * warmed and hints >= 2
 
 
 def test_batch_best_efforts_with_limits_and_per_finger_mu_equal_one_grasp():

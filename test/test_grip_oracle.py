@@ -80,6 +80,14 @@ class Oracle:
         self.N = N
         self.problem = cp.Problem(cp.Minimize(obj), cons)
 
+    def _run(self, **kw):
+        """Solve with Clarabel; return CVXPY's status, or 'error' where it raised."""
+        try:
+            self.problem.solve(**CLARABEL, **kw)
+        except cp.error.SolverError:
+            return 'error'
+        return self.problem.status
+
     def solve(self, P, n, load, k, lo, hi):
         """``(status, objective value, N)``: status 'optimal' or 'infeasible'."""
         self.load.value = np.asarray(load, float)
@@ -91,11 +99,18 @@ class Oracle:
         self.lo.value = np.asarray(lo, float)
         if self.hi is not None:
             self.hi.value = np.asarray(hi, float)
-        try:
-            self.problem.solve(**CLARABEL)
-        except cp.error.SolverError:
-            return 'error', math.nan, None
-        st = self.problem.status
+        st = self._run()
+        if st in ('error', 'optimal_inaccurate', 'infeasible_inaccurate'):
+            # CVXPY reuses the last Clarabel solver (update()), so such an answer depends
+            # on the solves before it (a near-threshold case: 1.75e-6 below the least
+            # total, where a fresh solver agrees with ours to 5e-12): a fresh solver, kept
+            # where it decides
+            first = (st, self.problem.value, [v.value for v in self.N])
+            st = self._run(warm_start=False)
+            if st not in ('optimal', 'infeasible'):
+                st = first[0]
+                if st == 'optimal_inaccurate':
+                    return 'optimal', first[1], np.array(first[2])
         if st in ('optimal', 'optimal_inaccurate'):
             return 'optimal', self.problem.value, np.array([v.value for v in self.N])
         if st in ('infeasible', 'infeasible_inaccurate'):
