@@ -186,7 +186,8 @@ def _apex(i, k, cones, a, b, c, h, rb, ops):
     and the ``s`` row ``sigma``, taken at its best end; ``sigma > 0`` also rules out a
     finite point at ``rho`` (it would make the Lagrangian negative). The ratio is
     approached by ``N = A / s`` plus a finite finger ``i`` that zeroes its friction along
-    the plane, which needs ``rho_b,i < rho``.
+    the plane, which needs ``rho_b,i < rho`` (``N_i`` large) or ``a_i b_i < 0``
+    (``N_i = -a_i / b_i``, where its friction across the plane vanishes too).
 
     Returns ``(ok, rho, y)``.
     """
@@ -211,23 +212,36 @@ def _apex(i, k, cones, a, b, c, h, rb, ops):
     R = -grad[i] - alpha * hi_[i] - nu
     P = rho * w[i]
     P2b = P * P - b[i] * b[i]
+    # rho_b,i < rho: |z'| <= z_0 on an interval of beta, sigma linear in beta: its best end
     disc = R * R - P2b * alpha * alpha
     root = P * ops.sqrt(ops.maximum(disc, 0.0))
     b1 = _div(-b[i] * R - root, P2b, ops)
     b2 = _div(-b[i] * R + root, P2b, ops)
-    beta = ops.where(a[i] * b2 >= a[i] * b1, b2, b1)
+    beta_in = ops.where(a[i] * b2 >= a[i] * b1, b2, b1)
+    # rho_b,i > rho (finger i holds at N_i = -a_i / b_i, a_i b_i < 0): a half-line of
+    # beta along b_i, where sigma falls; its end, the root with beta b_i - R >= 0
+    Q = -P2b
+    bb = ops.abs(b[i])
+    root = P * ops.sqrt(ops.maximum(R * R + Q * alpha * alpha, 0.0))
+    tp, tm = _div(bb * R + root, Q, ops), _div(bb * R - root, Q, ops)
+    t1 = ops.where(bb * tp - R >= 0.0, tp, tm)
+    beta_out = ops.where(b[i] > 0.0, t1, -t1)
+    inner = P2b > TOL * P * P
+    beta = ops.where(inner, beta_in, beta_out)
     sigma = u[0] * g[k][0] + u[1] * g[k][1] + alpha * c[i] + beta * a[i]
     z0 = _div(beta * b[i] - R, P, ops)
     big = ops.sqrt(g[k][0] * g[k][0] + g[k][1] * g[k][1]) \
         + z0 * ops.sqrt(g[i][0] * g[i][0] + g[i][1] * g[i][1])
-    tests = (yk > TOL, yl > TOL, rl < rho * (1.0 - TOL), rb[i] < rho * (1.0 - TOL),
-             nk > 0.0, R < 0.0, disc >= 0.0, sigma > SHARE * big)
     if ops.batch:
-        ok = tests[0]
-        for t in tests[1:]:
-            ok = ok & t
+        ok = ((yk > TOL) & (yl > TOL) & (rl < rho * (1.0 - TOL)) & (nk > 0.0)
+              & (z0 >= 0.0) & (sigma > SHARE * big)
+              & ((inner & (R < 0.0) & (disc >= 0.0))
+                 | ((P2b < -TOL * P * P) & (a[i] * b[i] < 0.0))))
     else:
-        ok = all(tests)
+        ok = (yk > TOL and yl > TOL and rl < rho * (1.0 - TOL) and nk > 0.0
+              and z0 >= 0.0 and sigma > SHARE * big
+              and ((inner and R < 0.0 and disc >= 0.0)
+                   or (P2b < -TOL * P * P and a[i] * b[i] < 0.0)))
     return ok, rho, A
 
 

@@ -2311,7 +2311,7 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
             if act.size <= SCALAR_TAIL:
                 # a few slow members (a degenerate optimum) would hold the batch at a
                 # fixed ~1 ms per iteration: they go on one by one, from where they are
-                _finish_members(cones, act, y, s, rho, its)
+                _finish_members(cones, act, y, s, rho, its, Xc, codes)
                 break
             sub = cones_subset(cones, act)
             tol = BATCH_ROUGH_TOL if outer < BATCH_ROUGH_STEPS else 1e-11
@@ -2672,8 +2672,14 @@ def cones_member(cones, j):
     return Cones(one(cones.g), one(cones.G), one(cones.w), one(cones.lo), one(cones.hi))
 
 
-def _finish_members(cones, act, y, s, rho, its):
-    """Solve the ratio problem of members ``act`` one by one from their points (in place)."""
+def _finish_members(cones, act, y, s, rho, its, Xc, codes):
+    """
+    Solve the ratio problem of members ``act`` one by one from their points (in place).
+
+    A member settled at a certified finite point gets it in ``Xc`` and its pattern in
+    ``codes``, as the batched polish gives them (the least-total stage then skips a strict
+    minimum; without them such members went on to one grasp's least total, ~17 ms each).
+    """
     for j in act.tolist():
         cj = cones_member(cones, j)
         sj = float(s[j])
@@ -2693,6 +2699,12 @@ def _finish_members(cones, act, y, s, rho, its):
                 y[i][j] = y1[i]
             s[j] = s1
             rho[j] = r1
+            pat = out[3]
+            if out[2] and pat and pat[0] != ZERO:
+                codes[j] = encode(pat)
+                for i in range(3):
+                    Xc[i][j] = out[1][i]
+                Xc[3][j] = r1
 
 
 def _below_cap(cones, x):
