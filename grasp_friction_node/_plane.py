@@ -34,6 +34,7 @@ Components are floats or arrays ``(B,)`` as in :mod:`._socp` (``ops`` picks).
 
 """
 
+import itertools
 import math
 
 import numpy as np
@@ -43,6 +44,10 @@ import numpy as np
 TOL = 1e-9
 #: Least ``sigma`` of :func:`_apex` relative to its scale (as ``._socp.MIN_SHARE``).
 SHARE = 1e-7
+#: Two fingers at the apex's worst ratio to this (relative) are a tie: both cones active.
+TIE = 1e-12
+#: The second active cone's multiplier tried in a tie (any one that certifies will do).
+TIE_MULTIPLIERS = tuple(10.0 ** (e / 4.0) for e in range(-12, 13))
 
 
 def _div(x, y, ops):
@@ -139,8 +144,15 @@ def unbounded_infimum(cones, ops):
             ok, y = _segment(j, h, q, ops)
             if ok:
                 return True, rmax, y
+        ties = []
         for i, k in _PAIRS:
-            ok, rho, y = _apex(i, k, cones, a, b, c, h, rb, ops)
+            ok, rho, y, tied = _apex(i, k, cones, a, b, c, h, rb, ops)
+            if ok:
+                return True, rho, y
+            if tied:
+                ties.append((i, k))
+        for (i, k), lam in itertools.product(ties, TIE_MULTIPLIERS):
+            ok, rho, y, _ = _apex(i, k, cones, a, b, c, h, rb, ops, lam)
             if ok:
                 return True, rho, y
         return False, math.nan, [math.nan] * 3
@@ -154,10 +166,20 @@ def unbounded_infimum(cones, ops):
         y = [np.where(ok, yj[i], y[i]) for i in range(3)]
         rho = np.where(ok, rmax, rho)
         settled |= ok
+    ties = []
     for i, k in _PAIRS:
         if settled.all():
             break
-        ok, rk, yk = _apex(i, k, cones, a, b, c, h, rb, ops)
+        ok, rk, yk, tied = _apex(i, k, cones, a, b, c, h, rb, ops)
+        ok &= ~settled
+        y = [np.where(ok, yk[m], y[m]) for m in range(3)]
+        rho = np.where(ok, rk, rho)
+        settled |= ok
+        ties.append((i, k, tied))
+    for (i, k, tied), lam in itertools.product(ties, TIE_MULTIPLIERS):
+        if not (tied & ~settled).any():
+            continue
+        ok, rk, yk, _ = _apex(i, k, cones, a, b, c, h, rb, ops, lam)
         ok &= ~settled
         y = [np.where(ok, yk[m], y[m]) for m in range(3)]
         rho = np.where(ok, rk, rho)
@@ -170,7 +192,7 @@ def unbounded_infimum(cones, ops):
 _PAIRS = tuple((i, k) for i in range(3) for k in range(3) if k != i)
 
 
-def _apex(i, k, cones, a, b, c, h, rb, ops):
+def _apex(i, k, cones, a, b, c, h, rb, ops, lam=0.0):
     """
     Certify an infimum at an unbounded squeeze with finger ``i``'s force finite.
 
@@ -189,7 +211,11 @@ def _apex(i, k, cones, a, b, c, h, rb, ops):
     the plane, which needs ``rho_b,i < rho`` (``N_i`` large) or ``a_i b_i < 0``
     (``N_i = -a_i / b_i``, where its friction across the plane vanishes too).
 
-    Returns ``(ok, rho, y)``.
+    Where ``o`` ties with ``k`` (to :data:`TIE`: an antipodal pair, say), its cone is active
+    too and may carry a multiplier ``lam > 0`` (``phi_k + lam phi_o`` in the Lagrangian);
+    ``lam = 0`` otherwise. Any ``lam`` that certifies will do: the caller tries a few.
+
+    Returns ``(ok, rho, y, tied)``.
     """
     w, g, G = cones.w, cones.g, cones.G
     o = 3 - i - k
@@ -207,6 +233,14 @@ def _apex(i, k, cones, a, b, c, h, rb, ops):
     u = [_div(fk[0], nk, ops), _div(fk[1], nk, ops)]
     grad = [u[0] * G[k][0][m] + u[1] * G[k][1][m] for m in range(3)]
     grad[k] = grad[k] - rho * w[k]
+    gs = u[0] * g[k][0] + u[1] * g[k][1]
+    if lam is not None and not (isinstance(lam, float) and lam == 0.0):
+        # finger o at the same ratio (a tie): its cone's multiplier lam >= 0 joins in
+        v = [_div(fl[0], nl, ops), _div(fl[1], nl, ops)]
+        for m in range(3):
+            grad[m] = grad[m] + lam * ((v[0] * G[o][0][m] + v[1] * G[o][1][m])
+                                       - (rho * w[o] if m == o else 0.0))
+        gs = gs + lam * (v[0] * g[o][0] + v[1] * g[o][1])
     alpha = _div(grad[o] - grad[k], hi_[k] - hi_[o], ops)
     nu = -grad[k] - alpha * hi_[k]
     R = -grad[i] - alpha * hi_[i] - nu
@@ -228,21 +262,27 @@ def _apex(i, k, cones, a, b, c, h, rb, ops):
     beta_out = ops.where(b[i] > 0.0, t1, -t1)
     inner = P2b > TOL * P * P
     beta = ops.where(inner, beta_in, beta_out)
-    sigma = u[0] * g[k][0] + u[1] * g[k][1] + alpha * c[i] + beta * a[i]
+    sigma = gs + alpha * c[i] + beta * a[i]
     z0 = _div(beta * b[i] - R, P, ops)
     big = ops.sqrt(g[k][0] * g[k][0] + g[k][1] * g[k][1]) \
-        + z0 * ops.sqrt(g[i][0] * g[i][0] + g[i][1] * g[i][1])
+        + z0 * ops.sqrt(g[i][0] * g[i][0] + g[i][1] * g[i][1]) \
+        + lam * ops.sqrt(g[o][0] * g[o][0] + g[o][1] * g[o][1])
+    tied = (rl <= rho) & (rl >= rho * (1.0 - TIE)) if ops.batch else (
+        rho * (1.0 - TIE) <= rl <= rho)
+    # (a multiplier for cone o only where it is active: complementary slackness)
+    other = ops.where(lam > 0.0, tied, rl < rho * (1.0 - TOL)) if ops.batch else (
+        tied if lam > 0.0 else rl < rho * (1.0 - TOL))
     if ops.batch:
-        ok = ((yk > TOL) & (yl > TOL) & (rl < rho * (1.0 - TOL)) & (nk > 0.0)
+        ok = ((yk > TOL) & (yl > TOL) & other & (nk > 0.0)
               & (z0 >= 0.0) & (sigma > SHARE * big)
               & ((inner & (R < 0.0) & (disc >= 0.0))
                  | ((P2b < -TOL * P * P) & (a[i] * b[i] < 0.0))))
     else:
-        ok = (yk > TOL and yl > TOL and rl < rho * (1.0 - TOL) and nk > 0.0
+        ok = (yk > TOL and yl > TOL and other and nk > 0.0
               and z0 >= 0.0 and sigma > SHARE * big
               and ((inner and R < 0.0 and disc >= 0.0)
                    or (P2b < -TOL * P * P and a[i] * b[i] < 0.0)))
-    return ok, rho, A
+    return ok, rho, A, tied
 
 
 def _segment(j, h, q, ops):

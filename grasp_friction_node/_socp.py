@@ -48,6 +48,7 @@ for a batch). Stationarity is
 """
 
 import contextlib
+import itertools
 import math
 
 from grasp_friction_node import _batch_sum, _ipm3, _plane, _ratio_newton, _walk
@@ -2207,10 +2208,13 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
     batch = ops.batch
     its = 0 if not batch else np.zeros(np.shape(cones.w[0] + 0.0 * cones.g[0][0]), int)
     if (warm is not None and not batch and warm[0] and warm[0][0] == ZERO
-            and not all(yi <= 0.0 or h == math.inf for yi, h in zip(warm[0][2], cones.hi))):
+            and any(h < math.inf for h in cones.hi)):
         # a token of another problem: at s = 0 a finger with an upper limit has y_i = 0
         # (s lo_i <= y_i <= s hi_i), so a squeeze that moves it is not in this problem's
-        # domain (with every force limited, no squeeze is unbounded at all)
+        # domain (with every force limited, no squeeze is unbounded at all); and where it
+        # has y_i = 0 (the closed form's apex), the iteration started there stayed at s = 0,
+        # NaN forces where the cold solve finds finite ones: the hint is for unlimited
+        # problems only
         warm = None
     if warm is not None and not batch and warm[0] and warm[0][0] == ZERO:
         # the previous load's infimum at an unbounded squeeze: that problem does not
@@ -2267,6 +2271,8 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
         N = start_point(cones, SUM, ops)
         N = [ops.minimum(ops.maximum(v, ops.minimum(1e-3 + zero, hi)), hi)
              for v, hi in zip(N, cones.hi)]
+        if batch:
+            N = _ray_start(cones, N)
         if near is not None:
             # the previous solution, where its worst ratio is better than the cold start's
             Nw = [min(max(v, cones.lo[i]), cones.hi[i]) for i, v in enumerate(near[:3])]
@@ -2409,6 +2415,34 @@ def min_max_ratio(cones, ops, *, warm=None, start=None, ys=False, max_outer=60,
         tot = y[0] + y[1] + y[2]
         hint = (ZERO, None, tuple(v / tot for v in y)) if tot > 0.0 else None
     return (rho, N, finite, hint, its) + (((y, s),) if ys else ())
+
+
+#: Directions of the rays along which a batch's ratio iteration looks for its start.
+RAY_DIRECTIONS = tuple(sorted({tuple(v / max(d) for v in d)
+                               for d in itertools.product((1.0, 2.0, 4.0), repeat=3)}))
+
+
+def _ray_start(cones, N):
+    """
+    Batch: ``N``, or the best point of the rays :data:`RAY_DIRECTIONS` where it is better.
+
+    Along a ray ``N = t d`` the least worst ratio is a closed form (:func:`min_max_ratio_1d`).
+    On 1 919 finite best efforts of the bench batch the start's worst ratio was 2.8 times
+    the least (median; 1.38 after one Dinkelbach step, 1.06 after two); the best of these
+    19 rays is 1.06 times it.
+    """
+    with np.errstate(all='ignore'):
+        best = np.max(ratios(cones, N, BATCH), axis=0)
+        for d in RAY_DIRECTIONS:
+            G = [[[Ga[j] * d[j] for j in range(3)] for Ga in Gi] for Gi in cones.G]
+            rc = Cones(cones.g, G, [cones.w[i] * d[i] for i in range(3)],
+                       [cones.lo[i] / d[i] for i in range(3)],
+                       [cones.hi[i] / d[i] for i in range(3)])
+            r, t = min_max_ratio_1d(rc, BATCH)
+            better = (r < best) & np.isfinite(t) & (t > 0.0)
+            N = [np.where(better, t * d[i], N[i]) for i in range(3)]
+            best = np.where(better, r, best)
+    return N
 
 
 def _unbounded_closed(cones, its, ys):
@@ -2653,7 +2687,7 @@ def _plausible(cones, x, x0):
 
 
 #: At most this many members left in a batched ratio iteration go on one by one.
-SCALAR_TAIL = 32
+SCALAR_TAIL = 16
 
 
 def batch_of_one(cones):

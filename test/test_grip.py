@@ -307,7 +307,8 @@ def test_friction_use_of_a_finger_beside_one_with_huge_mu():
 
 
 # A grasp whose least worst ratio (3.576...) lies at an unbounded squeeze with finger 2
-# near its apex: no certificate settles it, and the ratio iteration creeps (~1e-8 per step).
+# near its apex: the s = 0 certificate does not settle it, and the ratio iteration creeps
+# (~1e-8 per step); since session 14 the apex closed form (_plane) does, exactly.
 CREEP_P = [[-0.014817359110160168, -0.0475093753545048, 0.004827537925829955],
            [0.0038686913389018706, -0.04355626283652555, -0.024246343952023144],
            [-0.0037815148302171725, -0.04958925317255673, -0.005158111609583461]]
@@ -319,10 +320,10 @@ CREEP_LOAD = [-0.557333740297493, -3.418572343174938, 0.6131704400600992,
 
 
 def test_batch_members_at_an_unbounded_squeeze_report_the_infimum():
-    # such members stop once a step gains less than UNBOUNDED_GAIN (1e-7) of their ratio
-    # (since session 11; it had been RATIO_GAIN, 1e-9, and on a large batch a few dozen
-    # went on one by one, 10-45 ms each): what they report is still the infimum, to that
-    # precision, the same as one grasp's, with no finite command
+    # such members stopped once a step gained less than UNBOUNDED_GAIN (1e-7) of their
+    # ratio (since session 11; it had been RATIO_GAIN, 1e-9, and on a large batch a few
+    # dozen went on one by one, 10-45 ms each), batch and one grasp 3e-7 apart; the closed
+    # form now gives both the infimum to rounding, with no finite command
     from grasp_friction_node import _socp
     assert _socp.UNBOUNDED_GAIN == 1e-7
     rng = np.random.default_rng(44)
@@ -335,7 +336,7 @@ def test_batch_members_at_an_unbounded_squeeze_report_the_infimum():
     for b in range(0, B, 8):
         r1 = min_normal_forces(Grasp(CREEP_P, CREEP_N), load[b], 1.2)
         assert r1.status == 'infeasible' and np.isnan(r1.normal_forces).all()
-        np.testing.assert_allclose(r.required_mu[b], r1.required_mu, rtol=3e-7)
+        np.testing.assert_allclose(r.required_mu[b], r1.required_mu, rtol=1e-12)
     # the infimum: no finite squeeze does better (along the least-bad direction, far out)
     y = np.array([0.563, 0.0, 0.437]) + [0.0, 2e-5, 0.0]
     for t in (1e3, 1e5):
@@ -1721,9 +1722,10 @@ def test_unbounded_best_effort_warm_start():
             assert r1.required_mu == pytest.approx(cold.required_mu, rel=1e-10)
             ws = r1.warm_start
             warmed += 1
-    # (13 closed forms, 2 certified directions warmed 5 times each, 3 hints; before the
-    # closed form, 10 certified directions)
-    assert closed >= 10 and warmed >= 10 and fast >= 0.9 * warmed and hints >= 2
+    # (16 closed forms, 2 certified directions warmed 5 times each, no hint left: the
+    # closed form settles the 3 uncertified ones too, at an antipodal tie; before it, 10
+    # certified directions and 3 hints)
+    assert closed >= 15 and warmed >= 10 and fast >= 0.9 * warmed and hints == 0
 
 
 def test_batch_best_efforts_with_limits_and_per_finger_mu_equal_one_grasp():

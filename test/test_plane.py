@@ -176,3 +176,31 @@ def test_one_grasp_and_batch_agree_where_the_closed_form_settles(infeasible):
         assert r1.status == rb.status[m] == 'infeasible' and r1.best_effort
         assert np.isnan(r1.normal_forces).all() and np.isnan(rb.normal_forces[m]).all()
         assert r1.required_mu == pytest.approx(rb.required_mu[m], rel=1e-12)
+
+
+def test_an_antipodal_tie_is_settled_with_both_cones(monkeypatch):
+    # two fingers at the same worst ratio at the apex (an antipodal pair, the third finger
+    # finite): the second cone's multiplier joins the certificate; without it the
+    # iteration crept to 6.5e-8 above the infimum for one grasp, 2e-9 for the batch
+    from test_grip import _batch_cones, _infeasible_batch
+    P, n, L = _infeasible_batch(np.random.default_rng(12), 60)
+    cones = _batch_cones(Grasp(P, n), L, 0.5)
+    settled, rho, y = _plane.unbounded_infimum(cones, _socp.BATCH)
+    with monkeypatch.context() as m:
+        m.setattr(_plane, 'TIE_MULTIPLIERS', ())
+        alone = _plane.unbounded_infimum(cones, _socp.BATCH)[0]
+    assert (alone <= settled).all()
+    tie = np.flatnonzero(settled & ~alone)
+    assert tie.size >= 1
+    rho_it, _, fin_it = _iteration(cones)[:3]
+    for j in tie:
+        cm = _socp.cones_member(cones, j)
+        Y = [v[j] for v in y]
+        q = sorted(_socp.ratios_ys(cm, Y, 0.0, _socp.SCALAR))
+        assert min(Y) == 0.0 and q[0] == 0.0
+        assert q[1] == pytest.approx(rho[j], rel=1e-12)
+        assert q[2] == pytest.approx(rho[j], rel=1e-12)
+        assert not fin_it[j] and rho[j] <= rho_it[j] * (1 + 1e-12)
+        assert rho[j] == pytest.approx(rho_it[j], rel=1e-7)
+        one = _socp.min_max_ratio(cm, _socp.SCALAR)
+        assert not one[2] and one[0] == pytest.approx(rho[j], rel=1e-14)
