@@ -272,16 +272,26 @@ def _apex(i, k, cones, a, b, c, h, rb, ops, lam=0.0):
     # (a multiplier for cone o only where it is active: complementary slackness)
     other = ops.where(lam > 0.0, tied, rl < rho * (1.0 - TOL)) if ops.batch else (
         tied if lam > 0.0 else rl < rho * (1.0 - TOL))
+    # finger i, finite, must get below rho within its limit: the least of
+    # |a_i / N_i + b_i| / w_i over N_i >= lo_i (the bound above ignores lo_i: it holds
+    # with it, but a lower limit can keep finger i from zeroing its friction across the
+    # plane; a review's case had 0.2062 where 0.3847 is the least)
+    lo = cones.lo[i]
+    end = ops.where(lo > 0.0, ops.abs(_div(a[i], lo, ops) + b[i]), math.inf)
     if ops.batch:
-        ok = ((yk > TOL) & (yl > TOL) & other & (nk > 0.0)
+        # (-a_i / b_i >= lo_i: -a_i >= lo_i b_i for b_i > 0, -a_i <= lo_i b_i for b_i < 0)
+        above = np.where(b[i] > 0.0, -a[i] >= lo * b[i], -a[i] <= lo * b[i])
+        root = (a[i] * b[i] < 0.0) & above
+        reach = np.where(root, 0.0, np.minimum(np.abs(b[i]), end)) < rho * w[i] * (1.0 - TOL)
+        ok = ((yk > TOL) & (yl > TOL) & other & (nk > 0.0) & reach
               & (z0 >= 0.0) & (sigma > SHARE * big)
-              & ((inner & (R < 0.0) & (disc >= 0.0))
-                 | ((P2b < -TOL * P * P) & (a[i] * b[i] < 0.0))))
+              & ((inner & (R < 0.0) & (disc >= 0.0)) | (P2b < -TOL * P * P)))
     else:
-        ok = (yk > TOL and yl > TOL and other and nk > 0.0
+        root = a[i] * b[i] < 0.0 and -a[i] / b[i] >= lo
+        reach = (0.0 if root else min(abs(b[i]), end)) < rho * w[i] * (1.0 - TOL)
+        ok = (yk > TOL and yl > TOL and other and nk > 0.0 and reach
               and z0 >= 0.0 and sigma > SHARE * big
-              and ((inner and R < 0.0 and disc >= 0.0)
-                   or (P2b < -TOL * P * P and a[i] * b[i] < 0.0)))
+              and ((inner and R < 0.0 and disc >= 0.0) or P2b < -TOL * P * P))
     return ok, rho, A, tied
 
 
@@ -319,5 +329,9 @@ def _segment(j, h, q, ops):
         seg = (thi - tlo) * dn
         tm = 0.5 * (tlo + thi)
         y = [y0[i] + tm * D[i] for i in range(3)]
-    ok = (det > TOL * hh) & (seg > TOL) if ops.batch else (det > TOL * hh and seg > TOL)
+    # every finger in the squeeze (y_k = 0 would leave one finite, at its lower limit
+    # perhaps: the apex case's, not this one's)
+    ymin = ops.minimum(ops.minimum(y[0], y[1]), y[2])
+    ok = (det > TOL * hh) & (seg > TOL) & (ymin > TOL) if ops.batch else (
+        det > TOL * hh and seg > TOL and ymin > TOL)
     return ok, y

@@ -2440,6 +2440,9 @@ def _ray_start(cones, N):
                        [cones.hi[i] / d[i] for i in range(3)])
             r, t = min_max_ratio_1d(rc, BATCH)
             better = (r < best) & np.isfinite(t) & (t > 0.0)
+            # (a ray may miss the box: its t is then no point of this problem)
+            for i in range(3):
+                better &= (t * d[i] >= cones.lo[i]) & (t * d[i] <= cones.hi[i])
             N = [np.where(better, t * d[i], N[i]) for i in range(3)]
             best = np.where(better, r, best)
     return N

@@ -2337,3 +2337,32 @@ def test_max_token_of_the_closed_form_is_not_an_infeasible_ones():
         np.testing.assert_allclose(r.normal_forces, 10 * (1 + 0.01 * k) / 3 / 0.5,
                                    rtol=1e-12)
         r.required_mu
+
+
+def test_ray_start_stays_in_the_box_and_never_worsens():
+    # the batched ratio iteration starts at the best ray N = t d (a closed form per ray);
+    # a ray that misses the box had given a start beyond max_force, from which the
+    # iteration ended up to 21 % worse than one grasp's best effort (the demo's motion)
+    from grasp_friction_node import _socp
+    P, n, L = _infeasible_batch(np.random.default_rng(21), 40, hi=3.0)
+    cones = _batch_cones(Grasp(P, n), L, 0.5)
+    B = len(L)
+    F0 = np.linalg.norm(Grasp(P, n).friction_affine(L)[0], axis=-1).max(axis=-1)
+    lo = [np.full(B, 1.0) / F0] * 3
+    hi = [np.full(B, 3.0) / F0] * 3
+    c = _socp.Cones(cones.g, cones.G, [np.full(B, 0.5)] * 3, lo, hi)
+    N0 = [np.clip(v, a, b) for v, a, b in zip(_socp.start_point(c, _socp.SUM, _socp.BATCH),
+                                              lo, hi)]
+    N = _socp._ray_start(c, N0)
+    for i in range(3):
+        assert (N[i] >= lo[i]).all() and (N[i] <= hi[i]).all()
+    q0 = np.max(_socp.ratios(c, N0, _socp.BATCH), axis=0)
+    q = np.max(_socp.ratios(c, N, _socp.BATCH), axis=0)
+    assert (q <= q0).all() and (q < q0).any()
+    # some rays do miss the box here
+    misses = 0
+    for d in _socp.RAY_DIRECTIONS:
+        L_ = np.max([lo[i] / d[i] for i in range(3)], axis=0)
+        U_ = np.min([hi[i] / d[i] for i in range(3)], axis=0)
+        misses += int((L_ > U_).sum())
+    assert misses > 0

@@ -204,3 +204,36 @@ def test_an_antipodal_tie_is_settled_with_both_cones(monkeypatch):
         assert rho[j] == pytest.approx(rho_it[j], rel=1e-7)
         one = _socp.min_max_ratio(cm, _socp.SCALAR)
         assert not one[2] and one[0] == pytest.approx(rho[j], rel=1e-14)
+
+
+def test_a_lower_limit_can_keep_the_finite_finger_from_the_apex(infeasible):
+    # the apex value needs finger i at N_i = -a_i / b_i where |b_i| / w_i is above it (its
+    # friction across the plane must vanish); a min_force above that forbids it, and the
+    # least worst ratio is higher (an oracle case: 0.2062 reported, 0.3847 the least)
+    _, _, cones = infeasible
+    settled, rho, y = _plane.unbounded_infimum(cones, _socp.BATCH)
+    a, b, _, _, _ = _plane.split(cones, _socp.BATCH)
+    Y = np.stack(y, -1)
+    found = 0
+    for m in np.flatnonzero(settled):
+        i = np.flatnonzero(Y[m] == 0.0)
+        if not i.size:
+            continue
+        i = int(i[0])
+        ai, bi, w = a[i][m], b[i][m], cones.w[i][m]
+        if not (ai * bi < 0 and abs(bi) / w > rho[m] * 1.01):
+            continue
+        found += 1
+        cm = _socp.cones_member(cones, m)
+        # past N_i = -a_i / b_i the ratio rises towards |b_i| / w_i: a limit where it is
+        # halfway between rho and that
+        q = 0.5 * (1.0 + rho[m] * w / abs(bi))
+        lo = (-ai / bi) / (1.0 - q)
+        limited = _socp.Cones(cm.g, cm.G, cm.w, [lo] * 3, cm.hi)
+        s1, r1, _ = _plane.unbounded_infimum(limited, _socp.SCALAR)
+        assert not s1
+        out = _socp.min_max_ratio(limited, _socp.SCALAR)
+        assert out[0] > rho[m] * (1 + 1e-6)
+        # finger i alone: |a_i / N_i + b_i| / w_i is least at N_i = lo there
+        assert out[0] >= abs(ai / lo + bi) / w * (1 - 1e-12)
+    assert found >= 1
