@@ -139,11 +139,11 @@ def unbounded_infimum(cones, ops):
     if not ops.batch:
         if any(math.isfinite(v) for v in cones.hi) or not par:
             return False, math.nan, [math.nan] * 3
-        j = rb.index(rmax)
-        if a[j] * b[j] > 0.0 and abs(a[j]) > TOL * gscale:
-            ok, y = _segment(j, h, q, ops)
-            if ok:
-                return True, rmax, y
+        for j in range(3):          # (every finger at the largest: ties, as a batch)
+            if rb[j] >= rmax and a[j] * b[j] > 0.0 and abs(a[j]) > TOL * gscale:
+                ok, y = _segment(j, h, q, ops)
+                if ok:
+                    return True, rmax, y
         ties = []
         for i, k in _PAIRS:
             ok, rho, y, tied = _apex(i, k, cones, a, b, c, h, rb, ops)
@@ -278,16 +278,18 @@ def _apex(i, k, cones, a, b, c, h, rb, ops, lam=0.0):
     # plane; a review's case had 0.2062 where 0.3847 is the least)
     lo = cones.lo[i]
     end = ops.where(lo > 0.0, ops.abs(_div(a[i], lo, ops) + b[i]), math.inf)
+    # (a_i above round-off: N_i = -a_i / b_i at ~1e-17 would hang on its sign)
+    gi = ops.abs(g[i][0]) + ops.abs(g[i][1])
     if ops.batch:
         # (-a_i / b_i >= lo_i: -a_i >= lo_i b_i for b_i > 0, -a_i <= lo_i b_i for b_i < 0)
         above = np.where(b[i] > 0.0, -a[i] >= lo * b[i], -a[i] <= lo * b[i])
-        root = (a[i] * b[i] < 0.0) & above
+        root = (a[i] * b[i] < 0.0) & above & (np.abs(a[i]) > TOL * gi)
         reach = np.where(root, 0.0, np.minimum(np.abs(b[i]), end)) < rho * w[i] * (1.0 - TOL)
         ok = ((yk > TOL) & (yl > TOL) & other & (nk > 0.0) & reach
               & (z0 >= 0.0) & (sigma > SHARE * big)
               & ((inner & (R < 0.0) & (disc >= 0.0)) | (P2b < -TOL * P * P)))
     else:
-        root = a[i] * b[i] < 0.0 and -a[i] / b[i] >= lo
+        root = a[i] * b[i] < 0.0 and -a[i] / b[i] >= lo and abs(a[i]) > TOL * gi
         reach = (0.0 if root else min(abs(b[i]), end)) < rho * w[i] * (1.0 - TOL)
         ok = (yk > TOL and yl > TOL and other and nk > 0.0 and reach
               and z0 >= 0.0 and sigma > SHARE * big

@@ -8,7 +8,7 @@ against finite squeezes that come close to it, and between its float and array c
 
 import math
 
-from grasp_friction_node import _plane, _socp, Grasp, min_normal_forces
+from grasp_friction_node import _plane, _socp, Grasp, GraspError, min_normal_forces
 from grasps import random_grasp
 import numpy as np
 import pytest
@@ -31,7 +31,10 @@ def _bench_like(rng, B):
         p = rng.normal(size=(3, 3))
         p = 0.05 * p / np.linalg.norm(p, axis=1, keepdims=True)
         nn = -p / 0.05 + 0.4 * rng.normal(size=(3, 3))
-        g = Grasp(p, nn)
+        try:
+            g = Grasp(p, nn)
+        except GraspError:          # (a singular draw, as the bench's generator skips)
+            continue
         if g.margin > 1e-2:
             P.append(p)
             n.append(nn)
@@ -237,3 +240,27 @@ def test_a_lower_limit_can_keep_the_finite_finger_from_the_apex(infeasible):
         # finger i alone: |a_i / N_i + b_i| / w_i is least at N_i = lo there
         assert out[0] >= abs(ai / lo + bi) / w * (1 - 1e-12)
     assert found >= 1
+
+
+# A review's member (an antipodal pair, equal mu): |b_0| / w_0 == |b_1| / w_1 to the last
+# bit, a_0 b_0 < 0 < a_1 b_1. The batch settled it through finger 1, one grasp tried only
+# the first of the tied fingers and iterated instead, to a ratio 33 % higher.
+TIE_G = [[-52676962.14564142, 34056420.07958945], [24612554.178320725, 26934224.783959106],
+         [24378323.480250746, -14256894.278490843]]
+TIE_GG = [[[6.001032495480652, -4.618489824546766, 3.974550106714027],
+           [-3.7718667490240105, 3.6652201157390603, -3.154191425239454]],
+          [[-3.440174941644119, 2.057632270710233, -2.1549367374029904],
+           [-2.7301128457098742, 2.6234662124249235, -1.7101515383006476]],
+          [[-2.560857553836534, 2.5608575538365344, -1.819613369311037],
+           [1.4440398869388058, -1.4440398869388058, 1.0417539033141368]]]
+
+
+def test_tied_fingers_settle_alike_in_floats_and_arrays():
+    one = _socp.Cones(TIE_G, TIE_GG, [0.2] * 3, [0.0] * 3, [math.inf] * 3)
+    many = _socp.batch_of_one(one)
+    a, b, _, _, _ = _plane.split(one, _socp.SCALAR)
+    assert abs(b[0]) == abs(b[1]) and a[0] * b[0] < 0 < a[1] * b[1]
+    s1, r1, _ = _plane.unbounded_infimum(one, _socp.SCALAR)
+    sb, rb, _ = _plane.unbounded_infimum(many, _socp.BATCH)
+    assert s1 and sb[0] and r1 == rb[0]
+    assert _socp.min_max_ratio(one, _socp.SCALAR)[0] == pytest.approx(r1, rel=1e-15)
