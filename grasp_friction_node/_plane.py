@@ -128,6 +128,8 @@ def unbounded_infimum(cones, ops):
         A direction of the squeeze (the middle of the segment), where settled.
 
     """
+    if not ops.batch and any(math.isfinite(v) for v in cones.hi):
+        return False, math.nan, [math.nan] * 3
     a, b, c, h, par = split(cones, ops)
     w = cones.w
     rb = [ops.abs(b[j]) / w[j] for j in range(3)]
@@ -137,7 +139,7 @@ def unbounded_infimum(cones, ops):
         gscale = ops.maximum(gscale, ops.abs(cones.g[j][0]) + ops.abs(cones.g[j][1]))
     q = [ops.sqrt(ops.maximum(rmax * rmax * w[k] * w[k] - b[k] * b[k], 0.0)) for k in range(3)]
     if not ops.batch:
-        if any(math.isfinite(v) for v in cones.hi) or not par:
+        if not par:
             return False, math.nan, [math.nan] * 3
         for j in range(3):          # (every finger at the largest: ties, as a batch)
             if rb[j] >= rmax and a[j] * b[j] > 0.0 and abs(a[j]) > TOL * gscale:
