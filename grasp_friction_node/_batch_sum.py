@@ -11,7 +11,8 @@ sized):
    :mod:`grasp_friction_node._ipm3` on arrays, without force-limit rows) give a point near
    the optimum and each cone's activity. The likely pattern (the vertex where every cone
    is active, else the edge without the least active one) is tried by Newton from that
-   point, then the other three.
+   point, then the other three. The members still uncertified get a second, longer run
+   of the interior point (:data:`RETRY_IPM_STEPS`) and the same tries.
 3. Every answer passes the certificate of :func:`grasp_friction_node._walk.certify` (KKT
    to ``1e-9`` relative, force limits included). Members that do not are left to the
    caller's general interior point, so this module decides speed only, never an answer.
@@ -41,6 +42,10 @@ CHUNK = 8192
 NEWTON_STEPS = 7
 #: Iterations of the lean interior point before the pattern is guessed.
 IPM_STEPS = 5
+#: Iterations of its second run, on the members the first leaves uncertified (more steps
+#: are not better: near its optimum the uncorrected iteration loses accuracy again, and at
+#: 20 steps it certified 61 of 430 such members, at 10 steps 429).
+RETRY_IPM_STEPS = 10
 #: Relative tolerance of the certificate (as :func:`._walk.certify`).
 TOL = 1e-9
 #: The faces of each pattern index: the vertex, then the edges of :data:`._walk.EDGES`.
@@ -83,35 +88,51 @@ def solve(g, G, k, lo, hi, x0):
             N[:, sl] = np.where(ok, x, np.nan)
             pattern[sl][ok] = 0
         rest = np.flatnonzero(pattern < 0)
-        if not rest.size:
-            return N, pattern, its
-        # 2. the lean interior point on the rest, chunk by chunk: a point and activities
-        X = np.empty((3, rest.size))
-        act = np.empty((3, rest.size))
-        for c in range(0, rest.size, CHUNK):
-            idx = rest[c:c + CHUNK]
-            X[:, c:c + CHUNK], act[:, c:c + CHUNK] = _lean_ipm(g[:, idx], G[:, idx],
-                                                               k[:, idx])
-        its[rest] += IPM_STEPS
-        # 3. the likely pattern first: the vertex where every cone is active, else the
-        # edge without the least active cone (PATTERNS[3 - j] leaves out j); then the others
-        guess = np.where((act > 0.5).all(axis=0), 0, 3 - np.argmin(act, axis=0))
-        done = np.zeros(rest.size, bool)
-        for r in range(4):
-            want = (guess + r) % 4
-            its[rest[~done]] += NEWTON_STEPS
-            for p in range(4):
-                sub = np.flatnonzero(~done & (want == p))
-                if not sub.size:
-                    continue
-                idx = rest[sub]
-                gs, Gs, ks, S = g[:, idx], G[:, idx], k[:, idx], PATTERNS[p]
-                xn = (_vertex(gs, Gs, ks, X[:, sub]) if p == 0
-                      else _edge(gs, Gs, ks, S, X[:, sub]))
-                xn, good = _finish(gs, Gs, ks, lo[:, idx], hi[:, idx], xn, S)
-                N[:, idx[good]] = xn[:, good]
-                pattern[idx[good]] = p
-                done[sub[good]] = True
+        # 2-3. the rest: the interior point's point and pattern guess; the few that its
+        # short run leaves too far for Newton (0.45 % of a random batch, nearly all edges)
+        # get a longer run, which settles ~99 % of them at a tenth of the general
+        # interior point's cost
+        for steps in (IPM_STEPS, RETRY_IPM_STEPS):
+            if not rest.size:
+                break
+            _from_ipm(g, G, k, lo, hi, rest, steps, N, pattern, its)
+            rest = rest[pattern[rest] < 0]
+    return N, pattern, its
+
+
+def _from_ipm(g, G, k, lo, hi, rest, steps, N, pattern, its):
+    """
+    Run steps 2 and 3 of :func:`solve` on members ``rest`` (``N``, ``pattern``, ``its``).
+
+    ``steps`` interior-point iterations, then Newton on the likely pattern, then on the
+    others; the arrays are updated in place.
+    """
+    X = np.empty((3, rest.size))
+    act = np.empty((3, rest.size))
+    for c in range(0, rest.size, CHUNK):
+        idx = rest[c:c + CHUNK]
+        X[:, c:c + CHUNK], act[:, c:c + CHUNK] = _lean_ipm(g[:, idx], G[:, idx], k[:, idx],
+                                                           steps)
+    its[rest] += steps
+    # the likely pattern first: the vertex where every cone is active, else the edge
+    # without the least active cone (PATTERNS[3 - j] leaves out j); then the others
+    guess = np.where((act > 0.5).all(axis=0), 0, 3 - np.argmin(act, axis=0))
+    done = np.zeros(rest.size, bool)
+    for r in range(4):
+        want = (guess + r) % 4
+        its[rest[~done]] += NEWTON_STEPS
+        for p in range(4):
+            sub = np.flatnonzero(~done & (want == p))
+            if not sub.size:
+                continue
+            idx = rest[sub]
+            gs, Gs, ks, S = g[:, idx], G[:, idx], k[:, idx], PATTERNS[p]
+            xn = (_vertex(gs, Gs, ks, X[:, sub]) if p == 0
+                  else _edge(gs, Gs, ks, S, X[:, sub]))
+            xn, good = _finish(gs, Gs, ks, lo[:, idx], hi[:, idx], xn, S)
+            N[:, idx[good]] = xn[:, good]
+            pattern[idx[good]] = p
+            done[sub[good]] = True
     return N, pattern, its
 
 

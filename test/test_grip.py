@@ -403,7 +403,7 @@ def test_batch_best_efforts_stay_within_a_tight_limit(objective):
         np.testing.assert_allclose(rb.friction_use[b].max(), r1.friction_use.max(), rtol=1e-6)
 
 
-def test_batched_walk_is_certified_and_equals_one_grasp():
+def test_batched_walk_is_certified_and_equals_one_grasp(monkeypatch):
     """
     The batch's cold path (``_batch_sum``) decides most members, each one exactly.
 
@@ -412,7 +412,8 @@ def test_batched_walk_is_certified_and_equals_one_grasp():
     (``_walk.certify``, in floats) on the same faces, and its forces equal the one-grasp
     answer to 1e-9 of their scale (the certificate's tolerance: a flat edge pins its lowest
     point less tightly than its total, which agrees to 1e-10: both stop
-    at residuals near 1e-12).
+    at residuals near 1e-12). Some of them (20 here) are settled only by the interior
+    point's second, longer run; without it they are not certified at all.
     """
     from grasp_friction_node import _batch_sum, _socp, _walk
     rng = np.random.default_rng(21)
@@ -433,6 +434,10 @@ def test_batched_walk_is_certified_and_equals_one_grasp():
     feasible = res.status == 'optimal'
     assert ok.sum() >= 0.9 * feasible.sum() and feasible.sum() >= 400
     assert not (ok & ~feasible).any()
+    # the second run repeats the first: what the first leaves, it leaves
+    monkeypatch.setattr(_batch_sum, 'RETRY_IPM_STEPS', _batch_sum.IPM_STEPS)
+    short = _socp._fast_batch(cones)[1]
+    assert not (short & ~ok).any() and (ok & ~short).sum() >= 10
     for b in np.flatnonzero(ok):
         S = _batch_sum.PATTERNS[list(_socp._FAST_CODES).index(codes[b])]
         gf, Gf = gs[b].ravel().tolist(), Gl[b].ravel().tolist()
