@@ -12,7 +12,8 @@ sized):
    the optimum and each cone's activity. The likely pattern (the vertex where every cone
    is active, else the edge without the least active one) is tried by Newton from that
    point, then the other three. The members still uncertified get a second, longer run
-   of the interior point (:data:`RETRY_IPM_STEPS`) and the same tries.
+   of the interior point (:data:`RETRY_IPM_STEPS`) and the same tries, where the
+   first run's point is near feasible.
 3. Every answer passes the certificate of :func:`grasp_friction_node._walk.certify` (KKT
    to ``1e-9`` relative, force limits included). Members that do not are left to the
    caller's general interior point, so this module decides speed only, never an answer.
@@ -46,6 +47,9 @@ IPM_STEPS = 5
 #: are not better: near its optimum the uncorrected iteration loses accuracy again, and at
 #: 20 steps it certified 61 of 430 such members, at 10 steps 429).
 RETRY_IPM_STEPS = 10
+#: ... for the members whose worst friction ratio at the first run's point is at most this
+#: (on the bench's batch: 424 of the 430 feasible members left, 975 of 3 837 infeasible).
+RETRY_RATIO = 2.0
 #: Relative tolerance of the certificate (as :func:`._walk.certify`).
 TOL = 1e-9
 #: The faces of each pattern index: the vertex, then the edges of :data:`._walk.EDGES`.
@@ -88,16 +92,31 @@ def solve(g, G, k, lo, hi, x0):
             N[:, sl] = np.where(ok, x, np.nan)
             pattern[sl][ok] = 0
         rest = np.flatnonzero(pattern < 0)
-        # 2-3. the rest: the interior point's point and pattern guess; the few that its
-        # short run leaves too far for Newton (0.45 % of a random batch, nearly all edges)
-        # get a longer run, which settles ~99 % of them at a tenth of the general
-        # interior point's cost
-        for steps in (IPM_STEPS, RETRY_IPM_STEPS):
-            if not rest.size:
-                break
-            _from_ipm(g, G, k, lo, hi, rest, steps, N, pattern, its)
-            rest = rest[pattern[rest] < 0]
+        if not rest.size:
+            return N, pattern, its
+        # 2-3. the rest: the interior point's point and pattern guess
+        X = _from_ipm(g, G, k, lo, hi, rest, IPM_STEPS, N, pattern, its)
+        # the few feasible members that its short run leaves too far for Newton (0.45 % of
+        # the bench's batch, nearly all edges) get a longer run, which settles ~99 % of
+        # them at a tenth of the general interior point's cost; not the infeasible ones
+        # (the rest there), whose worst friction ratio at that point is mostly far above 1
+        left = pattern[rest] < 0
+        rest, X = rest[left], X[:, left]
+        near = _worst_ratio(g[:, rest], G[:, rest], k[:, rest], X) <= RETRY_RATIO
+        if near.any():
+            _from_ipm(g, G, k, lo, hi, rest[near], RETRY_IPM_STEPS, N, pattern, its)
     return N, pattern, its
+
+
+def _worst_ratio(g, G, k, N):
+    """Return ``max_i |f_i(N)| / (k_i N_i)``, ``inf`` where a force is not positive."""
+    q = np.zeros(N.shape[1])
+    for i in range(3):
+        b = 6 * i
+        f0 = g[2 * i] + G[b] * N[0] + G[b + 1] * N[1] + G[b + 2] * N[2]
+        f1 = g[2 * i + 1] + G[b + 3] * N[0] + G[b + 4] * N[1] + G[b + 5] * N[2]
+        q = _max(q, _where(N[i] > 0.0, _sqrt(f0 * f0 + f1 * f1) / (k[i] * N[i]), np.inf))
+    return q
 
 
 def _from_ipm(g, G, k, lo, hi, rest, steps, N, pattern, its):
@@ -105,7 +124,7 @@ def _from_ipm(g, G, k, lo, hi, rest, steps, N, pattern, its):
     Run steps 2 and 3 of :func:`solve` on members ``rest`` (``N``, ``pattern``, ``its``).
 
     ``steps`` interior-point iterations, then Newton on the likely pattern, then on the
-    others; the arrays are updated in place.
+    others; the arrays are updated in place. Returns the interior point's point ``(3, m)``.
     """
     X = np.empty((3, rest.size))
     act = np.empty((3, rest.size))
@@ -133,6 +152,7 @@ def _from_ipm(g, G, k, lo, hi, rest, steps, N, pattern, its):
             N[:, idx[good]] = xn[:, good]
             pattern[idx[good]] = p
             done[sub[good]] = True
+    return X
     return N, pattern, its
 
 

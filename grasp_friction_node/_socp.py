@@ -3141,7 +3141,7 @@ def _fast_batch(cones):
     return [N[0], N[1], N[2]], ok, codes, its
 
 
-def solve_batch(cones, kind, *, warm=None, start=None, max_iter=40):
+def solve_batch(cones, kind, *, warm=None, start=None, max_iter=40, defer=None):
     """
     Solve a batch: warm Newton where given, else interior point and polish.
 
@@ -3157,6 +3157,9 @@ def solve_batch(cones, kind, *, warm=None, start=None, max_iter=40):
         Starting points of the interior-point method.
     max_iter : int
         Interior-point iteration limit.
+    defer : bool array, optional
+        Members left unsolved where the warm start and the vertex and edge Newton fail:
+        the interior point is not run on them (the caller decides their feasibility first).
 
     Returns
     -------
@@ -3198,7 +3201,7 @@ def solve_batch(cones, kind, *, warm=None, start=None, max_iter=40):
                 x[j][sel] = xf[j][okf]
             solved[sel] = True
             codes[sel] = codef[okf]
-    rest = np.nonzero(~solved)[0]
+    rest = np.nonzero(~solved if defer is None else ~solved & ~defer)[0]
     if rest.size:
         sub = cones_subset(cones, rest)
         prob = grip_problem(sub, kind, np.zeros(rest.size))

@@ -961,12 +961,20 @@ def _all_pinned(cones, w, rho, N):
     return out
 
 
+#: At most this many members of a batch's later stages (the least total of best efforts,
+#: the members deferred and then found feasible) go one by one, as one grasp: a batched
+#: solve costs 0.05-0.1 s even for a few members (its iteration counts are fixed).
+ONE_BY_ONE_TAIL = 16
+
+
 def _least_total_batch(cones, w, rho, N, codes=None):
     """
     :func:`_least_total` for a batch (``N`` an array ``(B, 3)``, ``rho`` ``(B,)``).
 
     ``codes``: the ratio problem's certified active sets (-1 where none); where one makes
     ``N`` a strict minimum, the minimiser is unique and ``N`` the answer, as for one grasp.
+    The others are solved batched, widened by ``BEST_EFFORT_SLACK``; where that fails, or
+    where at most :data:`ONE_BY_ONE_TAIL` are left, one by one by :func:`_least_total`.
     """
     pinned = _all_pinned(cones, w, rho, [N[:, 0], N[:, 1], N[:, 2]])
     its = np.zeros(len(rho), int)
@@ -983,18 +991,21 @@ def _least_total_batch(cones, w, rho, N, codes=None):
     idx = np.flatnonzero(~pinned)
     if not idx.size:
         return out, its
-    sub = _socp.cones_subset(cones, idx)
-    r = rho[idx] * (1.0 + BEST_EFFORT_SLACK)
-    c2 = _socp.Cones(sub.g, sub.G, [r * v for v in _socp._take(list(w), idx)], sub.lo, sub.hi)
-    x, solved, codes2, it = _socp.solve_batch(c2, _socp.SUM)
-    x = np.stack(x[:3], axis=-1)
-    # a certified active set, and no more than N's total (N itself is least-bad): the
-    # batched interior point had stopped on this thin set at points up to 36 % above the
-    # least total, its cones holding (a review); the others go one by one
-    good = (solved & (codes2 >= 0) & _cones_hold_batch(c2, [x[:, 0], x[:, 1], x[:, 2]])
-            & (x.sum(axis=1) <= N[idx].sum(axis=1) * (1.0 + 1e-12)))
-    out[idx[good]] = x[good]
-    its[idx] = it
+    good = np.zeros(idx.size, bool)
+    if idx.size > ONE_BY_ONE_TAIL:
+        sub = _socp.cones_subset(cones, idx)
+        r = rho[idx] * (1.0 + BEST_EFFORT_SLACK)
+        c2 = _socp.Cones(sub.g, sub.G, [r * v for v in _socp._take(list(w), idx)], sub.lo,
+                         sub.hi)
+        x, solved, codes2, it = _socp.solve_batch(c2, _socp.SUM)
+        x = np.stack(x[:3], axis=-1)
+        # a certified active set, and no more than N's total (N itself is least-bad): the
+        # batched interior point had stopped on this thin set at points up to 36 % above
+        # the least total, its cones holding (a review); the others go one by one
+        good = (solved & (codes2 >= 0) & _cones_hold_batch(c2, [x[:, 0], x[:, 1], x[:, 2]])
+                & (x.sum(axis=1) <= N[idx].sum(axis=1) * (1.0 + 1e-12)))
+        out[idx[good]] = x[good]
+        its[idx] = it
     # where the widened problem fails too (its set can be thin: one finger at the worst
     # ratio), one by one as one grasp, whose walk finds the least total exactly; it had
     # kept the ratio iteration's point, up to 9 % above the least total
@@ -1541,6 +1552,7 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
         cones = comps(gs, Gw, k, los, his)
         Nw = np.full((work.size, 3), np.nan)
         solved = np.zeros(work.size, bool)
+        defer = None
         with np.errstate(all='ignore'):
             if objective == 'equal':
                 t, feas = _socp.equal_forces(cones, _socp.BATCH)
@@ -1552,7 +1564,14 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                     wc, wx = warm.main
                     wx = wx[work] * np.where(np.arange(wx.shape[1]) < 4, 1.0, 1.0)
                     wm = (wc[work], [wx[:, j] * sc for j in range(wx.shape[1])])
-                x, solved, cw, it, loose = _batch_main(cones, objective, wm)
+                # without force limits a member that the vertex and edge Newton leave is
+                # nearly always infeasible (3 837 of 3 838 in the bench's batch; every
+                # feasible one of 600 test grasps is certified there): its general
+                # interior point, 40 iterations that cannot converge, waits until the
+                # ratio problem has found it feasible (below)
+                if objective == 'sum' and settle:
+                    defer = ((los == 0.0) & np.isinf(his)).all(axis=1)
+                x, solved, cw, it, loose = _batch_main(cones, objective, wm, defer=defer)
                 one_by_one[work[loose]] = True
                 if objective == 'sum':
                     # solved without a certified active set (the cones hold at the interior
@@ -1574,6 +1593,34 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                 rho, Nr, fin, it, rcodes = _batch_ratio(sub, [v[rest] for v in cones.w],
                                                         objective)
                 its[work[rest]] += it
+                if defer is not None:
+                    # deferred members feasible by the ratio (or within its tolerance of
+                    # one): the general interior point, as without the deferral
+                    back = np.nonzero(defer[rest] & (rho <= 1.0 + FEASIBILITY_TOLERANCE))[0]
+                    settled = back
+                    if back.size <= ONE_BY_ONE_TAIL:
+                        # a few (~6 in 100 000): one by one below, as one grasp (a batched
+                        # interior point takes ~30 ms even for one member)
+                        one_by_one[work[rest[back]]] = True
+                        st[rest[back]] = OPTIMAL
+                    else:
+                        idx = rest[back]
+                        x2, s2, c2, it, _ = _batch_main(_socp.cones_subset(cones, idx),
+                                                        objective, None)
+                        its[work[idx]] += it
+                        one_by_one[work[idx[s2 & (c2 < 0)]]] = True
+                        got = idx[s2]
+                        Nw[got] = np.stack(x2[:3], axis=-1)[s2]
+                        codes[work[got]] = c2[s2]
+                        xwarm[work[got], :3] = Nw[got] * F0w[got, None]
+                        st[got] = OPTIMAL
+                        settled = back[s2]
+                    if settled.size:
+                        keep = np.ones(rest.size, bool)
+                        keep[settled] = False
+                        rest, rho, Nr, fin, rcodes = (rest[keep], rho[keep], Nr[keep],
+                                                      fin[keep], rcodes[keep])
+                        sub = _socp.cones_subset(cones, rest)
                 feas = (rho <= 1.0 + FEASIBILITY_TOLERANCE) & fin
                 if objective != 'equal':
                     # uncertified just above one: one grasp's phase one decides (_single)
@@ -1690,18 +1737,20 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                       objective=objective, warm_start=warm_out, _required=required_out)
 
 
-def _batch_main(cones, objective, warm, start=None):
+def _batch_main(cones, objective, warm, start=None, defer=None):
     """
     Batch ``sum`` or lexicographic ``(max, sum)``: (x list, solved, codes, its, loose).
 
     ``loose``: solved members of ``max`` whose second stage (least total among the least
     largest) the batch did not settle; the caller solves them one by one, as one grasp
     (which has more ways to settle it: ``least_largest_edge``, a ladder of relaxations).
+    ``defer`` (``sum`` only): members left unsolved where the fast paths fail (see
+    :func:`._socp.solve_batch`).
     """
     mi = 40 if start is None else 80
     if objective == 'sum':
         x, solved, codes, its = _socp.solve_batch(cones, _socp.SUM, warm=warm, start=start,
-                                                  max_iter=mi)
+                                                  max_iter=mi, defer=defer)
         solved &= _cones_hold_batch(cones, x) | (codes >= 0)
         return x, solved, codes, its, np.zeros(solved.shape, bool)
     if warm is not None:

@@ -1377,6 +1377,89 @@ def test_batched_ratio_tail_one_by_one(monkeypatch):
     np.testing.assert_allclose(q1, q0, rtol=1e-8)
 
 
+def _no_fast_path(cones):
+    """Stand-in for ``_socp._fast_batch`` that certifies nothing (every member deferred)."""
+    B = np.shape(cones.w[0] + 0.0 * cones.g[0][0])[0]
+    nan = np.full(B, np.nan)
+    return [nan, nan, nan], np.zeros(B, bool), np.full(B, -1), np.zeros(B, int)
+
+
+@pytest.mark.parametrize('tail', [0, 100])
+def test_deferred_members_equal_the_batch_without_deferral(tail, monkeypatch):
+    """
+    Members that the fast path leaves are solved after the ratio problem, with one answer.
+
+    Without force limits such a member skips the general interior point until the ratio
+    problem has found it feasible; then the interior point (batched: ``tail`` 0) or one
+    grasp's path (one by one: ``tail`` 100) solves it. With the fast path certifying
+    nothing, every member takes that way: the statuses are the same as the batch's own,
+    the least forces equal to 1e-9 of their scale, the best efforts as bad.
+    """
+    from grasp_friction_node import _socp, grip
+    rng = np.random.default_rng(31)
+    cases = [random_case(rng, kind) for kind in ('generic', 'parallel', 'infinity') * 10]
+    P = np.stack([c[0] for c in cases])
+    n = np.stack([c[1] for c in cases])
+    load = np.stack([c[2] for c in cases]) * rng.uniform(0.5, 3.0, size=(len(cases), 1))
+    mu = rng.uniform(0.2, 1.0, size=(len(cases), 1))
+    r0 = min_normal_forces(Grasp(P, n), load, mu)
+    feasible = r0.status == 'optimal'
+    assert 10 <= feasible.sum() <= len(cases) - 5
+    calls = {'one': 0, 'main': 0}
+    real_one, real_main = grip._one, grip._batch_main
+
+    def one(*args):
+        calls['one'] += 1
+        return real_one(*args)
+
+    def main(*args, **kwargs):
+        calls['main'] += kwargs.get('defer') is None
+        return real_main(*args, **kwargs)
+    monkeypatch.setattr(_socp, '_fast_batch', _no_fast_path)
+    monkeypatch.setattr(grip, 'ONE_BY_ONE_TAIL', tail)
+    monkeypatch.setattr(grip, '_one', one)
+    monkeypatch.setattr(grip, '_batch_main', main)
+    r1 = min_normal_forces(Grasp(P, n), load, mu)
+    # the deferred feasible members went the way that ``tail`` sets
+    assert (calls['one'] >= feasible.sum()) if tail else (calls['main'] >= 1)
+    assert (r1.status == r0.status).all()
+    scale = np.abs(r0.normal_forces[feasible]).max(axis=-1, keepdims=True)
+    diff = np.abs(r1.normal_forces[feasible] - r0.normal_forces[feasible])
+    assert (diff <= 1e-9 * scale).all(), diff.max(axis=-1) / scale[:, 0]
+    np.testing.assert_allclose(r1.normal_forces.sum(axis=-1)[feasible],
+                               r0.normal_forces.sum(axis=-1)[feasible], rtol=1e-10)
+    np.testing.assert_allclose(r1.friction_use.max(axis=-1)[~feasible],
+                               r0.friction_use.max(axis=-1)[~feasible], rtol=1e-8)
+
+
+@pytest.mark.parametrize('tail', [0, 100])
+def test_batch_least_total_one_by_one_or_batched(tail, monkeypatch):
+    """
+    A batch's least-total stage of best efforts, one by one or batched, equals one grasp's.
+
+    Below ``ONE_BY_ONE_TAIL`` members it goes one by one (``tail`` 100 here); above, by a
+    batched solve on cones widened by ``BEST_EFFORT_SLACK`` (``tail`` 0): the forces are
+    within the slack's square root of one grasp's, and no worse than its worst ratio.
+    """
+    from grasp_friction_node import grip
+    from grasp_friction_node.grip import BEST_EFFORT_SLACK
+    cases = infeasible_cases(np.random.default_rng(17), 12)
+    P = np.stack([c[0].points for c in cases])
+    n = np.stack([c[0].normals for c in cases])
+    load = np.stack([c[1] for c in cases])
+    hi = np.stack([[c[3]] * 3 for c in cases])
+    mu = np.stack([np.broadcast_to(c[2], 3) for c in cases])
+    monkeypatch.setattr(grip, 'ONE_BY_ONE_TAIL', tail)
+    rb = min_normal_forces(Grasp(P, n), load, mu, max_force=hi)
+    assert rb.best_effort.all()
+    for b, (g, ld, m, h) in enumerate(cases):
+        r1 = min_normal_forces(g, ld, m, max_force=h)
+        scale = np.abs(r1.normal_forces).max()
+        np.testing.assert_allclose(rb.normal_forces[b], r1.normal_forces,
+                                   atol=30 * math.sqrt(BEST_EFFORT_SLACK) * scale)
+        assert rb.friction_use[b].max() <= r1.friction_use.max() * (1 + 1e-8)
+
+
 def _ratio_cones(hi, rng=None):
     """Cones of the min-max ratio problem (scaled units) with the upper limits ``hi``."""
     from grasp_friction_node import _socp
