@@ -1573,6 +1573,14 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                     defer = ((los == 0.0) & np.isinf(his)).all(axis=1)
                 x, solved, cw, it, loose = _batch_main(cones, objective, wm, defer=defer)
                 one_by_one[work[loose]] = True
+                if defer is not None:
+                    few = np.flatnonzero(defer & ~solved)
+                    if few.size <= ONE_BY_ONE_TAIL:
+                        # a few: one by one below, as one grasp (~2 ms each, where the
+                        # batched ratio problem and interior point cost ~0.1 s for a few)
+                        one_by_one[work[few]] = True
+                        solved[few] = True
+                        defer = None
                 if objective == 'sum':
                     # solved without a certified active set (the cones hold at the interior
                     # point's answer, a finger near its apex): 3.5e-8 off where one grasp's

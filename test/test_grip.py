@@ -1384,16 +1384,18 @@ def _no_fast_path(cones):
     return [nan, nan, nan], np.zeros(B, bool), np.full(B, -1), np.zeros(B, int)
 
 
-@pytest.mark.parametrize('tail', [0, 100])
+@pytest.mark.parametrize('tail', [0, 20, 100])
 def test_deferred_members_equal_the_batch_without_deferral(tail, monkeypatch):
     """
     Members that the fast path leaves are solved after the ratio problem, with one answer.
 
     Without force limits such a member skips the general interior point until the ratio
     problem has found it feasible; then the interior point (batched: ``tail`` 0) or one
-    grasp's path (one by one: ``tail`` 100) solves it. With the fast path certifying
-    nothing, every member takes that way: the statuses are the same as the batch's own,
-    the least forces equal to 1e-9 of their scale, the best efforts as bad.
+    grasp's path (one by one: ``tail`` 20, more than the feasible members, fewer than all)
+    solves it; where no more than ``tail`` members are left at all (100), they go one by
+    one at once. With the fast path certifying nothing, every member takes one of those
+    ways: the statuses are the same as the batch's own, the least forces equal to 1e-9 of
+    their scale, the best efforts as bad.
     """
     from grasp_friction_node import _socp, grip
     rng = np.random.default_rng(31)
@@ -1404,7 +1406,7 @@ def test_deferred_members_equal_the_batch_without_deferral(tail, monkeypatch):
     mu = rng.uniform(0.2, 1.0, size=(len(cases), 1))
     r0 = min_normal_forces(Grasp(P, n), load, mu)
     feasible = r0.status == 'optimal'
-    assert 10 <= feasible.sum() <= len(cases) - 5
+    assert 10 <= feasible.sum() <= 20 < len(cases)
     calls = {'one': 0, 'main': 0}
     real_one, real_main = grip._one, grip._batch_main
 
@@ -1421,7 +1423,8 @@ def test_deferred_members_equal_the_batch_without_deferral(tail, monkeypatch):
     monkeypatch.setattr(grip, '_batch_main', main)
     r1 = min_normal_forces(Grasp(P, n), load, mu)
     # the deferred feasible members went the way that ``tail`` sets
-    assert (calls['one'] >= feasible.sum()) if tail else (calls['main'] >= 1)
+    assert calls['one'] >= {0: 0, 20: feasible.sum(), 100: len(cases)}[tail]
+    assert calls['main'] >= (tail == 0)
     assert (r1.status == r0.status).all()
     scale = np.abs(r0.normal_forces[feasible]).max(axis=-1, keepdims=True)
     diff = np.abs(r1.normal_forces[feasible] - r0.normal_forces[feasible])
