@@ -1492,6 +1492,11 @@ def _use(fnorm, cap, N):
 # ------------------------------------------------------------------------------------
 #: Status of the members :func:`optimal_batch` leaves alone.
 UNSOLVED = 'unsolved'
+#: A batch's statuses as codes into this array (object arrays of strings cost ~10 ms per
+#: 100 000 members and step).
+_STATUS = np.array([INVALID, OPTIMAL, INFEASIBLE, UNSOLVED])
+_CODE = {v: i for i, v in enumerate(_STATUS.tolist())}
+_OPT, _INF, _UNS = _CODE[OPTIMAL], _CODE[INFEASIBLE], _CODE[UNSOLVED]
 
 
 def _within(N, hi):
@@ -1512,17 +1517,17 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
     ok = (np.asarray(grasp.status).reshape(B) == 0) & np.isfinite(g).all(axis=(1, 2)) \
         & np.isfinite(G).all(axis=(1, 2, 3))
     N = np.full((B, 3), np.nan)
-    status = np.full(B, INVALID, dtype=object)
+    status = np.zeros(B, np.int8)     # codes into _STATUS: 0 invalid
     best = np.zeros(B, bool)
     required = np.full(B, np.nan)
     its = np.zeros(B, int)
     codes = np.full(B, -1, np.int64)
     xwarm = np.full((B, 4), np.nan)
-    gn = np.linalg.norm(g, axis=-1)
+    gn = np.sqrt(g[..., 0] * g[..., 0] + g[..., 1] * g[..., 1])     # (as one grasp)
     F0 = np.maximum(gn.max(axis=-1), lo.max(axis=-1))
     idle = ok & (F0 == 0)
     N[idle] = 0.0
-    status[idle] = OPTIMAL
+    status[idle] = _OPT
     required[idle] = 0.0
     work = np.nonzero(ok & (F0 > 0))[0]
     one_by_one = np.zeros(B, bool)      # members the batch could not settle exactly
@@ -1590,11 +1595,11 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                 Nw = np.stack(x[:3], axis=-1)
                 codes[work] = cw
                 xwarm[work, :len(x)] = np.stack(x, axis=-1) * F0w[:, None]
-            st = np.where(solved, OPTIMAL, INFEASIBLE).astype(object)
+            st = np.where(solved, _OPT, _INF).astype(np.int8)
             bw = np.zeros(work.size, bool)
             rest = np.nonzero(~solved)[0]
             if not settle:
-                st[rest] = UNSOLVED
+                st[rest] = _UNS
                 Nw[rest] = np.nan
             elif rest.size:
                 sub = _socp.cones_subset(cones, rest)
@@ -1610,7 +1615,7 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                         # a few (~6 in 100 000): one by one below, as one grasp (a batched
                         # interior point takes ~30 ms even for one member)
                         one_by_one[work[rest[back]]] = True
-                        st[rest[back]] = OPTIMAL
+                        st[rest[back]] = _OPT
                     else:
                         idx = rest[back]
                         x2, s2, c2, it, _ = _batch_main(_socp.cones_subset(cones, idx),
@@ -1621,7 +1626,7 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                         Nw[got] = np.stack(x2[:3], axis=-1)[s2]
                         codes[work[got]] = c2[s2]
                         xwarm[work[got], :3] = Nw[got] * F0w[got, None]
-                        st[got] = OPTIMAL
+                        st[got] = _OPT
                         settled = back[s2]
                     if settled.size:
                         keep = np.ones(rest.size, bool)
@@ -1635,7 +1640,7 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                     one_by_one[work[rest[~feas & fin & (rcodes < 0)
                                          & (rho < 1.0 + NEAR_ONE)]]] = True
                 Nw[rest[feas]] = Nr[feas]
-                st[rest[feas]] = OPTIMAL
+                st[rest[feas]] = _OPT
                 # feasible after all: solve again from the feasible point (on the boundary
                 # that point is the answer itself)
                 again = np.nonzero(feas & (rho < 1.0 - FEASIBILITY_TOLERANCE))[0]
@@ -1695,7 +1700,7 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
         # a 'max' member whose second stage the batch did not settle had kept its first
         # stage's point as 'optimal', 4.6 % above the least total (the replay then
         # differed from the node)
-        status[one_by_one] = UNSOLVED
+        status[one_by_one] = _UNS
         N[one_by_one] = np.nan
     elif work.size:
         for j in np.nonzero(one_by_one)[0].tolist():
@@ -1704,7 +1709,7 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
             ld = np.broadcast_to(load, shape + (6,)).reshape(B, 6)[j]
             r = _one(member, ld.tolist(), mu[j].tolist(), s, lo[j].tolist(), hi[j].tolist(),
                      objective, None)
-            N[j], status[j], best[j] = r.normal_forces, r.status, r.best_effort
+            N[j], status[j], best[j] = r.normal_forces, _CODE[str(r.status)], r.best_effort
             its[j] += r.iterations
             redo[j] = r
     if work.size:
@@ -1729,8 +1734,8 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
         f = g + np.einsum('biaj,bj->bia', G, N)
         force = np.einsum('bia,biad->bid', f, Tf)
         W = np.concatenate([force, np.cross(P, force)], axis=-1)
-        use = _use(np.linalg.norm(f, axis=-1), mu * N, N)
-    bad = status == INVALID
+        use = _use(np.sqrt(f[..., 0] * f[..., 0] + f[..., 1] * f[..., 1]), mu * N, N)
+    bad = status == 0
     W[bad] = np.nan
     use[bad] = np.nan
     # no finite command (a best effort at an unbounded squeeze): no margins either
@@ -1738,7 +1743,7 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
     warm_out = _Warm(shape, objective, (codes, xwarm), None)
     return GripResult(normal_forces=N.reshape(shape + (3,)),
                       friction_wrenches=W.reshape(shape + (3, 6)),
-                      status=status.astype(str).reshape(shape),
+                      status=_STATUS[status].reshape(shape),
                       slip_margin=(1.0 - use).reshape(shape + (3,)),
                       friction_use=use.reshape(shape + (3,)),
                       best_effort=best.reshape(shape), iterations=its.reshape(shape),
@@ -1759,7 +1764,10 @@ def _batch_main(cones, objective, warm, start=None, defer=None):
     if objective == 'sum':
         x, solved, codes, its = _socp.solve_batch(cones, _socp.SUM, warm=warm, start=start,
                                                   max_iter=mi, defer=defer)
-        solved &= _cones_hold_batch(cones, x) | (codes >= 0)
+        # (a certified member holds; the check only where none is)
+        idx = np.flatnonzero(solved & (codes < 0))
+        if idx.size:
+            solved[idx] = _cones_hold_batch(_socp.cones_subset(cones, idx), [v[idx] for v in x])
         return x, solved, codes, its, np.zeros(solved.shape, bool)
     if warm is not None:
         wc, wx = warm
