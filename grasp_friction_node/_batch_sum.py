@@ -37,8 +37,9 @@ import numpy as np
 # the walk's step cap (relative to max(1, |N|)) and its test for dependent rows
 from ._walk import SINGULAR, STEP_CAP
 
-#: Members per chunk: the temporaries of one chunk stay in cache.
-CHUNK = 8192
+#: Members per chunk: the temporaries of one chunk stay in cache (the bench's feasible
+#: members, 2 MiB of L2 cache: 0.375 s at 4096, 0.40-0.42 s at 8192, 0.44 s at 2048).
+CHUNK = 4096
 #: Newton steps per vertex or edge attempt.
 NEWTON_STEPS = 7
 #: Iterations of the lean interior point before the pattern is guessed.
