@@ -175,6 +175,10 @@ def _finish(g, G, k, lo, hi, x, S):
     keep = certify(gs, Gs, ks, lo[:, idx], hi[:, idx], x1, S)
     x = x.copy()
     x[:, idx[keep]] = x1[:, keep]
+    # and every cone to TOL of its own squeeze: the certificate's residuals are relative to
+    # max(1, |N|), which near the feasibility boundary, at forces far below the load's
+    # friction (N ~ 1e-3 scaled), let a vertex pass 2e-6 outside its cones (a review)
+    ok[idx] &= _worst_ratio(gs, Gs, ks, x[:, idx]) <= 1.0 + TOL
     return x, ok
 
 

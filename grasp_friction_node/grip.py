@@ -1627,7 +1627,10 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                         codes[work[got]] = c2[s2]
                         xwarm[work[got], :3] = Nw[got] * F0w[got, None]
                         st[got] = _OPT
-                        settled = back[s2]
+                        # where it fails (near the boundary it can, on a batch of other
+                        # members than before: the ratio's point had been kept, its total
+                        # 5.9e-5 above one grasp's, a review), one by one as one grasp
+                        one_by_one[work[idx[~s2]]] = True
                     if settled.size:
                         keep = np.ones(rest.size, bool)
                         keep[settled] = False

@@ -1377,6 +1377,62 @@ def test_batched_ratio_tail_one_by_one(monkeypatch):
     np.testing.assert_allclose(q1, q0, rtol=1e-8)
 
 
+#: A grasp whose friction coefficient is 2e-7 below its ``required_mu`` (a review's case): the
+#: batch's second interior-point run had certified a vertex 4.6e-7 outside a cone there.
+_NEAR_BOUNDARY = {
+    'P': [[-0.2595228327209974, -0.1491436348643283, 0.07297586729824466],
+          [-0.04465694063385672, 0.16693483374945656, 0.04776837423544533],
+          [-0.2064421735610604, -0.08493482405775422, -0.32942984741681874]],
+    'n': [[0.37460995639621814, -0.8943119074497147, -0.244690810539498],
+          [-0.8879424040601651, 0.42286716908897726, 0.18094652353258697],
+          [0.3730239488408411, 0.910231991258392, 0.17980782986557706]],
+    'load': [0.19665833207599842, -0.5419074326749904, 0.013758520797408635,
+             -0.474107596914242, 0.18617400643015888, -0.32521541914668634],
+    'mu': 0.057509747204540024}
+
+
+def test_batch_near_the_boundary_holds_every_cone():
+    """
+    Near ``mu = required_mu`` a batch's optimal forces hold every cone to 1e-9 of the squeeze.
+
+    The fast path's certificate has residuals relative to ``max(1, |N|)``; near the
+    feasibility boundary the scaled forces are far below one, so it also asks each cone to
+    hold to 1e-9 of its own ``mu_i N_i``. The review's member, batched, is as infeasible as
+    for one grasp. On 90 members with ``mu`` near their ``required_mu``: those more than
+    ``FEASIBILITY_TOLERANCE`` below it are infeasible; the optimal ones use at most
+    ``1 + FEASIBILITY_TOLERANCE`` of their friction (on the boundary the least-bad point is
+    the answer), at most ``1 + 1e-9`` where ``mu`` is above ``required_mu``, and their
+    forces are one grasp's where ``mu`` is 1e-6 above it (nearer, batch and one grasp can
+    fall on either side of the tolerance and keep the least-bad point or the least total).
+    """
+    from grasp_friction_node.grip import FEASIBILITY_TOLERANCE
+    c = _NEAR_BOUNDARY
+    P, n, load = np.array(c['P']), np.array(c['n']), np.array(c['load'])
+    r1 = min_normal_forces(Grasp(P, n), load, c['mu'])
+    rb = min_normal_forces(Grasp(P[None], n[None]), load[None], c['mu'])
+    assert r1.status == rb.status[0] == 'infeasible'
+    rng = np.random.default_rng(41)
+    cases = [random_case(rng, kind) for kind in ('generic', 'parallel', 'infinity') * 30]
+    P = np.stack([c[0] for c in cases])
+    n = np.stack([c[1] for c in cases])
+    load = np.stack([c[2] for c in cases])
+    req = np.asarray(min_normal_forces(Grasp(P, n), load, 1.0).required_mu)
+    eps = rng.choice([-1e-6, -3e-7, -1e-8, 1e-9, 1e-8, 1e-7, 1e-6], size=len(cases))
+    mu = req * (1.0 + eps)
+    rb = min_normal_forces(Grasp(P, n), load, mu[:, None])
+    opt = rb.status == 'optimal'
+    assert opt.sum() >= 30 and not opt[eps < -2 * FEASIBILITY_TOLERANCE].any()
+    use = rb.friction_use.max(axis=-1)
+    assert (use[opt] <= 1.0 + FEASIBILITY_TOLERANCE).all(), use[opt].max()
+    assert (use[opt & (eps > 0)] <= 1.0 + 1e-9).all(), use[opt & (eps > 0)].max()
+    inside = np.flatnonzero(opt & (eps >= 1e-6))
+    assert inside.size >= 5
+    for b in inside:
+        r1 = min_normal_forces(Grasp(P[b], n[b]), load[b], mu[b])
+        assert r1.status == 'optimal'
+        np.testing.assert_allclose(rb.normal_forces[b], r1.normal_forces, rtol=1e-6)
+
+
 def _no_fast_path(cones):
     """Stand-in for ``_socp._fast_batch`` that certifies nothing (every member deferred)."""
     B = np.shape(cones.w[0] + 0.0 * cones.g[0][0])[0]
