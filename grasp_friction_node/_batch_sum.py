@@ -154,7 +154,6 @@ def _from_ipm(g, G, k, lo, hi, rest, steps, N, pattern, its):
             pattern[idx[good]] = p
             done[sub[good]] = True
     return X
-    return N, pattern, its
 
 
 def _finish(g, G, k, lo, hi, x, S):
