@@ -1610,12 +1610,10 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                     # deferred members feasible by the ratio (or within its tolerance of
                     # one): the general interior point, as without the deferral
                     back = np.nonzero(defer[rest] & (rho <= 1.0 + FEASIBILITY_TOLERANCE))[0]
-                    settled = back
                     if back.size <= ONE_BY_ONE_TAIL:
                         # a few (~6 in 100 000): one by one below, as one grasp (a batched
                         # interior point takes ~30 ms even for one member)
                         one_by_one[work[rest[back]]] = True
-                        st[rest[back]] = _OPT
                     else:
                         idx = rest[back]
                         x2, s2, c2, it, _ = _batch_main(_socp.cones_subset(cones, idx),
@@ -1631,9 +1629,10 @@ def _batch(grasp, load, mu, s, lo, hi, objective, warm, settle=True):
                         # members than before: the ratio's point had been kept, its total
                         # 5.9e-5 above one grasp's, a review), one by one as one grasp
                         one_by_one[work[idx[~s2]]] = True
-                    if settled.size:
+                    if back.size:
+                        # (all of them settled: solved here or one by one below)
                         keep = np.ones(rest.size, bool)
-                        keep[settled] = False
+                        keep[back] = False
                         rest, rho, Nr, fin, rcodes = (rest[keep], rho[keep], Nr[keep],
                                                       fin[keep], rcodes[keep])
                         sub = _socp.cones_subset(cones, rest)
