@@ -15,7 +15,8 @@ is straight-line arithmetic on components; the few branches go through :class:`_
 1. :func:`ipm`: a primal-dual interior-point method for any SOCP with ``n <= 4``
    variables, three 3-D second-order cones and a few linear rows (Nesterov-Todd scaling,
    Mehrotra predictor-corrector, infeasible start). Robust, ~10 iterations; the cold
-   solver.
+   solver. (A batch runs it on stacked arrays, :mod:`._ipm_batch`: each component a
+   numpy call cost ~1 500 calls per iteration.)
 2. :func:`newton`: Newton's method on the KKT system of a guessed *active set*
    (:data:`pattern`), with :func:`certify` checking the KKT conditions afterwards.
    Quadratically convergent; the warm start (the previous solution's active set and
@@ -51,7 +52,7 @@ import contextlib
 import itertools
 import math
 
-from grasp_friction_node import _batch_sum, _ipm3, _plane, _ratio_newton, _walk
+from grasp_friction_node import _batch_sum, _ipm3, _ipm_batch, _plane, _ratio_newton, _walk
 import numpy as np
 
 #: Element kinds of an active-set pattern (see the module docstring).
@@ -209,10 +210,8 @@ def _chol_solve(L, b, n):
     return y
 
 
-#: The interior point stops a member whose error has not improved for this many
-#: iterations once it is below ``STALL_ERR``: rounding has taken over. (One grasp then
-#: returns its best iterate; for what a batch member returns see the end of :func:`ipm`.)
-STALL, STALL_ERR = 3, 1e-9
+# (the interior point's stall rule, shared with the batch's)
+STALL, STALL_ERR = _ipm_batch.STALL, _ipm_batch.STALL_ERR
 
 
 def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
@@ -250,9 +249,13 @@ def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
     reduced to the ``n x n`` normal equations ``M^T W^-2 M dx = ...`` and refined once.
     For a cone ``s = (a.x + al, B x + be)`` the block of ``M^T W^-2 M`` is
     ``(2 v v^T - C) / eta^2`` with ``v = M^T J w`` and the fixed ``C = a a^T - B^T B``.
-    Members that converge (or break down) are frozen while the rest iterate.
+    A batch runs the same method on stacked arrays (:func:`._ipm_batch.ipm`), freezing
+    the members that converge (or break down) while the rest iterate.
 
     """
+    if ops.batch:
+        # the same method on stacked arrays: a cone per call, not a component per call
+        return _ipm_batch.ipm(prob, x0, tol, max_iter)
     n = prob.n
     A, Bm, Dm = prob.a, prob.B, prob.D
     L = len(Dm)
@@ -280,59 +283,6 @@ def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
     Zl = [one for _ in range(L)]
     state = (x, S, Z, Sl, Zl)
     with ops.quiet():
-        if ops.batch:
-            B = np.shape(zero)[0]
-            full = state
-            iters = np.zeros(B, int)
-            idx = np.arange(B)          # members still iterating (compacted)
-            sub, Csub, cur = prob, Cm, state
-            done = np.zeros(B, bool)
-            # each member's best iterate: near the tolerance, rounding can make the
-            # error grow again, and a member that stalls is stopped
-            best = _scatter(state, idx, state)
-            berr = np.full(B, np.inf)
-            since = np.zeros(B, int)
-            for _ in range(max_iter):
-                resid = _residuals(sub, *cur, ops)
-                err = resid[4]
-                imp = err < berr[idx]
-                if imp.any():
-                    _scatter_into(best, idx[imp], _take_state(cur, imp))
-                    berr[idx[imp]] = err[imp]
-                since[idx] = np.where(imp, 0, since[idx] + 1)
-                stalled = (since[idx] >= STALL) & (berr[idx] <= STALL_ERR)
-                fin = ((err <= tol) | ~np.isfinite(err) | _farkas(sub, cur, resid)
-                       | stalled)
-                if fin.all():
-                    break
-                if fin.mean() > 0.25:
-                    # drop the converged members from the working set
-                    full = _scatter(full, idx, cur)
-                    keep = ~fin
-                    idx = idx[keep]
-                    sub = _take_problem(sub, keep)
-                    Csub = _take(Csub, keep)
-                    cur = _take_state(cur, keep)
-                    fin = fin[keep]
-                    resid = None
-                iters[idx] += ~fin
-                new = _ipm_step(sub, Csub, cur, ops, resid=resid)
-                ok = ~fin
-                for v in _flat(new):
-                    ok &= np.isfinite(v)
-                cur = _select(ok, new, cur)
-                done[idx[~ok]] = True
-            state = _scatter(full, idx, cur)
-            err = _residuals(prob, *state, ops)[4]
-            # A member returns its last iterate, except one whose last step improved on
-            # its best: that one returns its best until then (so every member returns the
-            # worse of the two). Returning the better one, or always the last, measured
-            # worse on the oracle's ratio problems (two failed thresholds, a batch that
-            # crawled for 60 steps on an antipodal pair); why is not understood. The error
-            # returned is the returned iterate's.
-            last = err < berr
-            _scatter_into(best, np.nonzero(~last)[0], _take_state(state, ~last))
-            return (*_unpack(best), np.where(last, berr, err), iters)
         iters = 0
         best, berr, since = state, math.inf, 0
         for _ in range(max_iter + 1):
@@ -358,64 +308,6 @@ def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
         return (*_unpack(best), berr, iters)
 
 
-def _farkas(prob, state, resid):
-    """
-    Members whose multipliers are a Farkas ray (arrays): the cones cannot all hold.
-
-    ``z`` in the dual cones (the iteration keeps it there) with ``M^T z ~ 0`` and
-    ``m . z < 0``: any ``x`` with ``s = M x + m`` in the cones would give
-    ``0 <= z . s = m . z < 0``. Such a member stops; an infeasible member would
-    otherwise iterate to the limit, and hold the whole batch there.
-
-    """
-    Z, Zl = state[2], state[4]
-    rd = resid[2]
-    bz = 0.0
-    for i in range(3):
-        bz = bz + prob.al[i] * Z[i][0] + prob.be[i][0] * Z[i][1] + prob.be[i][1] * Z[i][2]
-    for r_ in range(len(Zl)):
-        bz = bz + prob.de[r_] * Zl[r_]
-    atz = 0.0
-    for j in range(prob.n):
-        atz = np.maximum(atz, np.abs(prob.c[j] - rd[j]))
-    return (bz < 0.0) & (atz <= 1e-7 * -bz)
-
-
-def _take_problem(prob, mask):
-    """Return the :class:`ConicProblem` of the members ``mask``."""
-    return ConicProblem(prob.c, _take(prob.a, mask), _take(prob.al, mask), _take(prob.B, mask),
-                        _take(prob.be, mask), _take(prob.D, mask), _take(prob.de, mask))
-
-
-def _take_state(state, mask):
-    return tuple(_take(list(v), mask) for v in state)
-
-
-def _scatter(full, idx, cur):
-    """Write the compacted state ``cur`` (members ``idx``) into ``full``."""
-    def put(f, c):
-        if isinstance(f, list):
-            return [put(a, b) for a, b in zip(f, c)]
-        if isinstance(f, np.ndarray) and f.ndim:
-            out = f.copy()
-            out[idx] = c
-            return out
-        return f
-    return tuple(put(list(f), list(c)) for f, c in zip(full, cur))
-
-
-def _scatter_into(full, idx, cur):
-    """Write the state ``cur`` of members ``idx`` into ``full``, in place (arrays)."""
-    def put(f, c):
-        if isinstance(f, list):
-            for a, b in zip(f, c):
-                put(a, b)
-        elif isinstance(f, np.ndarray) and f.ndim:
-            f[idx] = c
-    for f, c in zip(full, cur):
-        put(f, c)
-
-
 def _unpack(state):
     x, S, Z, Sl, Zl = state
     return x, Z, Zl, Sl
@@ -428,18 +320,6 @@ def _flat(state):
         out += S[i]
         out += Z[i]
     return out
-
-
-def _select(mask, new, old):
-    """Batch: ``new`` where ``mask`` else ``old``, for an IPM state."""
-    w = np.where
-    x, S, Z, Sl, Zl = new
-    x0, S0, Z0, Sl0, Zl0 = old
-    return ([w(mask, a, b) for a, b in zip(x, x0)],
-            [[w(mask, a, b) for a, b in zip(s, s0)] for s, s0 in zip(S, S0)],
-            [[w(mask, a, b) for a, b in zip(z, z0)] for z, z0 in zip(Z, Z0)],
-            [w(mask, a, b) for a, b in zip(Sl, Sl0)],
-            [w(mask, a, b) for a, b in zip(Zl, Zl0)])
 
 
 def _cone_val(prob, i, x):

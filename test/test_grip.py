@@ -2513,3 +2513,70 @@ def test_ray_start_stays_in_the_box_and_never_worsens():
         U_ = np.min([hi[i] / d[i] for i in range(3)], axis=0)
         misses += int((L_ > U_).sum())
     assert misses > 0
+
+
+def test_stacked_interior_point_follows_the_scalar_one():
+    """
+    The batch's interior point (``_ipm_batch``, stacked arrays) runs the method of one grasp's.
+
+    ``_socp.ipm`` on floats and ``_ipm_batch.ipm`` share no code: the same start, scaling,
+    predictor-corrector, refinement and stopping rules written twice. On the ratio
+    iteration's sub-problems of a batch of best efforts (with and without force limits)
+    and on the least-force problem (without linear rows), member by member, where the
+    batch converges the two take the same number of iterations (rounding may move a
+    member across the tolerance by one) and reach the same point.
+    """
+    from grasp_friction_node import _socp
+    caught = []
+    real = _socp.ipm
+
+    def spy(prob, x0, ops, **kw):
+        if ops is _socp.BATCH:
+            caught.append((prob, x0, kw))
+        return real(prob, x0, ops, **kw)
+    for hi in (math.inf, 15.0):
+        P, n, L = _infeasible_batch(np.random.default_rng(21), 30, hi)
+        _socp.ipm = spy
+        try:
+            min_normal_forces(Grasp(P, n), L, 0.5, max_force=hi)
+        finally:
+            _socp.ipm = real
+    assert len(caught) >= 4
+    # and the least-force problem itself (no linear rows without force limits), the fast
+    # path off so that the general interior point solves every member
+    rng = np.random.default_rng(22)
+    cases = [random_case(rng, kind) for kind in ('generic', 'parallel', 'infinity') * 8]
+    P, n, L = (np.stack([c[k] for c in cases]) for k in range(3))
+    before = len(caught)
+    real_fast, _socp._fast_batch, _socp.ipm = _socp._fast_batch, _no_fast_path, spy
+    try:
+        min_normal_forces(Grasp(P, n), L, 1.0)
+    finally:
+        _socp._fast_batch, _socp.ipm = real_fast, real
+    assert any(not c[0].D for c in caught[before:])
+
+    def member(c, j):
+        if isinstance(c, list):
+            return [member(v, j) for v in c]
+        return float(c[j]) if isinstance(c, np.ndarray) and c.ndim else float(c)
+    compared = same_its = converged = 0
+    for prob, x0, kw in caught:
+        x, Z, Zl, Sl, err, its = _socp.ipm(prob, x0, _socp.BATCH, **kw)
+        for j in range(len(err)):
+            pj = _socp.ConicProblem(prob.c, *(member(getattr(prob, k), j)
+                                              for k in ('a', 'al', 'B', 'be', 'D', 'de')))
+            x1, _, _, _, err1, its1 = _socp.ipm(pj, member(x0, j), _socp.SCALAR, **kw)
+            if err[j] > kw['tol']:
+                # (an infeasible sub-problem: the batch stops at a Farkas ray, one grasp
+                # runs to its limit)
+                continue
+            converged += 1
+            same_its += abs(its1 - its[j]) <= 1
+            if err1 <= kw['tol']:
+                compared += 1
+                scale = max(1.0, max(abs(v) for v in x1))
+                xj = [v[j] for v in x]
+                assert max(abs(a - b) for a, b in zip(xj, x1)) <= 1e-6 * scale
+    total = sum(np.size(c[1][0]) for c in caught)
+    assert converged >= 0.5 * total and compared >= 0.95 * converged
+    assert same_its >= 0.95 * converged
