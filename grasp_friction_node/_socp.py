@@ -2449,6 +2449,9 @@ def _polish_members(cones, idx, y, s, rho, finished, Xc, codes, full):
         f = g + np.einsum('biaj,bj->bia', G, N)
         q = np.hypot(f[..., 0], f[..., 1]) / (w * N)
         S0 = q >= rv[:, None] * (1.0 - 1e-3)
+        # the cones within a tenth of the worst ratio: where the activity above fails,
+        # the active set of 612 of the 630 members that a surface pattern settled
+        S1 = q >= rv[:, None] * (1.0 - 1e-1)
         low = (lo > 0.0) & (N <= lo + 1e-3 * scale)
         L0 = np.stack([low, ~low & (N >= hi - 1e-3 * scale)], -1).reshape(B, 6)
     # s = 0 tries: g = 0, y scaled to y_e = 1 (a lower limit), no upper limits
@@ -2464,6 +2467,7 @@ def _polish_members(cones, idx, y, s, rho, finished, Xc, codes, full):
     # settled all the same (every best effort the same to the last bit without them)
     stages = [[(0, fin, S0, L0), (1, zer, Sz, Lz)]]
     if full:
+        stages.append([(0, fin & (S1 != S0).any(axis=1), S1, L0)])
         stages.append([(0, fin, Sp, none) for Sp in pats] + [(1, zer, Sp, Lz) for Sp in pats])
     done = np.zeros(B, bool)
     for stage in stages:
