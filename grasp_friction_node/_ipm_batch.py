@@ -40,6 +40,11 @@ def _size(c):
     return int(np.size(c))
 
 
+def members(prob, x0):
+    """Return the number of members of a batch's problem and start."""
+    return max(_size(x0), _size([prob.a, prob.al, prob.B, prob.be, prob.D, prob.de]))
+
+
 class _Data:
     """A :class:`._socp.ConicProblem` stacked: ``M``, ``m``, ``D``, ``d``, ``c``, ``C``."""
 
@@ -248,7 +253,7 @@ def ipm(prob, x0, tol, max_iter):
     Each member's best iterate is kept; a member returns its last iterate, except one
     whose last step improved on its best, which returns its best (see :func:`._socp.ipm`).
     """
-    B = max(_size(x0), _size([prob.a, prob.al, prob.B, prob.be, prob.D, prob.de]))
+    B = members(prob, x0)
     P = _Data.of(prob, B)
     x = _stack(list(x0), B).copy()
     S = P.m + _mx(P.M, x)

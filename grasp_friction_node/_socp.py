@@ -254,34 +254,13 @@ def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
 
     """
     if ops.batch:
+        if _ipm_batch.members(prob, x0) == 1:
+            # a batch of one (one grasp's path retrying the batch's method): floats, by
+            # the batch's rules, ~10 times cheaper than arrays of one element
+            return _ipm_one(prob, x0, tol, max_iter)
         # the same method on stacked arrays: a cone per call, not a component per call
         return _ipm_batch.ipm(prob, x0, tol, max_iter)
-    n = prob.n
-    A, Bm, Dm = prob.a, prob.B, prob.D
-    L = len(Dm)
-    zero = 0.0 * x0[0]
-    one = zero + 1.0
-    Cm = []
-    for i in range(3):
-        ai, B0, B1 = A[i], Bm[i][0], Bm[i][1]
-        Cm.append([[ai[p] * ai[q] - B0[p] * B0[q] - B1[p] * B1[q] for q in range(p + 1)]
-                   for p in range(n)])
-    x = [v + zero for v in x0]
-    # start: s = M x + m pushed into the cones; z = unit points of the cones
-    S = [list(_cone_val(prob, i, x)) for i in range(3)]
-    Sl = [_lin_val(prob, r_, x) for r_ in range(L)]
-    shift = one
-    for i in range(3):
-        s0, s1, s2 = S[i]
-        shift = ops.maximum(shift, ops.sqrt(s1 * s1 + s2 * s2) - s0 + 1.0)
-    for r_ in range(L):
-        shift = ops.maximum(shift, 1.0 - Sl[r_])
-    for i in range(3):
-        S[i][0] = S[i][0] + shift
-    Sl = [v + shift for v in Sl]
-    Z = [[one, zero, zero] for _ in range(3)]
-    Zl = [one for _ in range(L)]
-    state = (x, S, Z, Sl, Zl)
+    Cm, state = _ipm_start(prob, x0, ops)
     with ops.quiet():
         iters = 0
         best, berr, since = state, math.inf, 0
@@ -306,6 +285,107 @@ def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
             state = new
             iters += 1
         return (*_unpack(best), berr, iters)
+
+
+def _ipm_start(prob, x0, ops):
+    """Return the fixed blocks ``C_i`` of the normal matrix and the interior point's start."""
+    n = prob.n
+    A, Bm = prob.a, prob.B
+    L = len(prob.D)
+    zero = 0.0 * x0[0]
+    one = zero + 1.0
+    Cm = []
+    for i in range(3):
+        ai, B0, B1 = A[i], Bm[i][0], Bm[i][1]
+        Cm.append([[ai[p] * ai[q] - B0[p] * B0[q] - B1[p] * B1[q] for q in range(p + 1)]
+                   for p in range(n)])
+    x = [v + zero for v in x0]
+    # start: s = M x + m pushed into the cones; z = unit points of the cones
+    S = [list(_cone_val(prob, i, x)) for i in range(3)]
+    Sl = [_lin_val(prob, r_, x) for r_ in range(L)]
+    shift = one
+    for i in range(3):
+        s0, s1, s2 = S[i]
+        shift = ops.maximum(shift, ops.sqrt(s1 * s1 + s2 * s2) - s0 + 1.0)
+    for r_ in range(L):
+        shift = ops.maximum(shift, 1.0 - Sl[r_])
+    for i in range(3):
+        S[i][0] = S[i][0] + shift
+    Sl = [v + shift for v in Sl]
+    Z = [[one, zero, zero] for _ in range(3)]
+    Zl = [one for _ in range(L)]
+    return Cm, (x, S, Z, Sl, Zl)
+
+
+def _ipm_one(prob, x0, tol, max_iter):
+    """
+    :func:`ipm` on a batch of one member, in floats, by the batch's rules.
+
+    As :func:`._ipm_batch.ipm`: a member stops at the tolerance, a non-finite error, a
+    Farkas ray of its multipliers or a stall; a step that breaks down leaves it where it
+    is; it returns its last iterate unless that improved on its best (then the best).
+    Returns arrays of shape ``(1,)``, as a batch does.
+    """
+    def one(c):
+        if isinstance(c, (list, tuple)):
+            return [one(v) for v in c]
+        return float(np.reshape(c, -1)[0]) if np.ndim(c) else float(c)
+    p = ConicProblem(list(prob.c), one(prob.a), one(prob.al), one(prob.B), one(prob.be),
+                     one(prob.D), one(prob.de))
+    Cm, state = _ipm_start(p, one(list(x0)), SCALAR)
+
+    def error(st):
+        try:
+            return _residuals(p, *st, SCALAR)
+        except (ZeroDivisionError, OverflowError, ValueError):
+            return None
+    best, berr, since, iters = state, math.inf, 0, 0
+    stuck = False
+    for _ in range(max_iter):
+        if not stuck:
+            resid = error(state)
+            err = math.nan if resid is None else resid[4]
+        if err < berr:
+            best, berr, since = state, err, 0
+        else:
+            since += 1
+        if (err <= tol or not math.isfinite(err) or (since >= STALL and berr <= STALL_ERR)
+                or _farkas_one(p, state, resid)):
+            break
+        iters += 1
+        if stuck:
+            continue
+        try:
+            new = _ipm_step(p, Cm, state, SCALAR, resid=resid)
+        except (ZeroDivisionError, OverflowError, ValueError):
+            new = None
+        if new is not None and all(map(math.isfinite, _flat(new))):
+            state = new
+        else:
+            # the member stays where it is (as in a batch), and so would every later step
+            stuck = True
+    resid = error(state)
+    err = math.nan if resid is None else resid[4]
+    if err < berr:
+        state, err = best, berr
+
+    def arr(c):
+        return [arr(v) for v in c] if isinstance(c, (list, tuple)) else np.array([c])
+    x, Z, Zl, Sl = _unpack(state)
+    return arr(x), arr(Z), arr(Zl), arr(Sl), np.array([err]), np.array([iters])
+
+
+def _farkas_one(prob, state, resid):
+    """Whether the multipliers are a Farkas ray (floats; as :func:`._ipm_batch._farkas`)."""
+    Z, Zl = state[2], state[4]
+    rd = resid[2]
+    bz = 0.0
+    for i in range(3):
+        bz += prob.al[i] * Z[i][0] + prob.be[i][0] * Z[i][1] + prob.be[i][1] * Z[i][2]
+    for r_ in range(len(Zl)):
+        bz += prob.de[r_] * Zl[r_]
+    atz = max(abs(prob.c[j] - rd[j]) for j in range(prob.n))
+    return bz < 0.0 and atz <= 1e-7 * -bz
 
 
 def _unpack(state):

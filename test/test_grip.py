@@ -2580,3 +2580,61 @@ def test_stacked_interior_point_follows_the_scalar_one():
     total = sum(np.size(c[1][0]) for c in caught)
     assert converged >= 0.5 * total and compared >= 0.95 * converged
     assert same_its >= 0.95 * converged
+
+
+def test_batch_of_one_interior_point_in_floats_keeps_the_batch_rules():
+    """
+    A batch of one member runs the batch's interior point in floats (``_socp._ipm_one``).
+
+    One grasp's path retries the batch's method on a batch of one (``_main_as_batch``),
+    where arrays of one element cost ~10 times floats. The float run keeps the batch's
+    rules (a Farkas ray stops a member, the last iterate is returned unless it improved on
+    the best): on the ratio steps and least-force problems of a batch, each member alone
+    gives the stacked arrays' verdict and, where it converges, their iteration count (to
+    one) and point. (Where it does not, the two stop at different iterations: a
+    breakdown's iterates are rounding noise.)
+    """
+    from grasp_friction_node import _ipm_batch, _socp
+    caught = []
+    real = _socp.ipm
+
+    def spy(prob, x0, ops, **kw):
+        if ops is _socp.BATCH:
+            caught.append((prob, x0, kw))
+        return real(prob, x0, ops, **kw)
+    P, n, L = _infeasible_batch(np.random.default_rng(23), 20, 15.0)
+    rng = np.random.default_rng(24)
+    cases = [random_case(rng, kind) for kind in ('generic', 'parallel', 'infinity') * 6]
+    real_fast = _socp._fast_batch
+    _socp.ipm = spy
+    try:
+        min_normal_forces(Grasp(P, n), L, 0.5, max_force=15.0)
+        _socp._fast_batch = _no_fast_path
+        min_normal_forces(Grasp(*(np.stack([c[k] for c in cases]) for k in range(2))),
+                          np.stack([c[2] for c in cases]), 1.0)
+    finally:
+        _socp.ipm, _socp._fast_batch = real, real_fast
+
+    def member(c, j):
+        if isinstance(c, list):
+            return [member(v, j) for v in c]
+        return c[j:j + 1] if isinstance(c, np.ndarray) and c.ndim else c
+    total = stopped = 0
+    for prob, x0, kw in caught:
+        for j in range(np.size(x0[0])):
+            pj = _socp.ConicProblem(prob.c, *(member(getattr(prob, k), j)
+                                              for k in ('a', 'al', 'B', 'be', 'D', 'de')))
+            xj = member(list(x0), j)
+            x1, _, _, _, err1, its1 = _socp.ipm(pj, xj, _socp.BATCH, **kw)
+            x2, _, _, _, err2, its2 = _ipm_batch.ipm(pj, xj, kw['tol'], kw['max_iter'])
+            total += 1
+            assert (err1[0] <= kw['tol']) == (err2[0] <= kw['tol'])
+            if err1[0] <= kw['tol']:
+                assert abs(int(its1[0]) - int(its2[0])) <= 1
+                scale = max(1.0, max(abs(float(v[0])) for v in x2))
+                assert max(abs(float(a[0] - b[0])) for a, b in zip(x1, x2)) <= 1e-9 * scale
+            else:
+                # both stop early (a Farkas ray, a breakdown) or both run to the limit
+                stopped += int(its2[0]) < kw['max_iter']
+                assert (its1[0] < kw['max_iter']) == (its2[0] < kw['max_iter'])
+    assert total >= 80 and stopped >= 1
