@@ -1,13 +1,15 @@
 """
 The interior point of :func:`._socp.ipm` for a batch, on stacked arrays.
 
-:func:`._socp.ipm` is written once for floats (one grasp) and for ``(B,)`` components (a
-batch): in a batch each scalar formula is one numpy call per component, ~1 500 calls per
-iteration for ``n = 4`` variables and six rows, whose fixed cost (~1 µs each) dominated
-the best efforts' ratio steps (~2 ms per iteration on 300 members). Here the same method
-runs on stacked arrays, every cone (and every row) in one call: the same start, the same
-Nesterov-Todd scaling, the same Mehrotra predictor-corrector with one step of iterative
-refinement, the same stopping rules and bookkeeping, so the iterates agree to rounding.
+One grasp's :func:`._socp.ipm` runs on Python floats. Run on ``(B,)`` components, as a
+batch did until session 17, each of its scalar formulas is one numpy call per component:
+~1 500 calls per iteration for ``n = 4`` variables and six rows, whose fixed cost (~1 µs
+each) dominated the best efforts' ratio steps (~2 ms per iteration on 300 members). Here
+the same method runs on stacked arrays, every cone (and every row) in one call: the same
+start, the same Nesterov-Todd scaling, the same Mehrotra predictor-corrector with one
+step of iterative refinement, the same stopping rules and bookkeeping, so the iterates
+agree to rounding. (A batch of one member runs in floats by these rules instead:
+:func:`._socp._ipm_one`.)
 
 Layout (members last, so a component is a contiguous row): the cones' matrices ``M``
 ``(3, 3, n, B)`` (rows ``a_i``, ``B_i0``, ``B_i1``) and constants ``m`` ``(3, 3, B)``, the
