@@ -18,6 +18,9 @@ slacks and multipliers ``S``, ``Z`` ``(3, 3, B)``, the rows' ``Sl``, ``Zl`` ``(L
 
 """
 
+# (the Cholesky helpers of one grasp's interior point, written for components, take
+# the rows of stacked arrays as they are; _socp imports this module too)
+from grasp_friction_node import _socp
 import numpy as np
 
 #: The interior point stops a member whose error has not improved for this many
@@ -155,7 +158,7 @@ def _step(P, state, resid):
     for p in range(n):
         # keeps the factorisation defined on degenerate members
         H[p, p] = H[p, p] + (1e-13 * reg + 1e-300)
-    Lc = _chol(H, n)
+    Lc = _socp._chol(H, n, _socp.BATCH)
 
     def winv(u):
         t_ = -(w1 * u[:, 1] + w2 * u[:, 2])
@@ -175,13 +178,13 @@ def _step(P, state, resid):
         T = winv(what) + w2rp
         Tl = sdl * whatl + drpl
         rhs = -rd + np.einsum('irjb,irb->jb', M, T) + np.einsum('rjb,rb->jb', D, Tl)
-        dx = _chol_solve(Lc, rhs, n)
+        dx = np.stack(_socp._chol_solve(Lc, rhs, n))
         # one step of iterative refinement on M^T dz = rd
         Mdx = _mx(M, dx)
         Ddx = _mx(D, dx)
         e = (rd - np.einsum('irjb,irb->jb', M, T - winv2(Mdx))
              - np.einsum('rjb,rb->jb', D, Tl - dl * Ddx))
-        dx = dx - _chol_solve(Lc, e, n)
+        dx = dx - np.stack(_socp._chol_solve(Lc, e, n))
         Mdx = _mx(M, dx)
         Ddx = _mx(D, dx)
         return dx, Mdx - rp, T - winv2(Mdx), Ddx - rpl, Tl - dl * Ddx
@@ -215,38 +218,7 @@ def _step(P, state, resid):
     return x + alpha * dx, S + alpha * dS, Z + alpha * dZ, Sl + alpha * dSl, Zl + alpha * dZl
 
 
-def _chol(H, n):
-    """Cholesky factor (lower, list of rows of ``(B,)`` arrays) of ``H`` ``(n, n, B)``."""
-    L = [[None] * n for _ in range(n)]
-    for i in range(n):
-        for j in range(i + 1):
-            s = H[i, j]
-            for k in range(j):
-                s = s - L[i][k] * L[j][k]
-            if i == j:
-                L[i][i] = np.sqrt(np.maximum(s, 1e-300))
-            else:
-                L[i][j] = s / L[j][j]
-    return L
-
-
-def _chol_solve(L, b, n):
-    """Solve ``L L^T x = b`` for ``b`` ``(n, B)``."""
-    y = [None] * n
-    for i in range(n):
-        s = b[i]
-        for k in range(i):
-            s = s - L[i][k] * y[k]
-        y[i] = s / L[i][i]
-    for i in range(n - 1, -1, -1):
-        s = y[i]
-        for k in range(i + 1, n):
-            s = s - L[k][i] * y[k]
-        y[i] = s / L[i][i]
-    return np.stack(y)
-
-
-def ipm(prob, x0, tol, max_iter):
+def ipm(prob, x0, tol, max_iter, B=None):
     """
     :func:`._socp.ipm` for a batch: the same arguments and returns (components).
 
@@ -254,8 +226,9 @@ def ipm(prob, x0, tol, max_iter):
     stall) are frozen; once more than a quarter of the working set is, it is compacted.
     Each member's best iterate is kept; a member returns its last iterate, except one
     whose last step improved on its best, which returns its best (see :func:`._socp.ipm`).
+    ``B``: the number of members, if the caller has it.
     """
-    B = members(prob, x0)
+    B = members(prob, x0) if B is None else B
     P = _Data.of(prob, B)
     x = _stack(list(x0), B).copy()
     S = P.m + _mx(P.M, x)
@@ -277,7 +250,6 @@ def ipm(prob, x0, tol, max_iter):
     sub = P
     berr = np.full(B, np.inf)
     since = np.zeros(B, int)
-    compact = False
     with np.errstate(all='ignore'):
         for _ in range(max_iter):
             resid = _residuals(sub, *cur)
@@ -296,29 +268,22 @@ def ipm(prob, x0, tol, max_iter):
                 break
             if fin.mean() > 0.25:
                 # drop the converged members from the working set
-                if compact:
-                    for fv, cv in zip(full, cur):
-                        fv[..., idx] = cv
+                for fv, cv in zip(full, cur):
+                    fv[..., idx] = cv
                 keep = ~fin
                 idx = idx[keep]
                 sub = sub.take(keep)
                 cur = [v[..., keep] for v in cur]
                 resid = tuple(v[..., keep] for v in resid)
                 fin = fin[keep]
-                compact = True
             iters[idx] += ~fin
             new = _step(sub, cur, resid)
             ok = ~fin
             for v in new:
                 ok &= np.isfinite(v).reshape(-1, ok.size).all(axis=0)
             cur = [np.where(ok, a, b) for a, b in zip(new, cur)]
-            if not compact:
-                full = cur
-        if compact:
-            for fv, cv in zip(full, cur):
-                fv[..., idx] = cv
-        else:
-            full = cur
+        for fv, cv in zip(full, cur):
+            fv[..., idx] = cv
         err = _residuals(P, *full)[4]
     last = err < berr
     keep = ~last

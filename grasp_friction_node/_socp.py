@@ -254,12 +254,13 @@ def ipm(prob, x0, ops, *, tol=1e-10, max_iter=40):
 
     """
     if ops.batch:
-        if _ipm_batch.members(prob, x0) == 1:
+        B = _ipm_batch.members(prob, x0)
+        if B == 1:
             # a batch of one (one grasp's path retrying the batch's method): floats, by
             # the batch's rules, ~10 times cheaper than arrays of one element
             return _ipm_one(prob, x0, tol, max_iter)
         # the same method on stacked arrays: a cone per call, not a component per call
-        return _ipm_batch.ipm(prob, x0, tol, max_iter)
+        return _ipm_batch.ipm(prob, x0, tol, max_iter, B)
     Cm, state = _ipm_start(prob, x0, ops)
     with ops.quiet():
         iters = 0

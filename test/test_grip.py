@@ -2515,45 +2515,53 @@ def test_ray_start_stays_in_the_box_and_never_worsens():
     assert misses > 0
 
 
-def test_stacked_interior_point_follows_the_scalar_one():
-    """
-    The batch's interior point (``_ipm_batch``, stacked arrays) runs the method of one grasp's.
-
-    ``_socp.ipm`` on floats and ``_ipm_batch.ipm`` share no code: the same start, scaling,
-    predictor-corrector, refinement and stopping rules written twice. On the ratio
-    iteration's sub-problems of a batch of best efforts (with and without force limits)
-    and on the least-force problem (without linear rows), member by member, where the
-    batch converges the two take the same number of iterations (rounding may move a
-    member across the tolerance by one) and reach the same point.
-    """
+def _batch_ipm_problems(call, fast_path=True):
+    """Run ``call()``; return the batched interior point's problems ``(prob, x0, kw)``."""
     from grasp_friction_node import _socp
     caught = []
-    real = _socp.ipm
+    real, real_fast = _socp.ipm, _socp._fast_batch
 
     def spy(prob, x0, ops, **kw):
         if ops is _socp.BATCH:
             caught.append((prob, x0, kw))
         return real(prob, x0, ops, **kw)
+    _socp.ipm = spy
+    if not fast_path:
+        _socp._fast_batch = _no_fast_path
+    try:
+        call()
+    finally:
+        _socp.ipm, _socp._fast_batch = real, real_fast
+    return caught
+
+
+def test_stacked_interior_point_follows_the_scalar_one():
+    """
+    The batch's interior point (``_ipm_batch``, stacked arrays) runs the method of one grasp's.
+
+    ``_socp.ipm`` on floats and ``_ipm_batch.ipm`` share only the Cholesky helpers: the
+    same start, scaling, predictor-corrector, refinement and stopping rules written
+    twice. On the ratio iteration's sub-problems of a batch of best efforts (with and
+    without force limits) and on the least-force problem (without linear rows), member
+    by member, where the batch converges the two take the same number of iterations
+    (rounding may move a member across the tolerance by one) and reach the same point.
+    """
+    from grasp_friction_node import _socp
+    caught = []
     for hi in (math.inf, 15.0):
         P, n, L = _infeasible_batch(np.random.default_rng(21), 30, hi)
-        _socp.ipm = spy
-        try:
-            min_normal_forces(Grasp(P, n), L, 0.5, max_force=hi)
-        finally:
-            _socp.ipm = real
+        caught += _batch_ipm_problems(lambda: min_normal_forces(Grasp(P, n), L, 0.5,
+                                                                max_force=hi))
     assert len(caught) >= 4
     # and the least-force problem itself (no linear rows without force limits), the fast
     # path off so that the general interior point solves every member
     rng = np.random.default_rng(22)
     cases = [random_case(rng, kind) for kind in ('generic', 'parallel', 'infinity') * 8]
     P, n, L = (np.stack([c[k] for c in cases]) for k in range(3))
-    before = len(caught)
-    real_fast, _socp._fast_batch, _socp.ipm = _socp._fast_batch, _no_fast_path, spy
-    try:
-        min_normal_forces(Grasp(P, n), L, 1.0)
-    finally:
-        _socp._fast_batch, _socp.ipm = real_fast, real
-    assert any(not c[0].D for c in caught[before:])
+    rowless = _batch_ipm_problems(lambda: min_normal_forces(Grasp(P, n), L, 1.0),
+                                  fast_path=False)
+    assert any(not c[0].D for c in rowless)
+    caught += rowless
 
     def member(c, j):
         if isinstance(c, list):
@@ -2595,25 +2603,14 @@ def test_batch_of_one_interior_point_in_floats_keeps_the_batch_rules():
     breakdown's iterates are rounding noise.)
     """
     from grasp_friction_node import _ipm_batch, _socp
-    caught = []
-    real = _socp.ipm
-
-    def spy(prob, x0, ops, **kw):
-        if ops is _socp.BATCH:
-            caught.append((prob, x0, kw))
-        return real(prob, x0, ops, **kw)
     P, n, L = _infeasible_batch(np.random.default_rng(23), 20, 15.0)
     rng = np.random.default_rng(24)
     cases = [random_case(rng, kind) for kind in ('generic', 'parallel', 'infinity') * 6]
-    real_fast = _socp._fast_batch
-    _socp.ipm = spy
-    try:
-        min_normal_forces(Grasp(P, n), L, 0.5, max_force=15.0)
-        _socp._fast_batch = _no_fast_path
-        min_normal_forces(Grasp(*(np.stack([c[k] for c in cases]) for k in range(2))),
-                          np.stack([c[2] for c in cases]), 1.0)
-    finally:
-        _socp.ipm, _socp._fast_batch = real, real_fast
+    caught = _batch_ipm_problems(
+        lambda: min_normal_forces(Grasp(P, n), L, 0.5, max_force=15.0))
+    caught += _batch_ipm_problems(
+        lambda: min_normal_forces(Grasp(*(np.stack([c[k] for c in cases]) for k in range(2))),
+                                  np.stack([c[2] for c in cases]), 1.0), fast_path=False)
 
     def member(c, j):
         if isinstance(c, list):
